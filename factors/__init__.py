@@ -1,0 +1,1 @@
+"""GTSAM factors, sliding-window smoother, zero-velocity detection, classical estimators."""

@@ -1,0 +1,1 @@
+"""Top floor: CLI, runner and run modes, demo."""

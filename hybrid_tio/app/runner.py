@@ -1,0 +1,130 @@
+"""The one runner behind every ``hybrid-tio run --mode ...``: it opens the sequence, calls the mode's
+estimator, and writes ``trajectory.tum``, ``run.json`` and, where the mode gives them,
+``measurements.csv`` and ``covariance.csv``, all atomically. Estimators never write files.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Literal
+
+import numpy as np
+
+from hybrid_tio.core import atomic
+from hybrid_tio.core.relpose import RelativePose, write_measurements
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.trajectory import Trajectory, write_tum
+
+Status = Literal["ok", "lost", "failed"]
+
+MODES: dict[str, str] = {
+    "end2end": "hybrid_tio.learned.inference:estimate_end2end",
+    "graph": "hybrid_tio.factors.graph_mode:estimate_graph",
+    "zupt": "hybrid_tio.factors.zupt_ins:estimate_zupt",
+    "vio": "hybrid_tio.factors.vio:estimate_vio",
+    "vinet": "hybrid_tio.learned.inference:estimate_vinet",
+    "imu": "hybrid_tio.factors.strapdown:estimate_imu",
+    "wheel": "hybrid_tio.factors.wheel_imu:estimate_wheel",
+}
+"""Mode name -> ``module:function`` with signature ``(Sequence, RunOptions) -> EstimatorOutput``.
+Imported lazily so that ``--help`` stays fast and a mode's heavy imports are paid only when used."""
+
+
+@dataclass
+class RunOptions:
+    """Options shared by all run modes (each mode reads the ones it needs)."""
+
+    model: Path | None = None
+    """Model folder for learned modes; None = the shipped ``models/compact``."""
+    measurements: Path | None = None
+    """``measurements.csv`` to feed the graph instead of running the network."""
+    oracle: str | None = None
+    """Oracle measurement noise for the graph, ``"sigma_rot_rad,sigma_trans_m"``."""
+    camera: Literal["rgb", "thermal"] = "rgb"
+    """Camera used by ``vio``."""
+    imu_rate_output: bool = False
+    """Graph: also propagate the IMU between keyframes and output IMU-rate poses."""
+    seed: int = 0
+    """Seed for any randomness (oracle noise)."""
+    params: dict[str, Any] = field(default_factory=dict)
+    """Mode-specific overrides of the mode's config tree (dotted keys)."""
+
+
+@dataclass
+class EstimatorOutput:
+    """What an estimator returns; the runner turns it into files."""
+
+    trajectory: Trajectory
+    status: Status = "ok"
+    events: list[dict] = field(default_factory=list)
+    """Each event: ``{"type": str, "t_s": float, ...}``, e.g. recoveries, NUC drops, ZUPT intervals."""
+    measurements: list[RelativePose] | None = None
+    """Relative poses the mode produced (end2end) or consumed (graph)."""
+    keyframe_covariances: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    """(stamps_s (N,), pose covariance (N,6,6) GTSAM order, velocity covariance (N,3,3))."""
+    info: dict[str, Any] = field(default_factory=dict)
+    """Extra ``run.json`` fields, e.g. ``model``, ``frames``, ``keyframes``, ``time_offset_s``."""
+
+
+def resolve_mode(mode: str) -> Callable[[Sequence, RunOptions], EstimatorOutput]:
+    """Import and return the estimator function for ``mode``."""
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; choose from {sorted(MODES)}")
+    module, func = MODES[mode].split(":")
+    return getattr(importlib.import_module(module), func)
+
+
+def write_covariance_csv(path: Path, stamps: np.ndarray, pose_cov: np.ndarray, vel_cov: np.ndarray) -> None:
+    """``covariance.csv``: t_s, 36 pose-covariance entries (row-major, GTSAM order), 9 velocity entries."""
+    header = "t_s," + ",".join(f"P{i}{j}" for i in range(6) for j in range(6)) + "," + ",".join(f"V{i}{j}" for i in range(3) for j in range(3))
+    rows = [header]
+    for t, P, V in zip(stamps, pose_cov, vel_cov):
+        rows.append(f"{t:.9f}," + ",".join(f"{x:.10g}" for x in np.ravel(P)) + "," + ",".join(f"{x:.10g}" for x in np.ravel(V)))
+    atomic.write_text(path, "\n".join(rows) + "\n")
+
+
+def run(mode: str, sequence: str | Path, out: str | Path, options: RunOptions | None = None) -> dict:
+    """Run ``mode`` on ``sequence`` and write the outputs into ``out``. Returns the ``run.json`` dict.
+
+    A failing estimator never loses the record: ``run.json`` is written with status ``failed`` and
+    the error, and the exception is re-raised for the caller (the CLI turns it into a message).
+    """
+    options = options or RunOptions()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    seq = Sequence.open(sequence)
+    estimate = resolve_mode(mode)
+    t_start = time.perf_counter()
+    record: dict[str, Any] = {"mode": mode, "sequence": str(sequence), "model": None, "frames": len(seq.thermal)}
+    try:
+        result = estimate(seq, options)
+    except Exception as exc:
+        record.update(status="failed", wall_s=time.perf_counter() - t_start, events=[{"type": "error", "message": str(exc), "traceback": traceback.format_exc(limit=5)}])
+        atomic.write_text(out / "run.json", json.dumps(record, indent=2))
+        raise
+    wall = time.perf_counter() - t_start
+    write_tum(out / "trajectory.tum", result.trajectory)
+    if result.measurements is not None:
+        write_measurements(out / "measurements.csv", result.measurements)
+    if result.keyframe_covariances is not None:
+        write_covariance_csv(out / "covariance.csv", *result.keyframe_covariances)
+    record.update(result.info)
+    record.update(status=result.status, wall_s=wall, fps=record["frames"] / wall if wall > 0 else None, events=result.events)
+    if result.trajectory.lost:
+        record["lost_intervals_s"] = [list(iv) for iv in result.trajectory.lost]
+    atomic.write_text(out / "run.json", json.dumps(record, indent=2, default=_json_default))
+    return record
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")

@@ -1,0 +1,1 @@
+"""Ground floor: conventions, sequence format, trajectories, I/O."""

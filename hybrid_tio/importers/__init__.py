@@ -1,0 +1,1 @@
+"""Importers of real data (ROS bags, folders) into the sequence format."""

@@ -1,0 +1,1 @@
+"""Simulator of thermal, RGB, body-IMU, foot-IMU and wheel sequences."""

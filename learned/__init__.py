@@ -1,0 +1,1 @@
+"""DeepTIO networks with learned covariance: models, losses, datasets, training, inference."""
