@@ -46,8 +46,10 @@ class Finding:
         return f"[{self.level}] {where}{when}: {self.message}"
 
 
-def _read_numeric_csv(path: Path, ncols: int, findings: list[Finding]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Parse ``#timestamp,...`` rows. Returns (stamps_ns int64, values (N, ncols-1), line numbers)."""
+def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_cols_ok: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Parse ``#timestamp [ns],...`` rows (EuRoC/ASL style). Returns (stamps_ns int64, values (N, ncols-1),
+    line numbers). With ``extra_cols_ok`` rows may carry more columns (ignored). NaN rows are dropped
+    and identical duplicated rows removed, both recorded in ``findings``; other faults raise ``DataError``."""
     if not path.is_file():
         raise DataError(path, "file not found")
     stamps, rows, lines = [], [], []
@@ -57,8 +59,9 @@ def _read_numeric_csv(path: Path, ncols: int, findings: list[Finding]) -> tuple[
             if not s or s.startswith("#"):
                 continue
             parts = s.split(",")
-            if len(parts) != ncols:
+            if len(parts) != ncols and not (extra_cols_ok and len(parts) > ncols):
                 raise DataError(path, f"expected {ncols} columns, got {len(parts)}", line=lineno)
+            parts = parts[:ncols]
             try:
                 t = int(parts[0])
                 vals = [float(p) for p in parts[1:]]
@@ -150,12 +153,15 @@ class WheelData:
 class ImageStream:
     """Time-indexed, lazily decoded frames of one camera."""
 
-    def __init__(self, folder: Path, stamps_ns: np.ndarray, files: list[Path], lines: np.ndarray, kind: Literal["thermal", "rgb"]):
+    def __init__(self, folder: Path, stamps_ns: np.ndarray, files: list[Path], lines: np.ndarray, kind: Literal["thermal", "rgb"],
+                 shape: tuple[int, int] | None = None):
         self.folder = folder
         self.stamps_ns = stamps_ns
         self.files = files
         self.lines = lines
         self.kind = kind
+        self.shape = shape
+        """Expected (height, width) in px from ``sequence.yaml``; None = not checked."""
 
     def __len__(self) -> int:
         return len(self.stamps_ns)
@@ -184,20 +190,23 @@ class ImageStream:
                 raise DataError(path, f"thermal frames must be 16-bit raw counts, got {img.dtype}", **where)
             if img.ndim != 2:
                 raise DataError(path, f"thermal frames must have 1 channel, got {img.shape[2]}", **where)
-            return img
-        if img.dtype != np.uint8:
-            raise DataError(path, f"RGB frames must be 8-bit, got {img.dtype}", **where)
-        if img.ndim != 3 or img.shape[2] != 3:
-            raise DataError(path, f"RGB frames must have 3 channels, got shape {img.shape}", **where)
-        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        else:
+            if img.dtype != np.uint8:
+                raise DataError(path, f"RGB frames must be 8-bit, got {img.dtype}", **where)
+            if img.ndim != 3 or img.shape[2] != 3:
+                raise DataError(path, f"RGB frames must have 3 channels, got shape {img.shape}", **where)
+        if self.shape is not None and img.shape[:2] != tuple(self.shape):
+            raise DataError(path, f"frame is {img.shape[1]}x{img.shape[0]} px, sequence.yaml says {self.shape[1]}x{self.shape[0]}", **where)
+        return img if self.kind == "thermal" else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def _read_image_csv(folder: Path, kind: Literal["thermal", "rgb"], root: Path) -> ImageStream:
+def read_image_csv(folder: Path, kind: Literal["thermal", "rgb"], findings: list[Finding]) -> ImageStream:
+    """Parse ``<stream>/data.csv``; filenames must stay inside ``<stream>/data/``. Frames whose file is
+    missing are kept (``load`` raises for them) and reported as one ``error`` finding."""
     csv = folder / "data.csv"
     if not csv.is_file():
         raise DataError(csv, "file not found")
     data_dir = (folder / "data").resolve()
-    root_resolved = root.resolve()
     stamps, files, lines = [], [], []
     for lineno, raw in enumerate(csv.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
         s = raw.strip()
@@ -212,8 +221,8 @@ def _read_image_csv(folder: Path, kind: Literal["thermal", "rgb"], root: Path) -
             raise DataError(csv, f"bad timestamp {parts[0]!r}", line=lineno) from None
         name = parts[1]
         candidate = (data_dir / name).resolve()
-        if Path(name).is_absolute() or not candidate.is_relative_to(root_resolved):
-            raise DataError(csv, f"filename {name!r} points outside the sequence folder", line=lineno, t_ns=t)
+        if not name or Path(name).is_absolute() or not candidate.is_relative_to(data_dir):
+            raise DataError(csv, f"filename {name!r} points outside {folder.name}/data/", line=lineno, t_ns=t)
         if stamps and t <= stamps[-1]:
             kind_ = "duplicate" if t == stamps[-1] else "non-monotonic"
             raise DataError(csv, f"{kind_} timestamp {t} after {stamps[-1]}", line=lineno, t_ns=t)
@@ -222,6 +231,10 @@ def _read_image_csv(folder: Path, kind: Literal["thermal", "rgb"], root: Path) -
         lines.append(lineno)
     if not stamps:
         raise DataError(csv, "empty stream: no frames")
+    missing = [k for k, f in enumerate(files) if not f.is_file()]
+    if missing:
+        k = missing[0]
+        findings.append(Finding("error", csv, f"{len(missing)} image file(s) missing, first {files[k].name}", lines[k], stamps[k]))
     return ImageStream(folder, np.array(stamps, dtype=np.int64), files, np.array(lines), kind)
 
 
@@ -242,6 +255,7 @@ class Sequence:
 
     def __init__(self) -> None:  # populated by open()
         self.root: Path
+        self.sensors: Sensors
         self.findings: list[Finding] = []
 
     @classmethod
@@ -271,8 +285,8 @@ class Sequence:
             raise DataError(yml, str(exc).removeprefix(f"{yml}: ")) from None
         seq.truth = meta.get("truth")
 
-        seq.thermal = _read_image_csv(root / "thermal", "thermal", root)
-        seq.rgb = _read_image_csv(root / "rgb", "rgb", root) if (root / "rgb").exists() else None
+        seq.thermal = read_image_csv(root / "thermal", "thermal", seq.findings)
+        seq.rgb = read_image_csv(root / "rgb", "rgb", seq.findings) if (root / "rgb").exists() else None
         seq.imu = seq._read_imu(root / "imu" / "data.csv", seq.sensors.imu.rate_hz)
         seq.foot_imu = None
         if (root / "foot_imu").exists():
@@ -281,7 +295,7 @@ class Sequence:
         seq.wheel = None
         if (root / "wheel").exists():
             p = root / "wheel" / "data.csv"
-            st, val, ln = _read_numeric_csv(p, 3, seq.findings)
+            st, val, ln = read_numeric_csv(p, 3, seq.findings)
             rate = seq.sensors.wheel.rate_hz if seq.sensors.wheel else 50.0
             _check_gaps(p, st, ln, rate, seq.findings, None)
             seq.wheel = WheelData(st, val[:, 0], val[:, 1])
@@ -293,11 +307,12 @@ class Sequence:
             if stream is not None:
                 if cam is None:
                     raise DataError(yml, f"stream {name}/ exists but sensors.{name} is missing")
+                stream.shape = (cam.height, cam.width)
                 _check_gaps(stream.folder / "data.csv", stream.stamps_ns, stream.lines, cam.rate_hz, seq.findings, None)
         return seq
 
     def _read_imu(self, path: Path, rate_hz: float) -> ImuData:
-        st, val, ln = _read_numeric_csv(path, 7, self.findings)
+        st, val, ln = read_numeric_csv(path, 7, self.findings)
         gaps = _check_gaps(path, st, ln, rate_hz, self.findings, LONG_IMU_GAP_S)
         return ImuData(st, val[:, 0:3].copy(), val[:, 3:6].copy(), gaps)
 

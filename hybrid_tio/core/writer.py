@@ -12,7 +12,6 @@ import numpy as np
 import yaml
 
 from hybrid_tio.core import atomic
-from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.sensors import Sensors, sensors_to_dict
 from hybrid_tio.core.sequence import IMAGE_HEADER, IMU_HEADER, WHEEL_HEADER
 from hybrid_tio.core.trajectory import Trajectory, write_tum
@@ -31,12 +30,12 @@ class SequenceWriter:
         w.close(tags=[...], truth={...})
     """
 
-    def __init__(self, root: str | Path, *, name: str, platform: str, sensors: Sensors):
+    def __init__(self, root: str | Path, *, name: str, platform: str, sensors: Sensors | None):
         self.root = Path(root)
         self.name = name
         self.platform = platform
         self.sensors = sensors
-        self._rows: dict[str, list[str]] = {}
+        self._rows: dict[str, dict[int, str]] = {}
         self.root.mkdir(parents=True, exist_ok=True)
         stale = self.root / "sequence.yaml"
         if stale.exists():
@@ -48,6 +47,9 @@ class SequenceWriter:
             raise ValueError("thermal frames must be (H, W) uint16")
         if stream == "rgb" and (image.dtype != np.uint8 or image.ndim != 3):
             raise ValueError("rgb frames must be (H, W, 3) uint8")
+        rows = self._rows.setdefault(stream, {})
+        if int(t_ns) in rows:
+            raise ValueError(f"{stream}: a frame at {int(t_ns)} ns was already added")
         data = self.root / stream / "data"
         data.mkdir(parents=True, exist_ok=True)
         fname = f"{int(t_ns)}.png"
@@ -56,7 +58,7 @@ class SequenceWriter:
         if not ok:
             raise IOError(f"could not encode {stream} frame at {t_ns} ns")
         atomic.write_bytes(data / fname, buf.tobytes())
-        self._rows.setdefault(stream, []).append(f"{int(t_ns)},{fname}")
+        rows[int(t_ns)] = fname
 
     def write_imu(self, stream: str, stamps_ns: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> None:
         """Write ``imu`` or ``foot_imu``: gyro in rad s^-1, accel (specific force) in m s^-2."""
@@ -73,17 +75,24 @@ class SequenceWriter:
         """Write ``groundtruth.tum`` (T_world_body, t in s)."""
         write_tum(self.root / "groundtruth.tum", traj)
 
-    def close(self, *, tags: list[str] | None = None, truth: dict | None = None, extra: dict | None = None) -> Path:
-        """Write the image CSVs and, last, ``sequence.yaml``. Returns the sequence folder."""
+    def close(self, *, tags: list[str] | None = None, truth: dict | None = None, extra: dict | None = None,
+              sensors: Sensors | None = None) -> Path:
+        """Write the image CSVs (rows in time order) and, last, ``sequence.yaml``. ``sensors`` replaces
+        the constructor's (importers learn sizes and rates while reading). Returns the sequence folder."""
+        if sensors is not None:
+            self.sensors = sensors
+        if self.sensors is None:
+            raise ValueError("SequenceWriter.close: no sensors given")
         for stream, rows in self._rows.items():
-            atomic.write_text(self.root / stream / "data.csv", "\n".join([IMAGE_HEADER] + rows) + "\n")
+            lines = [f"{t},{rows[t]}" for t in sorted(rows)]
+            atomic.write_text(self.root / stream / "data.csv", "\n".join([IMAGE_HEADER] + lines) + "\n")
         meta = {"format_version": 1, "name": self.name, "platform": self.platform, "tags": list(tags or []),
                 "sensors": sensors_to_dict(self.sensors)}
         if extra:
             meta.update(extra)
         if truth is not None:
             meta["truth"] = truth
-        atomic.write_text(self.root / "sequence.yaml", yaml.safe_dump(_plain(meta), sort_keys=False))
+        atomic.write_text(self.root / "sequence.yaml", yaml.safe_dump(_plain(meta), sort_keys=False, default_flow_style=None))
         return self.root
 
 
@@ -101,5 +110,3 @@ def _plain(x):
         return int(x)
     return x
 
-
-__all__ = ["SequenceWriter", "ns_to_s"]

@@ -1,0 +1,192 @@
+"""The sequence reader and writer: a round trip, and every kind of bad input gets a clear error naming
+the file and the line or timestamp, from the library and from the CLI (exit 2, stderr, no traceback)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import write_tiny_sequence
+from hybrid_tio.app.cli import main
+from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.sequence import Sequence
+
+
+def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
+    """Run ``hybrid_tio.app.cli:main`` in-process; returns (exit code, stdout, stderr)."""
+    old = sys.argv
+    sys.argv = ["hybrid-tio", *args]
+    try:
+        main()
+        code = 0
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    finally:
+        sys.argv = old
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return code, out, err
+
+
+def edit_lines(path: Path, fn) -> None:
+    lines = path.read_text().splitlines()
+    path.write_text("\n".join(fn(lines)) + "\n")
+
+
+@pytest.fixture
+def seq(tmp_path) -> Path:
+    return write_tiny_sequence(tmp_path / "seq")
+
+
+def test_round_trip_and_lazy_access(seq):
+    s = Sequence.open(seq)
+    assert (s.name, s.platform, s.tags, len(s.thermal), len(s.imu)) == ("tiny", "handheld", ["test"], 6, 70)
+    assert s.findings == []
+    img = s.thermal.load(2)
+    assert img.dtype == np.uint16 and img.shape == (12, 16)
+    assert s.thermal.index_at(int(s.thermal.stamps_ns[3]) + 40_000_000) == 3
+    w = s.imu_between(1_000_000_000, 1_100_000_000)
+    assert len(w) == 11 and w.stamps_ns[0] == 1_000_000_000 and w.stamps_ns[-1] == 1_100_000_000
+    np.testing.assert_allclose(w.accel, np.tile([0, 0, 9.80665], (11, 1)))
+    assert len(s.groundtruth) == 6 and s.groundtruth.stamps_s[0] == pytest.approx(1.0)
+
+
+def _thermal_file(seq: Path, i: int) -> Path:
+    return sorted((seq / "thermal" / "data").glob("*.png"))[i]
+
+
+def test_missing_png(seq, capsys):
+    f = _thermal_file(seq, 3)
+    f.unlink()
+    s = Sequence.open(seq)
+    assert [x.level for x in s.findings] == ["error"] and s.findings[0].line == 5  # header + 4 rows
+    with pytest.raises(DataError, match=rf"thermal/data.csv:5 \(t={f.stem} ns\): image {f.name} is missing"):
+        s.thermal.load(3)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and "thermal/data.csv:5" in err and "missing" in err
+
+
+def test_corrupt_png(seq, capsys):
+    f = _thermal_file(seq, 1)
+    f.write_bytes(f.read_bytes()[:40])  # truncated file
+    with pytest.raises(DataError, match=rf"{f.name}:3 \(t={f.stem} ns\): corrupt"):
+        Sequence.open(seq).thermal.load(1)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and f.name in err and "corrupt" in err
+
+
+@pytest.mark.parametrize("img,match", [(np.zeros((12, 16), np.uint8), "16-bit"),
+                                       (np.zeros((12, 16, 3), np.uint16), "1 channel"),
+                                       (np.zeros((10, 16), np.uint16), "16x10 px")])
+def test_wrong_bit_depth_channels_or_size(seq, capsys, img, match):
+    f = _thermal_file(seq, 0)
+    cv2.imwrite(str(f), img)
+    with pytest.raises(DataError, match=match):
+        Sequence.open(seq).thermal.load(0)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and f"{f.name}:2" in err and match in err
+
+
+def test_non_monotonic_and_duplicate_timestamps(seq, capsys):
+    imu = seq / "imu" / "data.csv"
+    edit_lines(imu, lambda L: L[:10] + [L[11], L[10]] + L[12:])
+    with pytest.raises(DataError, match=r"imu/data.csv:12 \(t=990000000 ns\): non-monotonic timestamp 990000000 after 1000000000"):
+        Sequence.open(seq)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and "imu/data.csv:12" in err and "non-monotonic" in err
+
+    seq2 = write_tiny_sequence(seq.parent / "b")
+    csv = seq2 / "thermal" / "data.csv"
+    edit_lines(csv, lambda L: L[:3] + [L[2]] + L[3:])
+    with pytest.raises(DataError, match=r"thermal/data.csv:4 .*duplicate timestamp"):
+        Sequence.open(seq2)
+
+
+def test_duplicated_imu_row_is_a_reported_repair(seq, capsys):
+    edit_lines(seq / "imu" / "data.csv", lambda L: L[:6] + [L[5]] + L[6:])
+    s = Sequence.open(seq)
+    assert len(s.imu) == 70
+    assert [(f.level, f.line) for f in s.findings] == [("repair", 7)]
+    code, out, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 0 and "1 repair(s)" in out and "dropped 1 duplicated row" in err
+    edit_lines(seq / "imu" / "data.csv", lambda L: L[:6] + [L[5].replace(",0,", ",0.5,", 1)] + L[7:])
+    with pytest.raises(DataError, match="imu/data.csv:7 .*duplicate timestamp with different values"):
+        Sequence.open(seq)
+
+
+def test_imu_gap_of_two_seconds(tmp_path, capsys):
+    seq = write_tiny_sequence(tmp_path / "s", n_frames=40)  # 4 s of data
+    imu = seq / "imu" / "data.csv"
+    lines = imu.read_text().splitlines()
+    t = np.array([int(x.split(",")[0]) for x in lines[1:]])
+    hole = (t > 2_000_000_000) & (t < 4_000_000_000)
+    imu.write_text("\n".join([lines[0]] + [x for x, h in zip(lines[1:], hole) if not h]) + "\n")
+    s = Sequence.open(seq)
+    assert s.imu.gaps == [(2_000_000_000, 4_000_000_000)]
+    err = [f for f in s.findings if f.level == "error"]
+    assert len(err) == 1 and err[0].t_ns == 4_000_000_000 and "gap of 2.000 s" in err[0].message
+    code, _, stderr = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and "t=4000000000 ns" in stderr and "gap of 2.000 s" in stderr
+
+
+def test_nan_row(seq, capsys):
+    edit_lines(seq / "imu" / "data.csv", lambda L: L[:8] + [L[8].replace(",9.80665", ",nan", 1)] + L[9:])
+    s = Sequence.open(seq)
+    assert len(s.imu) == 69 and np.all(np.isfinite(s.imu.accel))
+    f = s.findings[0]
+    assert (f.level, f.line) == ("error", 9) and "NaN" in f.message
+    code, _, err = run_cli(["validate", "--no-frames", str(seq)], capsys)
+    assert code == 2 and "imu/data.csv:9" in err
+
+
+@pytest.mark.parametrize("name", ["../../sequence.yaml", "/etc/hostname", "../data.csv", ""])
+def test_filename_outside_the_folder(seq, capsys, name):
+    edit_lines(seq / "thermal" / "data.csv", lambda L: L[:2] + [L[2].split(",")[0] + "," + name] + L[3:])
+    with pytest.raises(DataError, match=r"thermal/data.csv:3 .*points outside thermal/data/"):
+        Sequence.open(seq)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and "thermal/data.csv:3" in err
+
+
+@pytest.mark.parametrize("stream", ["thermal", "imu"])
+def test_empty_stream(seq, capsys, stream):
+    edit_lines(seq / stream / "data.csv", lambda L: L[:1])
+    with pytest.raises(DataError, match=rf"{stream}/data.csv: empty stream"):
+        Sequence.open(seq)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and "empty stream" in err
+
+
+def test_bad_rows_and_yaml(seq, capsys):
+    edit_lines(seq / "imu" / "data.csv", lambda L: L[:4] + ["123,1,2"] + L[5:])
+    with pytest.raises(DataError, match=r"imu/data.csv:5: expected 7 columns, got 3"):
+        Sequence.open(seq)
+    (seq / "sequence.yaml").write_text("name: [unclosed\n")
+    with pytest.raises(DataError, match=r"sequence.yaml:\d+: invalid YAML"):
+        Sequence.open(seq)
+    (seq / "sequence.yaml").unlink()
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and "sequence.yaml not found" in err
+
+
+def test_writer_orders_rows_refuses_duplicates_and_takes_sensors_at_close(tmp_path):
+    from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Sensors
+    from hybrid_tio.core.writer import SequenceWriter
+
+    w = SequenceWriter(tmp_path / "w", name="w", platform="robot", sensors=None)
+    for t in (300, 100, 200):  # out of order, as bags deliver them
+        w.add_frame("thermal", t, np.full((4, 5), t, np.uint16))
+    with pytest.raises(ValueError, match="already added"):
+        w.add_frame("thermal", 200, np.zeros((4, 5), np.uint16))
+    w.write_imu("imu", np.array([50, 150, 250, 350]), np.zeros((4, 3)), np.zeros((4, 3)))
+    assert not (tmp_path / "w" / "sequence.yaml").exists()  # unfinished until close()
+    with pytest.raises(ValueError, match="no sensors"):
+        w.close()
+    sensors = Sensors(thermal=CameraSensor(1e7, 5, 4, [1.0, 1.0, 2.5, 2.0]), imu=ImuSensor(1e7, 1e-4, 1e-5, 1e-3, 1e-4))
+    w.close(sensors=sensors)
+    s = Sequence.open(tmp_path / "w")
+    assert s.thermal.stamps_ns.tolist() == [100, 200, 300] and s.thermal.load(2)[0, 0] == 300
+    assert s.platform == "robot" and s.sensors.thermal.intrinsics == [1.0, 1.0, 2.5, 2.0]
