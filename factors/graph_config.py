@@ -1,0 +1,223 @@
+"""Typed, documented config tree of the hybrid estimator (``run --mode graph``).
+
+Override any field with ``RunOptions.params`` dotted keys, e.g. ``{"smoother.lag_s": 3.0}``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import yaml
+
+from hybrid_tio.core.config_tree import from_dict, to_dict
+from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
+
+
+@dataclass
+class ImuConfig:
+    """IMU preintegration and gap handling."""
+
+    integration_sigma: float = 1e-4
+    """Velocity-integration noise of the preintegration, m s^-1 Hz^-1/2 (GTSAM examples: 1e-4)."""
+    noise_scale: float = 1.0
+    """Multiplier on the datasheet white-noise densities (1 = as in sequence.yaml)."""
+    gap_factor: float = 2.5
+    """A sample interval longer than this many nominal periods is a gap (same as the sequence reader)."""
+    max_gap_s: float = 0.5
+    """Gaps up to this length are bridged by interpolation; longer gaps cut the IMU chain, s."""
+    gap_noise_scale: float = 10.0
+    """Sigma multiplier on the IMU white noise while bridging a gap."""
+    saturation_noise_scale: float = 1e4
+    """Sigma multiplier on the IMU white noise next to samples clipped at the sensor's range (the
+    true rate is unknown there); the chi-square gate is also off for that keyframe."""
+
+
+@dataclass
+class PriorConfig:
+    """Initial priors (and re-initialisation priors after a recovery or a cut)."""
+
+    init_window_s: float = 0.5
+    """Length of the first stationary accelerometer window used for roll and pitch, s."""
+    rot_sigma_rad: float = 0.002
+    """Prior sigma on roll and pitch at start, rad: the accelerometer bias sigma / g (0.02 / 9.81)."""
+    rot_sigma_moving_rad: float = 0.05
+    """Prior sigma on roll and pitch when the first window is not stationary (the mean specific
+    force then holds motion too), rad."""
+    yaw_sigma_rad: float = 1e-5
+    """Prior sigma on yaw at start, rad (gauge: yaw is unobservable, so it is pinned, not estimated)."""
+    pos_sigma_m: float = 1e-5
+    """Prior sigma on position at start, m (gauge)."""
+    vel_sigma_mps: float = 0.1
+    """Prior sigma on velocity at start when the start is not stationary, m s^-1."""
+    vel_sigma_static_mps: float = 0.01
+    """Prior sigma on velocity at start when the first window is stationary, m s^-1."""
+    accel_bias_sigma: float = 0.02
+    """Prior sigma on the accelerometer bias, m s^-2 (the simulator's MTi-1 turn-on bias, 2 mg)."""
+    gyro_bias_sigma: float = 0.0035
+    """Prior sigma on the gyro bias, rad s^-1 (MTi-1 turn-on bias, 0.2 deg/s); its mean is the
+    gyro mean when the start is stationary."""
+    reinit_inflation: float = 3.0
+    """Sigma multiplier on the last marginals used as priors when re-initialising after a smoother failure."""
+    reinit_rot_sigma_rad: float = 0.05
+    """Rotation prior sigma on re-initialisation when no marginal is available, rad."""
+    reinit_pos_sigma_m: float = 0.2
+    """Position prior sigma on re-initialisation when no marginal is available, m."""
+    reinit_vel_sigma_mps: float = 0.2
+    """Velocity prior sigma on re-initialisation when no marginal is available, m s^-1."""
+    cut_vel_sigma_mps: float = 1.0
+    """Velocity prior sigma after a long IMU gap cut the chain, m s^-1 (the pose prior also grows by
+    this times the gap length)."""
+
+
+@dataclass
+class RelPoseConfig:
+    """The learned (or oracle) relative-pose factor."""
+
+    cov_scale: float = 1.0
+    """Multiplier on every measurement covariance (the calibration study's global scale s*)."""
+    robust: Literal["none", "huber", "cauchy"] = "none"
+    """Robust kernel on the whitened error."""
+    robust_k: float = 1.345
+    """Kernel width on the whitened error (Huber 1.345, Cauchy 2.385 give 95 % efficiency)."""
+    chi2_gate: float | None = 22.46
+    """Drop a factor whose Mahalanobis error at the IMU prediction exceeds this (6 dof, 99.9 %: 22.46);
+    None disables the gate."""
+    max_span_s: float = 0.5
+    """Relative poses spanning longer than this (a missing thermal stretch) are dropped, s."""
+    gate_holdoff_s: float = 1.0
+    """The gate is off for this long after a (re)start, when the prediction is still uncertain, s."""
+    min_sigma_rot: float = 1e-4
+    """Floor on rotation sigmas (eigenvalue clamp), rad."""
+    min_sigma_trans: float = 1e-4
+    """Floor on translation sigmas (eigenvalue clamp), m."""
+
+
+@dataclass
+class StandstillConfig:
+    """Zero-velocity detection on the body IMU (and wheels) and the standstill factors."""
+
+    enabled: bool = True
+    """Add standstill factors while stationary."""
+    detector: ZvDetectorConfig = field(default_factory=lambda: ZvDetectorConfig(detector="shoe", shoe=DetectorParams(window=21, gamma=300.0), min_run_s=0.1))
+    """SHOE on the body IMU with a 0.1 s window. Gamma is in noise-floor units: a still IMU with the
+    simulator's turn-on gyro bias (0.2 deg/s) scores 20-60, walking or turning scores > 5000."""
+    min_fraction: float = 1.0
+    """Fraction of a keyframe interval's IMU samples that must be still for a standstill."""
+    wheel_sigmas: float = 4.0
+    """Robot: a standstill also needs the interval's mean wheel speed and yaw rate within this many
+    standard errors (the wheel sensor's noise / sqrt(samples)) of zero."""
+    vel_sigma_mps: float = 1e-3
+    """Sigma of the zero-velocity prior, m s^-1 (Kimera-VIO: 1e-3)."""
+    rot_sigma_rad: float = 1e-4
+    """Rotation sigma of the no-motion between-factor, rad (Kimera-VIO: 1e-4)."""
+    pos_sigma_m: float = 1e-3
+    """Translation sigma of the no-motion between-factor, m (Kimera-VIO: 1e-3)."""
+
+
+@dataclass
+class SmootherConfig:
+    """Sliding-window smoother and keyframes."""
+
+    lag_s: float = 5.0
+    """Fixed lag of the IncrementalFixedLagSmoother, s."""
+    output_delay_s: float = 1.0
+    """A key's estimate and marginals are output once it is this old (capped at the lag); it stays in
+    the window until ``lag_s``. The marginal of a key about to leave a 5 s window costs ~2 ms per
+    variable, of a 1 s old key ~5x less; 1 s holds most of the smoothing at network rates, s."""
+    factorization: Literal["QR", "CHOLESKY"] = "QR"
+    """ISAM2 factorisation. QR survives the poorly conditioned re-initialisation priors (1 m) where
+    Cholesky reports an indeterminate system; Cholesky is ~0.3 ms faster per update."""
+    relinearize_threshold: float = 0.01
+    """ISAM2 relinearisation threshold (tangent units)."""
+    relinearize_skip: int = 1
+    """ISAM2 relinearise every this many updates."""
+    keyframe_stride: int = 1
+    """Oracle source: take every n-th thermal frame as a keyframe (network rate = frame rate / n)."""
+    max_keyframe_gap_s: float = 0.5
+    """Where no measurement arrives for longer than this, IMU-only keyframes are inserted, s."""
+    imu_only_period_s: float = 0.2
+    """Spacing of IMU-only keyframes, s."""
+    lag_margin_s: float = 0.2
+    """A factor is only added when all its keys are younger than ``lag_s - lag_margin_s``."""
+
+
+@dataclass
+class NucConfig:
+    """Detection of NUC freezes from the thermal stream and their effect on learned factors."""
+
+    enabled: bool = True
+    """Detect freezes and act on factors that span them."""
+    stride: int = 4
+    """Pixel subsampling of frames for the comparison (every n-th row and column)."""
+    freeze_ratio: float = 0.25
+    """A frame is frozen when its mean absolute change is below this fraction of the stream's noise
+    floor (10th percentile of the changes; live frames carry a few counts of temporal noise)."""
+    abs_floor_counts: float = 0.5
+    """A change below this many counts is always frozen, counts."""
+    margin_s: float = 0.05
+    """Freeze intervals are widened by this much on each side, s."""
+    action: Literal["drop", "inflate"] = "drop"
+    """What to do with learned factors spanning a freeze."""
+    inflate: float = 100.0
+    """Covariance multiplier when ``action`` is ``inflate``."""
+
+
+@dataclass
+class TimeOffsetConfig:
+    """Camera-IMU time offset (recorded IMU stamps = true time + offset)."""
+
+    mode: Literal["estimate", "fixed"] = "estimate"
+    """estimate: from relative-pose rotations vs gyro; fixed: use ``value_s``."""
+    value_s: float = 0.0
+    """Offset used when ``mode`` is fixed, s."""
+    search_s: float = 2.5
+    """Half-width of the search range, s (sequences have 1-2 s misalignment)."""
+    coarse_step_s: float = 0.005
+    """Grid step of the coarse search, s."""
+    min_separation: float = 100.0
+    """The estimate is accepted only when (median cost - best cost) x windows reaches this (a
+    chi-square log-likelihood gap; a turn contributes ~20 per window); otherwise the motion does not
+    make the offset observable and 0 is used (with an event)."""
+
+
+@dataclass
+class GraphConfig:
+    """The whole hybrid estimator."""
+
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    """IMU preintegration."""
+    prior: PriorConfig = field(default_factory=PriorConfig)
+    """Initial and re-initialisation priors."""
+    relpose: RelPoseConfig = field(default_factory=RelPoseConfig)
+    """Relative-pose factors."""
+    standstill: StandstillConfig = field(default_factory=StandstillConfig)
+    """Zero-velocity handling."""
+    smoother: SmootherConfig = field(default_factory=SmootherConfig)
+    """Fixed-lag smoother."""
+    nuc: NucConfig = field(default_factory=NucConfig)
+    """NUC freezes."""
+    time_offset: TimeOffsetConfig = field(default_factory=TimeOffsetConfig)
+    """Camera-IMU time offset."""
+
+
+def graph_config_from_params(params: dict[str, Any] | None) -> GraphConfig:
+    """Defaults with dotted-key overrides applied, e.g. ``{"smoother.lag_s": 3.0}``. String values (from
+    ``--set KEY=VALUE``) are read as YAML scalars: ``3`` -> 3, ``true`` -> True, ``null`` -> None."""
+    tree = to_dict(GraphConfig())
+    for key, value in (params or {}).items():
+        if isinstance(value, str):
+            try:
+                value = yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ConfigError(f"graph params: {key}={value!r} is not a valid value") from None
+        node = tree
+        parts = key.split(".")
+        for p in parts[:-1]:
+            if not isinstance(node.get(p), dict):
+                raise ConfigError(f"graph params: unknown key {key!r}")
+            node = node[p]
+        if parts[-1] not in node:
+            raise ConfigError(f"graph params: unknown key {key!r}; allowed here: {sorted(node)}")
+        node[parts[-1]] = value
+    return from_dict(GraphConfig, tree, "graph params")

@@ -1,0 +1,163 @@
+"""Sliding-window smoother over keyframe states X (Pose3, T_world_body), V (world velocity, m s^-1)
+and B (IMU bias, accel then gyro), on GTSAM's ``IncrementalFixedLagSmoother``.
+
+Rules that keep GTSAM's fixed-lag marginalisation out of trouble: every key gets a timestamp, every
+new state arrives with its IMU factor, and a factor may reference only keys that are still well
+inside the window (``in_window``). A key's output is its smoothed estimate and marginals once it is
+``output_delay_s`` old (at most the lag): marginals of older keys, deeper in the Bayes tree, cost
+more. ``update`` never raises: on any GTSAM exception it returns the message, and the caller
+re-initialises from the last good estimate (``start``) and records the event.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from hybrid_tio.core.conventions import NS_PER_S
+from hybrid_tio.factors.graph_config import SmootherConfig
+
+X = gtsam.symbol_shorthand.X
+V = gtsam.symbol_shorthand.V
+B = gtsam.symbol_shorthand.B
+
+
+@dataclass
+class KeyState:
+    """One keyframe's estimate. ``pose`` is T_world_body (4x4); covariances are None until known."""
+
+    t_ns: int
+    pose: np.ndarray
+    vel: np.ndarray
+    bias: gtsam.imuBias.ConstantBias
+    pose_cov: np.ndarray | None = None
+    """6x6 marginal, GTSAM order [rot, trans], tangent at ``pose``."""
+    vel_cov: np.ndarray | None = None
+    """3x3 marginal of the world velocity, (m s^-1)^2."""
+
+    @property
+    def nav(self) -> gtsam.NavState:
+        """The state as a GTSAM ``NavState``."""
+        return gtsam.NavState(gtsam.Pose3(self.pose), self.vel)
+
+
+def prior_factors(k: int, state: KeyState, pose_cov: np.ndarray, vel_cov: np.ndarray, bias_cov: np.ndarray) -> gtsam.NonlinearFactorGraph:
+    """Priors on X(k), V(k), B(k) at ``state`` with the given covariances (GTSAM orders)."""
+    g = gtsam.NonlinearFactorGraph()
+    g.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(state.pose), gtsam.noiseModel.Gaussian.Covariance(pose_cov)))
+    g.add(gtsam.PriorFactorVector(V(k), state.vel, gtsam.noiseModel.Gaussian.Covariance(vel_cov)))
+    g.add(gtsam.PriorFactorConstantBias(B(k), state.bias, gtsam.noiseModel.Gaussian.Covariance(bias_cov)))
+    return g
+
+
+def state_values(k: int, state: KeyState) -> gtsam.Values:
+    """Initial values of X(k), V(k), B(k)."""
+    v = gtsam.Values()
+    v.insert(X(k), gtsam.Pose3(state.pose))
+    v.insert(V(k), state.vel)
+    v.insert(B(k), state.bias)
+    return v
+
+
+class KeyframeSmoother:
+    """Fixed-lag smoother over keyframes indexed 0, 1, 2, ... with timestamps in ns."""
+
+    def __init__(self, cfg: SmootherConfig):
+        self.cfg = cfg
+        self.finished: dict[int, KeyState] = {}
+        """Reported keys with their output estimates and marginals."""
+        self.current: dict[int, KeyState] = {}
+        """Keys in the window, with their estimate from the update that added them."""
+        self.marginal_failures = 0
+        self._new_smoother()
+
+    def _new_smoother(self) -> None:
+        p = gtsam.ISAM2Params()
+        p.setRelinearizeThreshold(self.cfg.relinearize_threshold)
+        p.relinearizeSkip = self.cfg.relinearize_skip
+        p.setFactorization(self.cfg.factorization)
+        self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, p)
+
+    # ---------------------------------------------------------------------------- window
+    def in_window(self, k: int, t_new_ns: int) -> bool:
+        """True when key ``k`` may be referenced by a factor added together with a key at ``t_new_ns``."""
+        s = self.current.get(k)
+        return s is not None and (t_new_ns - s.t_ns) / NS_PER_S < self.cfg.lag_s - self.cfg.lag_margin_s
+
+    def latest(self) -> tuple[int, KeyState]:
+        """The newest key in the window and its estimate."""
+        k = max(self.current)
+        return k, self.current[k]
+
+    def _report(self, keys: list[int]) -> None:
+        """Record the smoothed estimates and marginals of ``keys`` as their output. Where GTSAM cannot
+        give them (after a failure) the cached estimate is kept and the marginals are NaN."""
+        for k in keys:
+            c = self.current[k]
+            s = KeyState(c.t_ns, c.pose, c.vel, c.bias)
+            try:
+                s.pose = self.smoother.calculateEstimatePose3(X(k)).matrix()
+                s.vel = np.asarray(self.smoother.calculateEstimateVector(V(k)))
+                s.bias = self.smoother.calculateEstimateConstantBias(B(k))
+                s.pose_cov = self.smoother.marginalCovariance(X(k))
+                s.vel_cov = self.smoother.marginalCovariance(V(k))
+            except Exception:  # noqa: BLE001 - GTSAM raises RuntimeError subclasses; any failure is recorded
+                s.pose_cov, s.vel_cov = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
+                self.marginal_failures += 1
+            self.finished[k] = s
+
+    def _drop(self, keys: list[int]) -> None:
+        """Remove ``keys`` from the window, reporting those not reported yet."""
+        self._report([k for k in keys if k not in self.finished])
+        for k in keys:
+            del self.current[k]
+
+    # ---------------------------------------------------------------------------- updates
+    def start(self, k: int, state: KeyState, pose_cov: np.ndarray, vel_cov: np.ndarray, bias_cov: np.ndarray) -> str | None:
+        """(Re)start the window at key ``k`` with priors. Returns an error message on failure, else None."""
+        self._drop(sorted(self.current))
+        self._new_smoother()
+        return self.update(k, state, prior_factors(k, state, pose_cov, vel_cov, bias_cov), state_values(k, state))
+
+    def update(self, k: int, guess: KeyState, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> str | None:
+        """Add key ``k`` (values for X, V, B in ``values``) with ``graph``. Returns an error message on failure.
+
+        Keys older than ``output_delay_s`` are reported first (estimate and marginals); keys that GTSAM
+        marginalises in this update (older than newest - lag, with 1 ms to spare for float rounding)
+        leave the window."""
+        t_s = guess.t_ns / NS_PER_S
+        age = {j: (guess.t_ns - s.t_ns) / NS_PER_S for j, s in self.current.items()}
+        due = sorted(j for j, a in age.items() if a > min(self.cfg.output_delay_s, self.cfg.lag_s - 1e-3) and j not in self.finished)
+        if due:
+            self._report(due)
+        leaving = sorted(j for j, a in age.items() if a > self.cfg.lag_s - 1e-3)
+        if leaving:
+            self._drop(leaving)
+        try:
+            self._isam_update(graph, values, {X(k): t_s, V(k): t_s, B(k): t_s})
+            est = KeyState(
+                guess.t_ns,
+                self.smoother.calculateEstimatePose3(X(k)).matrix(),
+                np.asarray(self.smoother.calculateEstimateVector(V(k))),
+                self.smoother.calculateEstimateConstantBias(B(k)),
+            )
+        except Exception as exc:  # noqa: BLE001 - any smoother exception must leave the run alive
+            return f"{type(exc).__name__}: {exc}"
+        self.current[k] = est
+        return None
+
+    def _isam_update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float]) -> None:
+        self.smoother.update(graph, values, stamps)
+
+    def last_marginals(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Pose, velocity and bias marginals of key ``k`` in the window, or None if GTSAM cannot give them."""
+        try:
+            return (self.smoother.marginalCovariance(X(k)), self.smoother.marginalCovariance(V(k)), self.smoother.marginalCovariance(B(k)))
+        except Exception:  # noqa: BLE001
+            return None
+
+    def close(self) -> list[KeyState]:
+        """Report every remaining key and return all outputs in key order."""
+        self._drop(sorted(self.current))
+        return [self.finished[k] for k in sorted(self.finished)]

@@ -1,0 +1,91 @@
+"""Camera-IMU time offset from relative-pose rotations against the gyro.
+
+Convention (as ``truth.time_offset_imu_s``): recorded IMU stamps = true time + offset. A body rotation
+``R_k`` measured over camera times ``[t0, t1]`` must match the gyro integrated over recorded IMU times
+``[t0 + offset, t1 + offset]``. The rotation vector of each short window is compared with the gyro's
+integral (exact for a fixed axis, second order otherwise) under a truncated quadratic cost, searched
+on a grid and refined by a parabola.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybrid_tio.core.conventions import NS_PER_S, so3_log
+from hybrid_tio.core.relpose import RelativePose
+from hybrid_tio.core.sequence import ImuData
+from hybrid_tio.factors.graph_config import TimeOffsetConfig
+
+TRUNCATION = 25.0
+"""Per-measurement cost cap (squared whitened residual): wrong offsets saturate, outliers stay bounded."""
+
+
+@dataclass
+class OffsetEstimate:
+    """Result of the search. ``observable`` is False when the motion does not pin the offset."""
+
+    offset_s: float
+    observable: bool
+    contrast: float
+    """Median cost over the search range / best cost."""
+    separation: float
+    """(median cost - best cost) x windows: the summed chi-square the best offset saves."""
+    used: int
+    """Number of relative poses used."""
+
+
+def _gyro_integral(imu: ImuData) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative trapezoidal integral of the gyro, (t_s (N,), C (N, 3) rad), t relative to the first sample."""
+    t = (imu.stamps_ns - imu.stamps_ns[0]) / NS_PER_S
+    inc = 0.5 * (imu.gyro[1:] + imu.gyro[:-1]) * np.diff(t)[:, None]
+    return t, np.vstack([np.zeros((1, 3)), np.cumsum(inc, axis=0)])
+
+
+def offset_cost(meas: list[RelativePose], imu: ImuData, offsets_s: np.ndarray) -> np.ndarray:
+    """Mean truncated whitened cost per candidate offset (s); inf where under half the windows are covered."""
+    t, C = _gyro_integral(imu)
+    t0 = np.array([m.t0_ns - imu.stamps_ns[0] for m in meas]) / NS_PER_S
+    t1 = np.array([m.t1_ns - imu.stamps_ns[0] for m in meas]) / NS_PER_S
+    r = np.array([so3_log(m.T[:3, :3]) for m in meas])
+    var = np.array([max(np.trace(m.cov[:3, :3]) / 3.0, 1e-12) for m in meas])
+    # a floor on the variance, relative to the typical window rotation, keeps near-noiseless sources usable
+    var = np.maximum(var, (1e-3 * np.median(np.linalg.norm(r, axis=1)) + 1e-6) ** 2)
+    a = t0[None, :] + offsets_s[:, None]
+    b = t1[None, :] + offsets_s[:, None]
+    valid = (a >= t[0]) & (b <= t[-1])
+    pred = np.stack([np.interp(b, t, C[:, i]) - np.interp(a, t, C[:, i]) for i in range(3)], axis=-1)
+    cost = np.minimum(np.sum((pred - r[None]) ** 2, axis=-1) / var[None], TRUNCATION)
+    n = valid.sum(axis=1)
+    mean = np.where(valid, cost, 0.0).sum(axis=1) / np.maximum(n, 1)
+    return np.where(n >= 0.5 * len(meas), mean, np.inf)
+
+
+def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffsetConfig) -> OffsetEstimate:
+    """Search ``[-cfg.search_s, cfg.search_s]`` for the offset that best aligns rotations with the gyro."""
+    if len(meas) < 3 or len(imu) < 2:
+        return OffsetEstimate(0.0, False, 1.0, 0.0, len(meas))
+    grid = np.arange(-cfg.search_s, cfg.search_s + 0.5 * cfg.coarse_step_s, cfg.coarse_step_s)
+    cost = offset_cost(meas, imu, grid)
+    finite = np.isfinite(cost)
+    if not finite.any():
+        return OffsetEstimate(0.0, False, 1.0, 0.0, len(meas))
+    best = grid[int(np.argmin(cost))]
+    step = cfg.coarse_step_s / 10.0
+    fine = best + np.arange(-10, 11) * step
+    fc = offset_cost(meas, imu, fine)
+    j = int(np.clip(np.argmin(fc), 1, len(fine) - 2))
+    c0, c1, c2 = fc[j - 1 : j + 2]
+    den = c0 - 2 * c1 + c2
+    shift = 0.5 * (c0 - c2) / den if np.isfinite(den) and den > 0 else 0.0
+    offset = float(fine[j] + np.clip(shift, -1.0, 1.0) * step)
+    med, best_cost = float(np.median(cost[finite])), max(float(fc[j]), 1e-12)
+    separation = (med - best_cost) * len(meas)  # summed whitened cost the best offset saves over a typical one
+    observable = separation >= cfg.min_separation
+    return OffsetEstimate(offset if observable else 0.0, observable, med / best_cost, separation, len(meas))
+
+
+def shift_imu(imu: ImuData, offset_s: float) -> ImuData:
+    """IMU data on the true (camera) time axis: stamps - offset."""
+    d = int(round(offset_s * NS_PER_S))
+    return ImuData(imu.stamps_ns - d, imu.gyro, imu.accel, [(a - d, b - d) for a, b in imu.gaps])
