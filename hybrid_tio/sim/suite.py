@@ -1,0 +1,177 @@
+"""Suites of simulated sequences with train/validation/test splits and a manifest.
+
+``paper``: the DeepTIO paper's dataset shape with fixed seeds.
+  * hand-held: 19 sequences in 5 buildings (library, office, apartment, underground storage, firefighter
+    training facility); test = Corridor 1, Corridor 2, Large Office*, Library 1*, Library 2*
+    (* misaligned: IMU clock offset 1-2 s) and the smoke-filled firefighter sequence; 2 of the
+    13 training sequences are held out for validation.
+  * robot: 30 sequences in 3 buildings (CPS lab, department corridors, office block); test =
+    CPS Lab 1-4 (benign, benign, poor, dark; VICON-like ground truth) and Corridors 1-3; 3 of the 23
+    training sequences are held out for validation.
+``smoke-mini``: 2 hand-held + 2 robot sequences of a few seconds for CI and tests.
+
+``plan_suite(name, ...)`` returns the entries without simulating anything; ``run_suite`` simulates them
+in parallel processes, skipping finished sequences (a folder with ``sequence.yaml``) and redoing
+half-written ones, and writes ``DIR/manifest.yaml``.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from hybrid_tio.core import atomic
+from hybrid_tio.core.config_tree import config_hash, to_dict
+from hybrid_tio.sim.config import CameraRigConfig, SimConfig
+from hybrid_tio.sim.simulate import simulate_sequence
+
+SUITES = ("paper", "smoke-mini")
+"""Suite names accepted by ``plan_suite``."""
+SPLITS = ("train", "validation", "test")
+"""Split names, in manifest order."""
+SUITE_SEED = 20190412
+"""Base seed of the suites (each sequence gets ``SUITE_SEED + its index``)."""
+
+
+@dataclass
+class SuiteEntry:
+    """One planned sequence of a suite."""
+
+    name: str
+    """Folder name under the suite directory."""
+    split: str
+    """``train``, ``validation`` or ``test``."""
+    building: str
+    """Building it was recorded in (several scenarios may share one building)."""
+    mirrors: str | None
+    """The paper's sequence this one stands for (test sequences), else None."""
+    config: SimConfig
+    """Full simulator config."""
+
+
+# (name, split, building, scenario, condition, misaligned, mirrors)
+_HANDHELD = [
+    ("hh_corridor_1", "test", "office", "corridor", "benign", False, "Corridor 1"),
+    ("hh_corridor_2", "test", "office", "corridor", "benign", False, "Corridor 2"),
+    ("hh_large_office", "test", "office", "office", "benign", True, "Large Office*"),
+    ("hh_library_1", "test", "library", "library", "benign", True, "Library 1*"),
+    ("hh_library_2", "test", "library", "library", "benign", True, "Library 2*"),
+    ("hh_firefighter_smoke", "test", "firefighter", "firefighter", "smoke", False, "Firefighter facility (smoke)"),
+    ("hh_library_3", "train", "library", "library", "benign", False, None),
+    ("hh_library_4", "train", "library", "library", "benign", True, None),
+    ("hh_library_5", "validation", "library", "library", "benign", False, None),
+    ("hh_office_1", "train", "office", "office", "benign", False, None),
+    ("hh_office_2", "train", "office", "office", "benign", True, None),
+    ("hh_corridor_3", "train", "office", "corridor", "benign", False, None),
+    ("hh_corridor_4", "validation", "office", "corridor", "benign", False, None),
+    ("hh_apartment_1", "train", "apartment", "apartment", "benign", False, None),
+    ("hh_apartment_2", "train", "apartment", "apartment", "benign", False, None),
+    ("hh_apartment_3", "train", "apartment", "apartment", "benign", True, None),
+    ("hh_storage_1", "train", "storage", "storage", "benign", False, None),
+    ("hh_storage_2", "train", "storage", "storage", "benign", False, None),
+    ("hh_firefighter_1", "train", "firefighter", "firefighter", "benign", False, None),
+]
+_ROBOT_TEST = [
+    ("rb_cps_lab_1", "cps_lab", "lab", "benign", "CPS Lab 1"),
+    ("rb_cps_lab_2", "cps_lab", "lab", "benign", "CPS Lab 2"),
+    ("rb_cps_lab_3", "cps_lab", "lab", "poor", "CPS Lab 3 (poor light)"),
+    ("rb_cps_lab_4", "cps_lab", "lab", "dark", "CPS Lab 4 (dark)"),
+    ("rb_corridor_1", "corridors", "corridor", "benign", "Corridor 1"),
+    ("rb_corridor_2", "corridors", "corridor", "benign", "Corridor 2"),
+    ("rb_corridor_3", "corridors", "corridor", "benign", "Corridor 3"),
+]
+# 23 robot training/validation sequences: (building, scenario, conditions cycled)
+_ROBOT_TRAIN = [("cps_lab", "lab", ("benign", "poor", "dark"), 9), ("corridors", "corridor", ("benign",), 8),
+                ("office_block", "office", ("benign", "poor"), 6)]
+
+
+def _paper_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> list[SuiteEntry]:
+    rng = np.random.default_rng(SUITE_SEED)
+    rows = [(n, s, b, sc, c, m, mir, "handheld") for n, s, b, sc, c, m, mir in _HANDHELD]
+    rows += [(n, "test", b, sc, c, False, mir, "robot") for n, b, sc, c, mir in _ROBOT_TEST]
+    for building, scenario, conditions, count in _ROBOT_TRAIN:
+        for i in range(count):
+            split = "validation" if i == count - 1 else "train"
+            rows.append((f"rb_{scenario}_train_{i + 1}", split, building, scenario, conditions[i % len(conditions)], False, None, "robot"))
+    entries = []
+    for idx, (name, split, building, scenario, condition, misaligned, mirrors, platform) in enumerate(rows):
+        duration = float(np.round(rng.uniform(60.0, 120.0), 1))
+        offset = float(np.round(rng.uniform(1.0, 2.0), 2)) if misaligned else 0.0
+        cfg = SimConfig(scenario=scenario, platform=platform, condition=condition, duration_s=duration * duration_scale,
+                        seed=SUITE_SEED + idx, name=name, time_offset_imu_s=offset, cameras=rigs[platform])
+        entries.append(SuiteEntry(name, split, building, mirrors, cfg))
+    return entries
+
+
+def _mini_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> list[SuiteEntry]:
+    rows = [("mini_hh_corridor", "train", "office", "corridor", "handheld", "benign", 0.0),
+            ("mini_hh_smoke", "test", "firefighter", "firefighter", "handheld", "smoke", 1.5),
+            ("mini_rb_lab", "validation", "cps_lab", "lab", "robot", "dark", 0.0),
+            ("mini_rb_corridor", "test", "corridors", "corridor", "robot", "benign", 0.0)]
+    return [SuiteEntry(n, s, b, None, SimConfig(scenario=sc, platform=p, condition=c, duration_s=4.0 * duration_scale,
+                                                seed=SUITE_SEED + 100 + i, name=n, time_offset_imu_s=o, cameras=rigs[p]))
+            for i, (n, s, b, sc, p, c, o) in enumerate(rows)]
+
+
+def plan_suite(name: str, rig: CameraRigConfig | dict[str, CameraRigConfig] | None = None, duration_scale: float = 1.0) -> list[SuiteEntry]:
+    """The entries of suite ``name`` (see module doc) with durations scaled by ``duration_scale``.
+
+    ``rig``: one camera rig for all, or one per platform (``{"handheld": ..., "robot": ...}``); None = compact.
+    """
+    if name not in SUITES:
+        raise ValueError(f"unknown suite {name!r}; choose from {SUITES}")
+    if duration_scale <= 0:
+        raise ValueError("duration_scale must be positive")
+    rigs = rig if isinstance(rig, dict) else {"handheld": rig or CameraRigConfig(), "robot": rig or CameraRigConfig()}
+    return _paper_entries(rigs, duration_scale) if name == "paper" else _mini_entries(rigs, duration_scale)
+
+
+def manifest(suite: str, entries: list[SuiteEntry]) -> dict:
+    """The ``manifest.yaml`` content: per-sequence facts and the split lists."""
+    seqs = [{"name": e.name, "path": e.name, "split": e.split, "platform": e.config.platform, "building": e.building,
+             "scenario": e.config.scenario, "condition": e.config.condition, "duration_s": e.config.duration_s,
+             "seed": e.config.seed, "time_offset_imu_s": e.config.time_offset_imu_s, "mirrors": e.mirrors,
+             "config_hash": config_hash(e.config)} for e in entries]
+    rigs = {e.config.platform: to_dict(e.config.cameras) for e in entries}
+    return {"suite": suite, "cameras": rigs, "sequences": seqs, "splits": {s: [e.name for e in entries if e.split == s] for s in SPLITS}}
+
+
+def _simulate_one(args: tuple[SimConfig, str]) -> str:
+    cfg, out = args
+    simulate_sequence(cfg, out, progress=False)
+    return cfg.sequence_name()
+
+
+def run_suite(suite: str, out: str | Path, *, rig: CameraRigConfig | dict[str, CameraRigConfig] | None = None, duration_scale: float = 1.0,
+              workers: int | None = None, progress: bool | None = None) -> Path:
+    """Simulate suite ``suite`` into ``out`` (one folder per sequence) and write ``out/manifest.yaml``.
+
+    Finished sequences (their ``sequence.yaml`` exists) are skipped; ``workers`` processes (default:
+    all cores) simulate the rest. Returns the manifest path.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    entries = plan_suite(suite, rig, duration_scale)
+    todo = [(e.config, str(out / e.name)) for e in entries if not (out / e.name / "sequence.yaml").is_file()]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    bar = tqdm(total=len(todo), desc=f"suite {suite}", unit="seq", disable=(None if progress is None else not progress))
+    if workers == 1:
+        for job in todo:
+            _simulate_one(job)
+            bar.update()
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for _ in pool.imap_unordered(_simulate_one, todo):
+                bar.update()
+    bar.close()
+    path = out / "manifest.yaml"
+    atomic.write_text(path, yaml.safe_dump(manifest(suite, entries), sort_keys=False))
+    return path
+
+
+__all__ = ["SUITES", "SPLITS", "SuiteEntry", "plan_suite", "manifest", "run_suite"]

@@ -1,0 +1,212 @@
+"""End-to-end simulation (hybrid_tio.sim.simulate), the suites (hybrid_tio.sim.suite) and ``hybrid-tio simulate``."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from hybrid_tio.app.commands.simulate import SCENARIOS as CLI_SCENARIOS
+from hybrid_tio.app.commands.simulate import simulate as simulate_cmd
+from hybrid_tio.core.conventions import s_to_ns, so3_exp, so3_log
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.trajectory import interpolate_poses
+from hybrid_tio.sim.config import CameraRigConfig, SimConfig
+from hybrid_tio.sim.simulate import simulate_sequence
+from hybrid_tio.sim.suite import plan_suite, run_suite
+
+TINY = CameraRigConfig(width=32, height=24, thermal_rate_hz=5.0)
+
+
+def _cfg(**kw) -> SimConfig:
+    return SimConfig(**{"duration_s": 3.0, "seed": 11, "cameras": TINY, **kw})
+
+
+@pytest.fixture(scope="module")
+def handheld(tmp_path_factory):
+    return Sequence.open(simulate_sequence(_cfg(time_offset_imu_s=1.5), tmp_path_factory.mktemp("hh") / "seq"))
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory):
+    return Sequence.open(simulate_sequence(_cfg(platform="robot", scenario="lab", condition="dark"), tmp_path_factory.mktemp("rb") / "seq"))
+
+
+def _gyro_error_deg(seq, t0_ns, t1_ns, offset_ns):
+    """Angle between the bias-corrected gyro integral over [t0, t1] (camera time) and the GT rotation."""
+    imu = seq.imu.between(t0_ns + offset_ns, t1_ns + offset_ns)
+    bias = np.array(seq.truth["imu"]["gyro_bias"])
+    R = np.eye(3)
+    for w0, w1, h in zip(imu.gyro[:-1], imu.gyro[1:], np.diff(imu.stamps_ns) / 1e9):
+        R = R @ so3_exp((0.5 * (w0 + w1) - bias) * h)
+    Ta, Tb = interpolate_poses(seq.groundtruth, (imu.stamps_ns[[0, -1]] - offset_ns) / 1e9)
+    return float(np.rad2deg(np.linalg.norm(so3_log((Ta[:3, :3].T @ Tb[:3, :3]).T @ R))))
+
+
+def test_handheld_sequence_has_all_streams(handheld):
+    s = handheld
+    assert s.platform == "handheld" and s.wheel is None
+    assert len(s.thermal) == 16 and len(s.rgb) == 16  # 3 s at 5 Hz, both ends included
+    np.testing.assert_array_equal(s.thermal.stamps_ns, s.rgb.stamps_ns)
+    assert s.thermal.load(0).shape == (24, 32) and s.thermal.load(0).dtype == np.uint16
+    assert s.rgb.load(3).shape == (24, 32, 3)
+    assert s.foot_imu is not None and len(s.foot_imu) > 0
+    np.testing.assert_allclose(np.diff(s.imu.stamps_ns), 5_000_000)
+    # ground truth covers the camera span at >= 100 Hz
+    gt = s.groundtruth
+    assert gt.stamps_s[0] == pytest.approx(s.thermal.stamps_ns[0] / 1e9) and gt.stamps_s[-1] >= s.thermal.stamps_ns[-1] / 1e9 - 1e-6
+    assert np.median(np.diff(gt.stamps_s)) <= 0.01
+    assert not [f for f in s.findings if f.level == "error"]
+    # camera mounts: thermal looks along body +x, RGB 2.5 cm to its right (body -y)
+    Tt, Tr = s.sensors.thermal.T_body_sensor, s.sensors.rgb.T_body_sensor
+    np.testing.assert_allclose(Tt[:3, 2], [1, 0, 0])
+    np.testing.assert_allclose(Tr[:3, 3] - Tt[:3, 3], [0, -0.025, 0], atol=1e-12)
+
+
+def test_time_offset_applied_exactly_and_imu_covers_cameras(handheld):
+    s, truth = handheld, handheld.truth
+    assert truth["time_offset_imu_s"] == 1.5
+    off = s_to_ns(1.5)
+    assert (s.imu.stamps_ns[0] - off) % 5_000_000 == 0  # recorded = true grid + offset, to the ns
+    assert s.imu.stamps_ns[0] <= s.thermal.stamps_ns[0] and s.imu.stamps_ns[-1] >= s.thermal.stamps_ns[-1]
+    # the IMU agrees with the GT once the offset is removed: bias-corrected gyro integral = GT rotation
+    t0, t1 = int(s.thermal.stamps_ns[0]), int(s.thermal.stamps_ns[-1])
+    assert _gyro_error_deg(s, t0, t1, off) < 0.1 < _gyro_error_deg(s, t0, t1, 0)
+    stance = np.loadtxt(s.root / "truth" / "stance.csv", delimiter=",", dtype=np.int64, ndmin=2)
+    assert stance.shape[1] == 2 and np.all(stance[:, 1] > stance[:, 0])
+    assert stance[0, 0] == off  # the first stance starts at true time 0, stamped in recorded foot-IMU time
+
+
+def test_truth_records(handheld, robot):
+    t = handheld.truth
+    for key in ("time_offset_imu_s", "nuc_freezes", "imu", "smoke_density_per_m", "stationary", "scenario", "seed", "condition", "files"):
+        assert key in t
+    assert len(t["imu"]["gyro_bias"]) == 3 and len(t["foot_imu"]["accel_bias"]) == 3
+    bias = np.loadtxt(handheld.root / t["imu"]["file"], delimiter=",")
+    np.testing.assert_allclose(bias[0, 1:4], t["imu"]["gyro_bias"], rtol=1e-6)
+    for f in t["files"].values():
+        assert (handheld.root / f).is_file()
+    assert t["stationary"] and t["stationary"][0][1] > t["stationary"][0][0]
+    assert robot.truth["wheel"]["speed_scale"] > 0 and robot.truth["condition"] == "dark"
+    assert "misaligned" in handheld.tags and "misaligned" not in robot.tags
+
+
+def test_robot_sequence_has_wheel_and_is_planar(robot):
+    s = robot
+    assert s.platform == "robot" and s.foot_imu is None and s.wheel is not None
+    z = s.groundtruth.positions[:, 2]
+    np.testing.assert_allclose(z, 0.3, atol=1e-6)
+    Tt, Tr = s.sensors.thermal.T_body_sensor, s.sensors.rgb.T_body_sensor
+    assert np.linalg.norm(Tr[:3, 3] - Tt[:3, 3]) == pytest.approx(0.11)
+    np.testing.assert_allclose(np.diff(s.wheel.stamps_ns), 20_000_000)
+
+
+def test_deterministic_under_seed(tmp_path):
+    a = simulate_sequence(_cfg(duration_s=1.0), tmp_path / "a")
+    b = simulate_sequence(_cfg(duration_s=1.0), tmp_path / "b")
+    c = simulate_sequence(_cfg(duration_s=1.0, seed=12), tmp_path / "c")
+    for rel in ("imu/data.csv", "foot_imu/data.csv", "groundtruth.tum", "thermal/data.csv"):
+        assert (a / rel).read_bytes() == (b / rel).read_bytes()
+    sa, sb = Sequence.open(a), Sequence.open(b)
+    assert np.array_equal(sa.thermal.load(2), sb.thermal.load(2)) and np.array_equal(sa.rgb.load(2), sb.rgb.load(2))
+    assert (a / "imu/data.csv").read_bytes() != (c / "imu/data.csv").read_bytes()
+
+
+def test_paper_suite_plan_counts_and_splits():
+    entries = plan_suite("paper")
+    hh = [e for e in entries if e.config.platform == "handheld"]
+    rb = [e for e in entries if e.config.platform == "robot"]
+    assert len(hh) == 19 and len({e.building for e in hh}) == 5
+    assert len(rb) == 30 and len({e.building for e in rb}) == 3
+    assert sum(e.split == "test" for e in hh) == 6 and sum(e.split != "test" for e in hh) == 13
+    assert sum(e.split == "test" for e in rb) == 7 and sum(e.split != "test" for e in rb) == 23
+    assert {e.split for e in entries} == {"train", "validation", "test"}
+    test_hh = {e.mirrors: e for e in hh if e.split == "test"}
+    assert {"Corridor 1", "Corridor 2", "Large Office*", "Library 1*", "Library 2*"} <= set(test_hh)
+    for name, e in test_hh.items():
+        assert (1.0 <= e.config.time_offset_imu_s <= 2.0) == name.endswith("*")
+    assert [e.config.condition for e in hh if e.split == "test" and e.config.condition == "smoke"] == ["smoke"]
+    lab = sorted((e.mirrors, e.config.condition) for e in rb if e.split == "test" and e.config.scenario == "lab")
+    assert [c for _, c in lab] == ["benign", "benign", "poor", "dark"]
+    assert all(60.0 <= e.config.duration_s <= 120.0 for e in entries)
+    assert len({e.config.seed for e in entries}) == 49 and len({e.name for e in entries}) == 49
+    assert [e.config.seed for e in plan_suite("paper")] == [e.config.seed for e in entries]  # fixed seeds
+
+
+def test_mini_suite_runs_resumes_and_writes_manifest(tmp_path):
+    rig = CameraRigConfig(width=16, height=12, thermal_rate_hz=4.0)
+    path = run_suite("smoke-mini", tmp_path, rig=rig, duration_scale=0.25, workers=2, progress=False)  # in 2 processes
+    man = yaml.safe_load(path.read_text())
+    assert len(man["sequences"]) == 4 and sum(len(v) for v in man["splits"].values()) == 4
+    for e in man["sequences"]:
+        assert Sequence.open(tmp_path / e["path"]).name == e["name"]
+    done = tmp_path / man["sequences"][0]["path"] / "sequence.yaml"
+    half = tmp_path / man["sequences"][1]["path"] / "sequence.yaml"
+    stamp = done.stat().st_mtime_ns
+    half.unlink()  # a half-written sequence: redone; a finished one: skipped
+    run_suite("smoke-mini", tmp_path, rig=rig, duration_scale=0.25, workers=1, progress=False)
+    assert done.stat().st_mtime_ns == stamp and half.is_file()
+
+
+def test_cli_simulate_writes_a_sequence(tmp_path):
+    out = tmp_path / "cli"
+    res = CliRunner().invoke(simulate_cmd, ["--scenario", "office", "--platform", "robot", "--duration", "1", "--seed", "3",
+                                        "--size", "16x12", "--thermal-rate", "4", "--time-offset", "1.2", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    s = Sequence.open(out)
+    assert s.thermal.load(0).shape == (12, 16) and len(s.thermal) == 5 and s.truth["time_offset_imu_s"] == 1.2
+    assert s.meta["simulator"]["config"]["scenario"] == "office"
+    bad = CliRunner().invoke(simulate_cmd, ["--size", "16by12", "--out", str(tmp_path / "x")])
+    assert bad.exit_code != 0 and "WxH" in bad.output
+
+
+def test_config_round_trips_through_yaml(tmp_path):
+    from hybrid_tio.core.config_tree import config_hash, load_yaml, save_yaml
+
+    cfg = replace(_cfg(), cameras=replace(TINY, rgb_every=2))
+    save_yaml(tmp_path / "c.yaml", cfg)
+    back = load_yaml(tmp_path / "c.yaml", SimConfig)
+    assert config_hash(back) == config_hash(cfg) and back.cameras.rgb_every == 2
+
+
+def test_cli_scenarios_match_the_scene_module_and_suite_rejects_sequence_options(tmp_path):
+    from hybrid_tio.sim.scene import SCENARIOS as SCENE_SCENARIOS
+
+    assert CLI_SCENARIOS == SCENE_SCENARIOS
+    res = CliRunner().invoke(simulate_cmd, ["--suite", "smoke-mini", "--seed", "3", "--out", str(tmp_path)])
+    assert res.exit_code != 0 and "--seed" in res.output
+
+
+def test_scene_for_rebuilds_the_simulated_scene(handheld):
+    from hybrid_tio.core.config_tree import from_dict
+    from hybrid_tio.sim.simulate import scene_for
+
+    cfg = from_dict(SimConfig, handheld.meta["simulator"]["config"])
+    plan = scene_for(cfg).floor_plan_segments()
+    assert np.array_equal(plan, scene_for(_cfg(time_offset_imu_s=1.5)).floor_plan_segments()) and len(plan) > 4
+    # the ground truth stays clear of the walls it was planned around
+    assert scene_for(cfg).distance_to_obstacles(handheld.groundtruth.positions[:, :2]).min() > 0.3
+
+
+def test_bad_configs_are_rejected_with_the_field_named(tmp_path):
+    from hybrid_tio.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="duration_s"):
+        simulate_sequence(_cfg(duration_s=0.0), tmp_path / "a")
+    with pytest.raises(ConfigError, match="rgb_every"):
+        simulate_sequence(_cfg(cameras=replace(TINY, rgb_every=0)), tmp_path / "b")
+    with pytest.raises(ConfigError, match="imu_rate_hz"):
+        simulate_sequence(_cfg(imu_rate_hz=-1.0), tmp_path / "c")
+    (tmp_path / "bad.yaml").write_text("walker:\n  cruise_speed: 1.0\n")
+    res = CliRunner().invoke(simulate_cmd, ["--config", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "d")])
+    assert res.exit_code != 0 and "cruise_speed" in str(res.exception)
+
+
+def test_negative_time_offset_keeps_stamps_positive_and_covers_cameras(tmp_path):
+    s = Sequence.open(simulate_sequence(_cfg(duration_s=1.0, time_offset_imu_s=-1.25, cameras=replace(TINY, write_rgb=False)), tmp_path / "n"))
+    assert s.rgb is None and s.sensors.rgb is None
+    assert s.imu.stamps_ns[0] >= 0 and s.foot_imu.stamps_ns[0] >= 0
+    assert s.imu.stamps_ns[0] <= s.thermal.stamps_ns[0] and s.imu.stamps_ns[-1] >= s.thermal.stamps_ns[-1]
+    assert (s.imu.stamps_ns[0] - s_to_ns(-1.25)) % 5_000_000 == 0
