@@ -9,7 +9,7 @@ import pytest
 from hybrid_tio.core.conventions import R_from_euler, make_T
 from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.sim.flow import flow_between
-from hybrid_tio.sim.image_stats import frame_hash, frozen_runs, gradient_energy, rms_contrast
+from hybrid_tio.sim.image_stats import corner_count, frame_hash, frozen_runs, gradient_energy, rms_contrast
 from hybrid_tio.sim.raycast import cast
 from hybrid_tio.sim.rgb_camera import RgbCamera, RgbCameraConfig
 from hybrid_tio.sim.scene import build_scene, uniform_room
@@ -208,12 +208,24 @@ def test_dark_condition_lowers_mean_and_raises_relative_noise(office_view):
 
 def test_thermal_is_low_texture_rgb_is_rich(office_view):
     scene, T, hit = office_view
-    th = ThermalCamera(ThermalCameraConfig(), SENSOR, np.random.default_rng(1), 10.0).render(1.0, hit, scene)
-    rgb = RgbCamera(RgbCameraConfig(), SENSOR, np.random.default_rng(1), "benign", 0.0).render(1.0, hit, scene)
+    th_cam = ThermalCamera(ThermalCameraConfig(), SENSOR, np.random.default_rng(1), 10.0)
+    rgb_cam = RgbCamera(RgbCameraConfig(), SENSOR, np.random.default_rng(1), "benign", 0.0)
+    th, rgb = th_cam.render(1.0, hit, scene), rgb_cam.render(1.0, hit, scene)
     assert th.dtype == np.uint16 and rgb.dtype == np.uint8 and rgb.shape == (H, W, 3)
     # passive surfaces stay within a few kelvin: most of the image spans a narrow count range
     lo, hi = np.percentile(th, [10, 90])
     assert hi - lo < 50.0 * 6.0
+    # noise-free structure along a walk: few trackable corners in the temperature field, many in the albedo
+    route = scene.route(np.random.default_rng(22), 40.0)
+    counts = []
+    for a, b in list(zip(route[:-1], route[1:]))[:6]:
+        yaw = np.arctan2(b[1] - a[1], b[0] - a[0])
+        view = make_T(R_from_euler(np.array([0.0, 0.05, yaw])) @ R_LOOK_X, np.array([a[0], a[1], 1.5]))
+        h = cast(scene, view, K, W, H, 0.0)
+        counts.append((corner_count(th_cam.ideal_counts(1.0, h, scene)),
+                       corner_count(rgb_cam.radiance(1.0, h, scene) ** (1 / 2.2))))
+    th_med, rgb_med = np.median(counts, axis=0)
+    assert rgb_med >= 20 and th_med < 0.5 * rgb_med
 
 
 def test_cameras_are_deterministic_under_seed(office_view):
@@ -281,6 +293,9 @@ def test_image_stats_known_answers():
     a, b, c = np.zeros((2, 2)), np.ones((2, 2)), np.full((2, 2), 2.0)
     assert frozen_runs([a, a, b, c, c, c, a]) == [(0, 1), (3, 5)]
     assert frozen_runs([frame_hash(a), frame_hash(b)]) == []
+    square = np.zeros((40, 50))
+    square[10:25, 15:35] = 1.0
+    assert corner_count(square) == 4 and corner_count(np.tile(np.arange(50.0), (40, 1))) == 0
 
 
 def test_impossible_configs_name_the_field():

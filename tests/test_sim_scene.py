@@ -71,7 +71,7 @@ def test_distance_to_obstacles_known_room():
     np.testing.assert_allclose(d, [2.0, 1.0, 0.5, 0.0, np.hypot(0.9, 0.9)], atol=1e-6)
 
 
-@pytest.mark.parametrize("name", ["corridor", "library", "storage"])
+@pytest.mark.parametrize("name", ["corridor", "library", "apartment"])
 def test_route_keeps_clearance_and_length(name):
     scene = build_scene(name, np.random.default_rng(5))
     route = scene.route(np.random.default_rng(9), 60.0, clearance_m=0.5)
@@ -83,7 +83,10 @@ def test_route_keeps_clearance_and_length(name):
     assert scene.distance_to_obstacles(dense).min() >= 0.5
     (x0, y0), (x1, y1) = scene.bounds_xy
     assert np.all((dense[:, 0] > x0) & (dense[:, 0] < x1) & (dense[:, 1] > y0) & (dense[:, 1] < y1))
-    # it turns (junctions, doors) and is deterministic in the rng
+    # it goes through doors into many rooms, turns at junctions, and is deterministic in the rng
+    visited = sum(np.any((dense[:, 0] > x0) & (dense[:, 0] < x1) & (dense[:, 1] > y0) & (dense[:, 1] < y1))
+                  for x0, y0, x1, y1, _ in scene.regions)
+    assert visited >= min(10, 0.5 * len(scene.regions))
     heading = np.arctan2(seg[:, 1], seg[:, 0])
     assert np.ptp(np.unwrap(heading)) > np.pi / 2
     np.testing.assert_array_equal(route, scene.route(np.random.default_rng(9), 60.0, clearance_m=0.5))

@@ -3,7 +3,12 @@ a thin wrapper that parses options and calls a library function that tests can c
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+
+# Small numpy matrix products are slower with threaded BLAS, and much slower on a loaded machine;
+# torch keeps its own thread pool. Set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import click
 

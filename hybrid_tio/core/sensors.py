@@ -28,8 +28,8 @@ class Radiometry:
 
     counts_per_kelvin: float | None = 50.0
     """Linear responsivity near ambient, counts K^-1 (used when ``planck`` is None)."""
-    offset_counts: float = 16384.0
-    """Counts at ``reference_kelvin`` (linear model)."""
+    offset_counts: float = 8192.0
+    """Counts at ``reference_kelvin`` (linear model): mid-range of a 14-bit sensor in 16-bit words."""
     reference_kelvin: float = 293.15
     """Temperature that maps to ``offset_counts`` (linear model), K."""
     planck: dict[str, float] | None = None

@@ -53,3 +53,15 @@ def frozen_runs(frames_or_hashes: Iterable[np.ndarray | str]) -> list[tuple[int,
             runs.append((i, j))
         i = j + 1
     return runs
+
+
+def corner_count(img: np.ndarray, max_corners: int = 500, quality: float = 0.01, min_distance_px: int = 4) -> int:
+    """Number of Shi-Tomasi corners (what a KLT front end can track) in the luminance normalised to its own
+    1st-99th percentile range and quantised to 8 bit."""
+    y = _luminance(img)
+    lo, hi = np.percentile(y, [1.0, 99.0])
+    if hi - lo <= 0:
+        return 0
+    u8 = np.clip((y - lo) / (hi - lo) * 255.0, 0.0, 255.0).astype(np.uint8)
+    c = cv2.goodFeaturesToTrack(u8, max_corners, quality, min_distance_px)
+    return 0 if c is None else len(c)

@@ -1,11 +1,14 @@
 """Per-pixel ray casting of a :class:`~hybrid_tio.sim.scene.Scene` from a pinhole camera.
 
-All rays share the camera centre, so casting against axis-aligned boxes is done exactly by visibility ordering:
-boxes that can be in view are sorted so that a box that may occlude another is drawn after it (for disjoint boxes
-this follows from their separating planes and the camera position), their camera-facing faces are rasterised
-(near-plane clipped) into a face-index image with OpenCV, and each pixel's hit is then the exact intersection of its
-ray with its face's plane. Floor (z = 0) and ceiling are the background. Camera frame: OpenCV (x right, y down,
-z forward); pixel centres at integer coordinates.
+All rays share the camera centre, so casting against axis-aligned boxes is done by visibility ordering instead of
+a ray x box slab test: (1) cull boxes outside the view frustum and boxes hidden behind floor-to-ceiling walls (a
+2-D angular occlusion buffer); (2) sort the rest so that a box that may occlude another is drawn after it (for
+disjoint boxes this follows from their separating planes and the camera position); (3) rasterise their
+camera-facing faces (near-plane clipped) into a face-index image with OpenCV; (4) intersect each pixel's ray with
+its face's plane, which is exact, and repair the face-boundary pixels where the rasteriser bled a face over its
+edge (the ray misses that face's rectangle): nearest valid 4-neighbour face, else an exact slab test. Floor
+(z = 0) and ceiling are the background. Camera frame: OpenCV (x right, y down, z forward); pixel centres at
+integer coordinates.
 """
 from __future__ import annotations
 

@@ -2,10 +2,10 @@
 
 Linear radiance L = albedo * (ambient + sum of lamp terms) * illumination(condition) + emission; smoke applies
 Beer-Lambert extinction on the lamp-to-surface paths and, with airlight, on the surface-to-camera path:
-L' = tau L + (1 - tau) A, tau = exp(-sigma * range). Auto-exposure scales
-the mean to ``exposure_target`` within [min_gain, max_gain] (exposure first, then analogue gain), electrons follow
-shot + read noise, then vignetting, a 12-bit ADC and a gamma LUT to 8 bit. ``dark`` and ``poor`` lower the illumination, so
-AE runs out of range: the image gets darker and noisier.
+L' = tau L + (1 - tau) A, tau = exp(-sigma * range). Auto-exposure scales the mean to ``exposure_target`` within
+[min_gain, max_gain] (exposure first, then analogue gain), electrons follow shot + read noise, then vignetting, a
+12-bit ADC and a gamma LUT to 8 bit. ``dark`` and ``poor`` lower the illumination, so AE runs out of range: the
+image gets darker and noisier.
 """
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ class RgbCamera:
     """Stateful RGB camera (auto-exposure state and noise stream): call :meth:`render` once per frame in time order."""
 
     def __init__(self, cfg: RgbCameraConfig, sensor: CameraSensor, rng: np.random.Generator, condition: str,
-                 smoke_density_per_m: float):
+                 smoke_density_per_m: float) -> None:
         cfg.check()
         if condition not in CONDITIONS:
             raise ValueError(f"RgbCamera: unknown condition {condition!r}; choose one of {CONDITIONS}")
@@ -129,11 +129,11 @@ class RgbCamera:
             if len(lamps) > c.max_lamps:
                 centre = np.array([px.mean(), py.mean(), pz.mean()])
                 lamps = lamps[np.argsort(np.linalg.norm(lamps - centre, axis=1))[:c.max_lamps]]
-        for lx, ly, lz in np.asarray(lamps, np.float32):
+        for lx, ly, lz in np.asarray(lamps, np.float32):  # per lamp: faster than (N, L) broadcasting here
             dx, dy, dz = lx - px, ly - py, (lz - np.float32(0.02)) - pz
             d2 = np.maximum(dx * dx + dy * dy + dz * dz, np.float32(0.05))
             cos_s = np.maximum(dx * nx + dy * ny + dz * nz, 0.0)
-            term = np.float32(c.lamp_intensity) * cos_s * np.maximum(dz, 0.0) / (d2 * d2)
+            term = np.float32(c.lamp_intensity) * cos_s * np.maximum(dz, 0.0) / (d2 * d2)  # both cosines, 1/d^2
             E += term * np.exp(-sigma * np.sqrt(d2)) if sigma > 0 else term
         E = E.reshape(shape)
         light = np.float32(self._light(t_s))
@@ -157,7 +157,7 @@ class RgbCamera:
         if c.blur_sigma_px > 0.05:
             L = cv2.GaussianBlur(L, (0, 0), c.blur_sigma_px, borderType=cv2.BORDER_REFLECT)
         want = float(np.clip(c.exposure_target / max(float(L.mean()), 1e-6), c.min_gain, c.max_gain))
-        g = want if self._gain is None else float(np.exp(np.log(self._gain) + c.ae_speed * (np.log(want) - np.log(self._gain))))
+        g = want if self._gain is None else float(self._gain * (want / self._gain) ** c.ae_speed)  # log-domain step
         self._gain = g
         exposure = min(g, c.max_exposure)
         analog = g / exposure

@@ -8,11 +8,12 @@ is boxes. Every box has its own material row (so each wall run and object has it
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from hybrid_tio.core.errors import ConfigError
@@ -23,6 +24,10 @@ SCENARIOS: tuple[str, ...] = ("corridor", "office", "library", "apartment", "sto
 # Texture kinds (column ``Materials.texture``); their patterns live in ``hybrid_tio.sim.surface``.
 TEX_PLAIN, TEX_WALL, TEX_FLOOR, TEX_CEILING, TEX_BOOKS, TEX_WOOD, TEX_FABRIC = 0, 1, 2, 3, 4, 5, 6
 TEX_CARTONS, TEX_SCREEN, TEX_GLASS, TEX_FIRE, TEX_SKIN, TEX_METAL = 7, 8, 9, 10, 11, 12
+
+Point = Sequence[float]  # (x, y) or (x, y, z), m
+Rect = tuple[float, float, float, float]  # (x0, y0, x1, y1), m
+Put = Callable[[Point, Point], None] | int  # adds an object's boxes for its (lo, hi) corners, or a material index
 
 WALL_THICKNESS_M = 0.15
 DOOR_HEIGHT_M = 2.1
@@ -152,8 +157,9 @@ class _MaterialTable:
     def __init__(self) -> None:
         self.rows: list[tuple] = []
 
-    def add(self, temperature_k: float, emissivity: float, albedo, texture: int, *, thermal_texture_k: float = 0.2,
-            emission=(0.0, 0.0, 0.0), flicker_k: float = 0.0, passive: bool = True) -> int:
+    def add(self, temperature_k: float, emissivity: float, albedo: Sequence[float], texture: int, *,
+            thermal_texture_k: float = 0.2,
+            emission: Sequence[float] = (0.0, 0.0, 0.0), flicker_k: float = 0.0, passive: bool = True) -> int:
         self.rows.append((temperature_k, emissivity, tuple(albedo), texture, tuple(emission), thermal_texture_k,
                           flicker_k, passive))
         return len(self.rows) - 1
@@ -212,9 +218,10 @@ class Scene:
     lamp_temperature_k: float
     """Temperature of the ceiling lamp panels, K."""
     walkers: list[_Walker] = field(default_factory=list)
-    _grid: tuple | None = field(default=None, repr=False)
-    _lamps_ij: np.ndarray | None = field(default=None, repr=False)
-    _bank: TextureBank | None = field(default=None, repr=False)
+    # lazily built caches (not init fields, so dataclasses.replace starts them afresh)
+    _grid: tuple | None = field(default=None, init=False, repr=False)
+    _lamps_ij: np.ndarray | None = field(default=None, init=False, repr=False)
+    _bank: TextureBank | None = field(default=None, init=False, repr=False)
 
     def texture_bank(self) -> TextureBank:
         """The scene's procedural texture tables (seeded by ``texture_seed``; built once)."""
@@ -361,7 +368,7 @@ class Scene:
         iy, ix = divmod(int(flat), len(xs))
         return np.array([xs[ix], ys[iy]])
 
-    def _clearance_grid(self, res: float = 0.15, sub: int = 3) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    def _clearance_grid(self, res: float = 0.1, sub: int = 3) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """(res, xs, ys, dist (ny, nx)): a lower bound (m) on the distance from each cell centre to the obstacles;
         cells outside the building's free regions get 0. Computed by a Euclidean distance transform on a raster
         ``sub`` times finer, where every fine cell touching an obstacle is occupied; the true distance is at least
@@ -391,8 +398,8 @@ class Scene:
         return self._grid
 
 
-def _grid_graph(comp: np.ndarray, dist: np.ndarray, res: float):
-    """Sparse 8-connected graph over ``comp`` cells; edge cost = length * (1 + 0.5 / clearance) to keep to the middle."""
+def _grid_graph(comp: np.ndarray, dist: np.ndarray, res: float) -> tuple[csr_matrix, np.ndarray]:
+    """Sparse 8-connected graph over ``comp`` cells; edge cost = length * (1 + 0.5 / clearance): keep to the middle."""
     ny, nx = comp.shape
     flat = np.flatnonzero(comp.ravel())
     node_of = np.full(ny * nx, -1, np.int64)
@@ -445,7 +452,7 @@ def _shortcut(leg: np.ndarray, free: np.ndarray, xs: np.ndarray, ys: np.ndarray,
 
 # ====================================================================== building construction
 class _Builder:
-    def __init__(self, cfg: SceneConfig, rng: np.random.Generator, ceiling: float):
+    def __init__(self, cfg: SceneConfig, rng: np.random.Generator, ceiling: float) -> None:
         self.cfg, self.rng, self.H = cfg, rng, ceiling
         self.lo: list = []
         self.hi: list = []
@@ -465,7 +472,7 @@ class _Builder:
     def uniform(self, rng_pair: tuple[float, float]) -> float:
         return float(self.rng.uniform(*rng_pair))
 
-    def colour(self, base, spread: float = 0.08):
+    def colour(self, base: Sequence[float], spread: float = 0.08) -> tuple[float, ...]:
         return tuple(np.clip(np.asarray(base) * (1 + self.rng.normal(0, spread, 3)), 0.02, 0.95))
 
     def m_wall(self, offset: float = 0.0) -> int:
@@ -474,16 +481,17 @@ class _Builder:
         return self.mt.add(self.jitter(c.ambient_k + offset), c.emissivity_wall, self.colour(tint), TEX_WALL,
                            thermal_texture_k=c.wall_variation_k)
 
-    def m_passive(self, albedo, texture: int, emissivity: float, offset: float = 0.0) -> int:
+    def m_passive(self, albedo: Sequence[float], texture: int, emissivity: float, offset: float = 0.0) -> int:
         return self.mt.add(self.jitter(self.cfg.ambient_k + offset), emissivity, self.colour(albedo), texture,
                            thermal_texture_k=0.3 * self.cfg.wall_variation_k)
 
-    def m_hot(self, temp: float, albedo, texture: int, emissivity: float, emission=(0, 0, 0)) -> int:
+    def m_hot(self, temp: float, albedo: Sequence[float], texture: int, emissivity: float,
+              emission: Sequence[float] = (0.0, 0.0, 0.0)) -> int:
         return self.mt.add(temp, emissivity, self.colour(albedo), texture, thermal_texture_k=0.3, emission=emission,
                            passive=False)
 
     # ---- geometry
-    def box(self, lo, hi, mat: int, blocks: bool = True) -> None:
+    def box(self, lo: Point, hi: Point, mat: int, blocks: bool = True) -> None:
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         if np.all(hi - lo > 1e-4):
             self.lo.append(tuple(lo))
@@ -500,7 +508,7 @@ def _wall_run(b: _Builder, vertical: bool, line: float, a: float, c: float, open
     [(s0, s1, z0, z1, fill_material or -1 for open)]."""
     th, H = WALL_THICKNESS_M / 2, b.H
 
-    def put(s0, s1, z0, z1, m, thick=th):
+    def put(s0: float, s1: float, z0: float, z1: float, m: int, thick: float = th) -> None:
         if vertical:
             b.box((line - thick, s0, z0), (line + thick, s1, z1), m)
         else:
@@ -541,13 +549,13 @@ def _grid_building(b: _Builder, xs: np.ndarray, ys: np.ndarray, region: np.ndarr
                 pairs.setdefault(key, []).append(("h", i, j))
     openings: dict[tuple[str, int, int], list] = {}
 
-    def edge_span(e):
+    def edge_span(e: tuple[str, int, int]) -> tuple[float, float, float]:
         o, i, j = e
         return (ys[j], ys[j + 1], xs[i]) if o == "v" else (xs[i], xs[i + 1], ys[j])
 
     parent = {r: r for r in kinds}
 
-    def find(r):
+    def find(r: int) -> int:
         while parent[r] != r:
             parent[r] = parent[parent[r]]
             r = parent[r]
@@ -647,13 +655,13 @@ def _grid_building(b: _Builder, xs: np.ndarray, ys: np.ndarray, region: np.ndarr
 
 
 # ====================================================================== furniture
-def _interior(rect, margin: float = 0.0):
+def _interior(rect: Rect, margin: float = 0.0) -> Rect:
     x0, y0, x1, y1 = rect
     m = WALL_THICKNESS_M / 2 + 0.02 + margin
     return x0 + m, y0 + m, x1 - m, y1 - m
 
 
-def _free_spot(b: _Builder, lo, hi, placed: list, gap: float) -> bool:
+def _free_spot(b: _Builder, lo: Point, hi: Point, placed: list, gap: float) -> bool:
     for x, y, r in b.keepout:
         if x > lo[0] - r and x < hi[0] + r and y > lo[1] - r and y < hi[1] + r:
             return False
@@ -663,8 +671,8 @@ def _free_spot(b: _Builder, lo, hi, placed: list, gap: float) -> bool:
     return True
 
 
-def _against_wall(b: _Builder, rect, w: float, d: float, h: float, put, placed: list, gap: float = 1.3,
-                  tries: int = 12, z0: float = 0.0):
+def _against_wall(b: _Builder, rect: Rect, w: float, d: float, h: float, put: Put, placed: list, gap: float = 1.3,
+                  tries: int = 12, z0: float = 0.0) -> tuple[Point, Point] | None:
     """Place a w x d x h object flush against a random wall of cell ``rect``: ``put`` is a material index or a
     callable ``put(lo, hi)`` that adds the object's boxes; returns (lo, hi) or None."""
     x0, y0, x1, y1 = _interior(rect)
@@ -692,7 +700,7 @@ def _against_wall(b: _Builder, rect, w: float, d: float, h: float, put, placed: 
     return None
 
 
-def _desk(b: _Builder, lo, hi, with_monitor: bool) -> None:
+def _desk(b: _Builder, lo: Point, hi: Point, with_monitor: bool) -> None:
     cfg = b.cfg
     b.box(lo, (hi[0], hi[1], 0.74), b.m_passive((0.60, 0.45, 0.30), TEX_WOOD, cfg.emissivity_wood))
     if with_monitor:
@@ -705,7 +713,7 @@ def _desk(b: _Builder, lo, hi, with_monitor: bool) -> None:
         b.heat_source(cx, cy, 1.0, 1.5, 0.5)
 
 
-def _furnish_room(b: _Builder, rect, style: str, placed: list) -> None:
+def _furnish_room(b: _Builder, rect: Rect, style: str, placed: list) -> None:
     """Typical furniture of a room along its walls."""
     cfg = b.cfg
     shelf = lambda: b.m_passive((0.5, 0.4, 0.3), TEX_BOOKS, cfg.emissivity_wood)
@@ -744,8 +752,8 @@ def _furnish_room(b: _Builder, rect, style: str, placed: list) -> None:
                           placed)
 
 
-def _rows(b: _Builder, rect, vertical: bool, depth: float, height: float, aisle: float, end_gap: float,
-          put, placed: list) -> None:
+def _rows(b: _Builder, rect: Rect, vertical: bool, depth: float, height: float, aisle: float, end_gap: float,
+          put: Callable[[Point, Point], None], placed: list) -> None:
     """Parallel rows of long objects (shelves, racks, desk rows) filling ``rect`` with ``aisle`` m between them;
     ``put(lo, hi)`` adds one row piece (cut around door keep-outs)."""
     x0, y0, x1, y1 = _interior(rect)
@@ -767,7 +775,7 @@ def _rows(b: _Builder, rect, vertical: bool, depth: float, height: float, aisle:
         pos += depth + aisle
 
 
-def _split_row(b: _Builder, lo, hi, vertical: bool, placed: list) -> list:
+def _split_row(b: _Builder, lo: Point, hi: Point, vertical: bool, placed: list) -> list:
     ax = 1 if vertical else 0
     n = max(2, int((hi[ax] - lo[ax]) / 0.25))
     cuts = np.linspace(lo[ax], hi[ax], n + 1)
@@ -792,11 +800,11 @@ def _split_row(b: _Builder, lo, hi, vertical: bool, placed: list) -> list:
 
 
 # ====================================================================== scenario layouts
-def _sizes(rng, n: int, lo: float, hi: float, scale: float) -> np.ndarray:
+def _sizes(rng: np.random.Generator, n: int, lo: float, hi: float, scale: float) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(rng.uniform(lo, hi, n) * scale)])
 
 
-def _layout(scenario: str, b: _Builder):
+def _layout(scenario: str, b: _Builder) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[int, str]]:
     """Cell grid (xs, ys, region, kinds, door width) of a scenario."""
     rng, s = b.rng, b.cfg.size_scale
     cw = rng.uniform(1.9, 2.4)  # corridor width
@@ -944,7 +952,8 @@ def build_scene(scenario: str, rng: np.random.Generator, cfg: SceneConfig | None
         box_min=np.array(b.lo, np.float32), box_max=np.array(b.hi, np.float32),
         box_material=np.array(b.mat, np.int32), box_blocks=np.array(b.blocks, bool),
         materials=mats, floor_material=floor, ceiling_material=ceiling,
-        heat_sources=np.array(b.heat, np.float32).reshape(-1, 5), lamps=np.unique(np.array(lamps).reshape(-1, 3), axis=0),
+        heat_sources=np.array(b.heat, np.float32).reshape(-1, 5),
+        lamps=np.unique(np.array(lamps).reshape(-1, 3), axis=0),
         regions=b.regions,
         smoke_density_per_m=cfg.smoke_density_per_m if cfg.smoke_density_per_m is not None else (
             0.8 if scenario == "firefighter" else 0.0),
@@ -952,6 +961,8 @@ def build_scene(scenario: str, rng: np.random.Generator, cfg: SceneConfig | None
             cfg.ambient_k + (15.0 if scenario == "firefighter" else 0.0)),
         texture_seed=int(rng.integers(1 << 30)), fire_materials=np.array(b.fires, np.int32),
         lamp_temperature_k=lamp_temp)
+    scene.texture_bank()  # build the caches now: renderers may share the scene across threads
+    scene._lamp_table()
     for body, head in person_mats:
         path = scene.route(rng, 40.0, clearance_m=0.4)
         loop = np.concatenate([path, path[-2::-1]])

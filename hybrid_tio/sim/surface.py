@@ -14,6 +14,7 @@ from hybrid_tio.sim.raycast import SurfaceHit
 from hybrid_tio.sim.textures import SIZE, TextureBank
 
 _OFFSET_CHANNEL = 7
+A = np.ndarray  # texture helpers: (n,) face coordinates u, v and lattice offsets ou, ov (m); base/out (n, 3) albedo
 
 
 def near_box(xyz: np.ndarray, points: np.ndarray, radius: np.ndarray | float) -> np.ndarray:
@@ -28,7 +29,7 @@ def near_box(xyz: np.ndarray, points: np.ndarray, radius: np.ndarray | float) ->
 class _Coords:
     """Face-local texture coordinates of a hit (flattened), with per-material/axis lattice offsets."""
 
-    def __init__(self, scene: S.Scene, hit: SurfaceHit):
+    def __init__(self, scene: S.Scene, hit: SurfaceHit) -> None:
         self.bank: TextureBank = scene.texture_bank()
         self.mat = hit.material.reshape(-1)
         n = hit.normal_w.reshape(-1, 3)
@@ -60,9 +61,10 @@ def surface_temperature(scene: S.Scene, hit: SurfaceHit, t_s: float) -> np.ndarr
             d2 = (px - x) ** 2 + (py - y) ** 2 + (pz - z) ** 2
             warm += amp * np.exp(d2 * np.float32(-0.5 / (r * r)))
     T = np.where(passive, T + warm, T)
-    ceil = mat == scene.ceiling_material
-    if ceil.any():
-        T = np.where(scene.lamp_mask(px, py) & ceil, np.float32(scene.lamp_temperature_k), T)
+    ceil = np.flatnonzero(mat == scene.ceiling_material)
+    if len(ceil):
+        T = T.copy()
+        T[ceil[scene.lamp_mask(px[ceil], py[ceil])]] = scene.lamp_temperature_k
     if len(scene.fire_materials):
         fire = np.isin(mat, scene.fire_materials)
         if fire.any():
@@ -70,7 +72,7 @@ def surface_temperature(scene: S.Scene, hit: SurfaceHit, t_s: float) -> np.ndarr
     return T.reshape(hit.depth.shape).astype(np.float32)
 
 
-def _wall(b: TextureBank, u, v, ou, ov, base):
+def _wall(b: TextureBank, u: A, v: A, ou: A, ov: A, base: A) -> A:
     """Painted wall: blotchy paint + fine grain, a chair rail, skirting, and posters / notice boards (about one per
     1.6 m of wall) with blocky high-contrast content."""
     tone = (1.0 + 0.15 * b.fbm(u * 2.0 + ou, v * 2.0 + ov, 0, 2) + 0.25 * (b.smooth(u * 25 + ou, v * 25 + ov, 3) - 0.5))
@@ -90,7 +92,7 @@ def _wall(b: TextureBank, u, v, ou, ov, base):
     return out
 
 
-def _tiles(b: TextureBank, u, v, ou, ov, base, size: float, grout: float):
+def _tiles(b: TextureBank, u: A, v: A, ou: A, ov: A, base: A, size: float, grout: float) -> A:
     fu, fv = u / size, v / size
     iu, iv = np.floor(fu), np.floor(fv)
     tone = (0.8 + 0.4 * b.cell(iu + ou, iv + ov, 1)) * (1.0 + 0.3 * (b.smooth(u * 30 + ou, v * 30 + ov, 2) - 0.5))
@@ -98,7 +100,7 @@ def _tiles(b: TextureBank, u, v, ou, ov, base, size: float, grout: float):
     return base * np.where(line, np.float32(0.45), tone)[:, None]
 
 
-def _books(b: TextureBank, u, v, ou, ax, base):
+def _books(b: TextureBank, u: A, v: A, ou: A, ax: A, base: A) -> A:
     row = np.floor(v / 0.38)
     fv = v / 0.38 - row
     book = np.floor(u / 0.035) + ou
@@ -110,7 +112,7 @@ def _books(b: TextureBank, u, v, ou, ax, base):
     return out
 
 
-def _cartons(b: TextureBank, u, v, ou, ov, base):
+def _cartons(b: TextureBank, u: A, v: A, ou: A, ov: A, base: A) -> A:
     cu, cv = np.floor(u / 0.55), np.floor(v / 0.42)
     fu, fv = u / 0.55 - cu, v / 0.42 - cv
     out = base * (0.7 + 0.45 * b.cell(cu + ou, cv + ov, 1))[:, None]
@@ -128,7 +130,7 @@ def surface_albedo(scene: S.Scene, hit: SurfaceHit) -> np.ndarray:
     c = _Coords(scene, hit)
     b = c.bank
     tex = scene.materials.texture[c.mat]
-    order = np.argsort(tex, kind="stable")  # group pixels by texture kind: contiguous slices, no masked gathers
+    order = np.argsort(tex.astype(np.uint8), kind="stable")  # radix sort: group pixels by texture kind (slices)
     counts = np.bincount(tex, minlength=S.TEX_METAL + 1)
     bounds = np.concatenate([[0], np.cumsum(counts)])
     u, v, ou, ov, ax = c.u[order], c.v[order], c.ou[order], c.ov[order], c.ax[order]
@@ -168,7 +170,10 @@ def surface_emission(scene: S.Scene, hit: SurfaceHit, t_s: float) -> np.ndarray:
     p = hit.point_w
     ceil = mat == scene.ceiling_material
     if ceil.any():
-        out[scene.lamp_mask(p[..., 0], p[..., 1]) & ceil] = 3.0
+        q = p[ceil]
+        lit = np.zeros(mat.shape, bool)
+        lit[ceil] = scene.lamp_mask(q[:, 0], q[:, 1])
+        out[lit] = 3.0
     if len(scene.fire_materials):
         fire = np.isin(mat, scene.fire_materials)
         if fire.any():

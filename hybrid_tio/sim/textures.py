@@ -20,7 +20,7 @@ _ROW = 1024  # samples are laid out in rows of this width for cv2.remap
 class TextureBank:
     """Random lattice tables of one scene (seeded)."""
 
-    def __init__(self, seed: int):
+    def __init__(self, seed: int) -> None:
         rng = np.random.default_rng(seed)
         self.tables = rng.random((CHANNELS, SIZE, SIZE), dtype=np.float32)
 
@@ -49,7 +49,7 @@ class TextureBank:
         return self.tables[k % CHANNELS][iv, iu]
 
     def fbm(self, u: np.ndarray, v: np.ndarray, k: int = 0, octaves: int = 2) -> np.ndarray:
-        """Fractal sum of ``octaves`` value-noise layers (frequency x2, amplitude /2), zero mean, range about [-1, 1]."""
+        """Fractal sum of ``octaves`` value-noise layers (frequency x2, amplitude /2): zero mean, range about +-1."""
         u = np.asarray(u, np.float32)
         v = np.asarray(v, np.float32)
         out = np.zeros(u.shape, np.float32)

@@ -116,7 +116,8 @@ def _smooth_field(rng: np.random.Generator, h: int, w: int, cells: int = 4) -> n
 class ThermalCamera:
     """Stateful thermal camera: call :meth:`render` once per frame in increasing time."""
 
-    def __init__(self, cfg: ThermalCameraConfig, sensor: CameraSensor, rng: np.random.Generator, duration_s: float):
+    def __init__(self, cfg: ThermalCameraConfig, sensor: CameraSensor, rng: np.random.Generator,
+                 duration_s: float) -> None:
         cfg.check()
         lo, hi = cfg.nuc_interval_s
         f0, f1 = cfg.nuc_freeze_s
@@ -185,10 +186,6 @@ class ThermalCamera:
             L = tau * L + (1.0 - tau) * np.float32(_band(scene.smoke_temperature_k, B))
         T_app = B / np.log1p(1.0 / L)
         return self._rad.counts_from_kelvin(T_app).astype(np.float32)
-
-    def in_freeze(self, t_s: float) -> bool:
-        """True if ``t_s`` (s) lies inside a NUC freeze interval."""
-        return any(a <= t_s < b for a, b in self._schedule)
 
     def render(self, t_s: float, hit: SurfaceHit, scene: Scene, smoke_density_per_m: float = 0.0) -> np.ndarray:
         """(H, W) uint16 raw counts at time ``t_s`` (s). Call once per frame in increasing time; during a NUC freeze
