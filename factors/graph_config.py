@@ -7,10 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-import yaml
 
-from hybrid_tio.core.config_tree import from_dict, to_dict
-from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
 
 
@@ -202,22 +200,5 @@ class GraphConfig:
 
 
 def graph_config_from_params(params: dict[str, Any] | None) -> GraphConfig:
-    """Defaults with dotted-key overrides applied, e.g. ``{"smoother.lag_s": 3.0}``. String values (from
-    ``--set KEY=VALUE``) are read as YAML scalars: ``3`` -> 3, ``true`` -> True, ``null`` -> None."""
-    tree = to_dict(GraphConfig())
-    for key, value in (params or {}).items():
-        if isinstance(value, str):
-            try:
-                value = yaml.safe_load(value)
-            except yaml.YAMLError:
-                raise ConfigError(f"graph params: {key}={value!r} is not a valid value") from None
-        node = tree
-        parts = key.split(".")
-        for p in parts[:-1]:
-            if not isinstance(node.get(p), dict):
-                raise ConfigError(f"graph params: unknown key {key!r}")
-            node = node[p]
-        if parts[-1] not in node:
-            raise ConfigError(f"graph params: unknown key {key!r}; allowed here: {sorted(node)}")
-        node[parts[-1]] = value
-    return from_dict(GraphConfig, tree, "graph params")
+    """Defaults with dotted-key overrides applied, e.g. ``{"smoother.lag_s": 3.0}`` (see ``with_overrides``)."""
+    return with_overrides(GraphConfig(), params, "graph params")

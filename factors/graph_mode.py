@@ -22,6 +22,7 @@ import numpy as np
 
 from hybrid_tio.core.conventions import NS_PER_S, gravity_aligned_rotation, make_T, ns_to_s, relative_pose
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.relpose import RelativePose, read_measurements
 from hybrid_tio.core.sensors import ImuSensor, WheelSensor
 from hybrid_tio.core.sequence import ImuData, Sequence, WheelData
@@ -255,10 +256,8 @@ def _t_of(message: str) -> float | None:
     return None
 
 
-def estimate_graph(seq: Sequence, opts) -> "EstimatorOutput":
+def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     """The ``graph`` mode: (Sequence, RunOptions) -> EstimatorOutput (see module docstring)."""
-    from hybrid_tio.app.runner import EstimatorOutput
-
     cfg = graph_config_from_params(getattr(opts, "params", None))
     imu_path = seq.root / "imu" / "data.csv"
     if seq.imu is None or len(seq.imu) < 2:

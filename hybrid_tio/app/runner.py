@@ -8,18 +8,16 @@ import importlib
 import json
 import time
 import traceback
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Callable
 
 import numpy as np
 
 from hybrid_tio.core import atomic
-from hybrid_tio.core.relpose import RelativePose, write_measurements
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions  # noqa: F401 (RunOptions re-exported for callers)
+from hybrid_tio.core.relpose import write_measurements
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.core.trajectory import Trajectory, write_tum
-
-Status = Literal["ok", "lost", "failed"]
+from hybrid_tio.core.trajectory import write_tum
 
 MODES: dict[str, str] = {
     "end2end": "hybrid_tio.learned.inference:estimate_end2end",
@@ -32,42 +30,6 @@ MODES: dict[str, str] = {
 }
 """Mode name -> ``module:function`` with signature ``(Sequence, RunOptions) -> EstimatorOutput``.
 Imported lazily so that ``--help`` stays fast and a mode's heavy imports are paid only when used."""
-
-
-@dataclass
-class RunOptions:
-    """Options shared by all run modes (each mode reads the ones it needs)."""
-
-    model: Path | None = None
-    """Model folder for learned modes; None = the shipped ``models/compact``."""
-    measurements: Path | None = None
-    """``measurements.csv`` to feed the graph instead of running the network."""
-    oracle: str | None = None
-    """Oracle measurement noise for the graph, ``"sigma_rot_rad,sigma_trans_m"``."""
-    camera: Literal["rgb", "thermal"] = "rgb"
-    """Camera used by ``vio``."""
-    imu_rate_output: bool = False
-    """Graph: also propagate the IMU between keyframes and output IMU-rate poses."""
-    seed: int = 0
-    """Seed for any randomness (oracle noise)."""
-    params: dict[str, Any] = field(default_factory=dict)
-    """Mode-specific overrides of the mode's config tree (dotted keys)."""
-
-
-@dataclass
-class EstimatorOutput:
-    """What an estimator returns; the runner turns it into files."""
-
-    trajectory: Trajectory
-    status: Status = "ok"
-    events: list[dict] = field(default_factory=list)
-    """Each event: ``{"type": str, "t_s": float, ...}``, e.g. recoveries, NUC drops, ZUPT intervals."""
-    measurements: list[RelativePose] | None = None
-    """Relative poses the mode produced (end2end) or consumed (graph)."""
-    keyframe_covariances: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-    """(stamps_s (N,), pose covariance (N,6,6) GTSAM order, velocity covariance (N,3,3))."""
-    info: dict[str, Any] = field(default_factory=dict)
-    """Extra ``run.json`` fields, e.g. ``model``, ``frames``, ``keyframes``, ``time_offset_s``."""
 
 
 def resolve_mode(mode: str) -> Callable[[Sequence, RunOptions], EstimatorOutput]:

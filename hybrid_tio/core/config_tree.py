@@ -131,3 +131,29 @@ def field_docs(cls: type) -> dict[str, str]:
         if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant) and isinstance(b.value.value, str):
             docs[a.target.id] = " ".join(b.value.value.split())
     return docs
+
+
+def with_overrides(cfg: C, params: dict[str, Any] | None, where: str = "params") -> C:
+    """A copy of ``cfg`` with dotted-key overrides applied, e.g. ``{"smoother.lag_s": 3.0}``.
+
+    String values (from ``--set KEY=VALUE``) are read as YAML scalars (``3`` -> 3, ``true`` -> True,
+    ``null`` -> None); the result is typed through ``from_dict``, so a bad key or value raises
+    ``ConfigError`` naming the key.
+    """
+    tree = to_dict(cfg)
+    for key, value in (params or {}).items():
+        if isinstance(value, str):
+            try:
+                value = yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ConfigError(f"{where}: {key}={value!r} is not a valid value") from None
+        node = tree
+        parts = str(key).split(".")
+        for p in parts[:-1]:
+            if not isinstance(node.get(p), dict):
+                raise ConfigError(f"{where}: {key!r} is not a field of {type(cfg).__name__}")
+            node = node[p]
+        if parts[-1] not in node:
+            raise ConfigError(f"{where}: unknown key {key!r}; allowed here: {sorted(node)}")
+        node[parts[-1]] = value
+    return from_dict(type(cfg), tree, where)

@@ -1,0 +1,201 @@
+"""KLT front end of the classical VIO (Kimera-like): Shi-Tomasi corners, pyramidal Lucas-Kanade
+tracking with a forward-backward check, essential-matrix RANSAC frame to frame (OpenCV), and at
+keyframes a 2-point translation RANSAC given the gyro's rotation (``ransac_known_rotation``).
+
+Images: RGB (H,W,3) uint8 -> grey; thermal (H,W) uint16 raw counts -> 8 bit by percentile clipping
+and CLAHE (``thermal_to_u8``). Points are pixel coordinates (x right, y down, OpenCV).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hybrid_tio.factors.baseline_config import FrontendConfig
+
+FB_MAX_PX = 1.0
+"""Largest forward-backward KLT disagreement accepted, px."""
+
+
+def thermal_to_u8(img: np.ndarray, clip_percentile: float, clahe_clip: float, clahe_tiles: int) -> np.ndarray:
+    """16-bit raw counts -> 8 bit: clip ``clip_percentile`` % at both ends, stretch, then CLAHE.
+
+    Robust to hot outliers (dead/hot pixels, a hot object entering) that would wreck a min/max stretch.
+    A flat image maps to mid-grey.
+    """
+    x = img.astype(np.float32)
+    lo, hi = np.percentile(x, [clip_percentile, 100.0 - clip_percentile])
+    if hi - lo < 1e-6:
+        return np.full(img.shape, 128, np.uint8)
+    u8 = np.clip((x - lo) * (255.0 / (hi - lo)), 0, 255).astype(np.uint8)
+    return cv2.createCLAHE(clipLimit=clahe_clip, tileGridSize=(clahe_tiles, clahe_tiles)).apply(u8)
+
+
+def to_gray(img: np.ndarray, cfg: FrontendConfig) -> np.ndarray:
+    """Grey uint8 image for tracking from an RGB uint8 or thermal uint16 frame."""
+    if img.dtype == np.uint16:
+        return thermal_to_u8(img, cfg.clip_percentile, cfg.clahe_clip, cfg.clahe_tiles)
+    if img.ndim == 3:
+        return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    return img
+
+
+@dataclass
+class FrameTracks:
+    """Features of one frame: ``ids`` (N,) int, ``pts`` (N,2) px; counts for diagnostics."""
+
+    ids: np.ndarray
+    pts: np.ndarray
+    tracked: int
+    """Features carried over from the previous frame (after RANSAC)."""
+    rejected: int
+    """Features dropped by the forward-backward check or RANSAC."""
+
+
+class KltTracker:
+    """Track features frame to frame; new corners top the set up to ``max_features``."""
+
+    def __init__(self, K: np.ndarray, cfg: FrontendConfig):
+        self.K = np.asarray(K, np.float64)
+        self.cfg = cfg
+        self.next_id = 0
+        self.prev: np.ndarray | None = None
+        self.ids, self.pts = np.zeros(0, np.int64), np.zeros((0, 2), np.float32)
+        self.kf_ids, self.kf_pts = np.zeros(0, np.int64), np.zeros((0, 2), np.float32)
+
+    def keyframe(self, R_c0_c1: np.ndarray | None = None) -> FrameTracks:
+        """Declare the current frame a keyframe: RANSAC the tracks against the previous keyframe
+        (a wider baseline than frame to frame catches slow KLT drift) and drop the outliers. With
+        the gyro's rotation ``R_c0_c1`` (previous keyframe's camera <- this one's) the 2-point
+        translation RANSAC is used (Kimera's mono option), else the 5-point essential matrix.
+        Returns the surviving features; ``tracked`` counts those seen at the previous keyframe."""
+        common, a, b = np.intersect1d(self.kf_ids, self.ids, return_indices=True)
+        rejected = 0
+        if len(common):
+            if R_c0_c1 is None:
+                inl = self._ransac(self.kf_pts[a], self.pts[b])
+            else:
+                thr = self.cfg.ransac_threshold_frac * 0.5 * (self.K[0, 0] + self.K[1, 1])
+                inl = ransac_known_rotation(self.kf_pts[a], self.pts[b], self.K, R_c0_c1, thr, self.cfg.ransac_iterations)
+            keep = np.ones(len(self.ids), bool)
+            keep[b[~inl]] = False
+            rejected = int((~inl).sum())
+            self.ids, self.pts = self.ids[keep], self.pts[keep]
+        self.kf_ids, self.kf_pts = self.ids.copy(), self.pts.copy()
+        return FrameTracks(self.ids.copy(), self.pts.copy(), len(common) - rejected, rejected)
+
+    def _detect(self, gray: np.ndarray) -> np.ndarray:
+        """New Shi-Tomasi corners (M,2) away from the current ones, bucketed on a grid: each cell is
+        topped up to its share of ``max_features``, so that one salient region (a warm person in a
+        thermal image) cannot supply most of the features."""
+        h, w = gray.shape
+        cols, rows = self.cfg.grid_cols, self.cfg.grid_rows
+        share = int(np.ceil(self.cfg.max_features / (cols * rows)))
+        min_d = max(2.0, self.cfg.min_distance_frac * w)
+        free = np.full(gray.shape, 255, np.uint8)
+        for x, y in self.pts:
+            cv2.circle(free, (int(x), int(y)), int(min_d), 0, -1)
+        cell = (np.minimum(self.pts[:, 1] * rows // h, rows - 1) * cols + np.minimum(self.pts[:, 0] * cols // w, cols - 1)).astype(int)
+        have = np.bincount(cell, minlength=cols * rows)
+        found = []
+        for r in range(rows):
+            for c in range(cols):
+                need = share - have[r * cols + c]
+                if need <= 0:
+                    continue
+                mask = np.zeros_like(free)
+                y0, y1, x0, x1 = r * h // rows, (r + 1) * h // rows, c * w // cols, (c + 1) * w // cols
+                mask[y0:y1, x0:x1] = free[y0:y1, x0:x1]
+                pts = cv2.goodFeaturesToTrack(gray, int(need), self.cfg.quality_level, min_d, mask=mask, blockSize=self.cfg.block_size)
+                if pts is not None:
+                    found.append(pts.reshape(-1, 2))
+        return np.concatenate(found).astype(np.float32) if found else np.zeros((0, 2), np.float32)
+
+    def _lk(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = self.cfg.klt_window
+        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), None, winSize=(w, w), maxLevel=self.cfg.klt_levels, criteria=crit)
+        return nxt.reshape(-1, 2), st.reshape(-1).astype(bool)
+
+    def _ransac(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """Inlier mask of the essential-matrix RANSAC (all True when too few points or no parallax)."""
+        if len(p0) < 8 or np.median(np.linalg.norm(p1 - p0, axis=1)) < 0.5:
+            return np.ones(len(p0), bool)  # rotation-only / still: E is undefined, keep the KLT result
+        f = 0.5 * (self.K[0, 0] + self.K[1, 1])
+        E, mask = cv2.findEssentialMat(p0.astype(np.float64), p1.astype(np.float64), self.K, cv2.RANSAC, 0.99,
+                                       self.cfg.ransac_threshold_frac * f, self.cfg.ransac_iterations)
+        if E is None or mask is None:
+            return np.ones(len(p0), bool)
+        return mask.reshape(-1).astype(bool)
+
+    def track(self, gray: np.ndarray) -> FrameTracks:
+        """Track into ``gray`` (uint8), reject outliers, detect new corners; returns this frame's features."""
+        h, w = gray.shape
+        tracked = rejected = 0
+        if self.prev is not None and len(self.pts):
+            nxt, ok = self._lk(self.prev, gray, self.pts)
+            back, ok_b = self._lk(gray, self.prev, nxt)
+            inside = (nxt[:, 0] >= 0) & (nxt[:, 0] < w - 1) & (nxt[:, 1] >= 0) & (nxt[:, 1] < h - 1)
+            good = ok & ok_b & inside & (np.linalg.norm(back - self.pts, axis=1) < FB_MAX_PX)
+            idx = np.flatnonzero(good)
+            inl = self._ransac(self.pts[idx], nxt[idx])
+            keep = idx[inl]
+            rejected = len(self.pts) - len(keep)
+            self.ids, self.pts = self.ids[keep], nxt[keep].astype(np.float32)
+            tracked = len(keep)
+        if len(self.pts) < self.cfg.max_features:
+            new = self._detect(gray)
+            self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + len(new))])
+            self.pts = np.concatenate([self.pts, new])
+            self.next_id += len(new)
+        self.prev = gray
+        return FrameTracks(self.ids.copy(), self.pts.copy(), tracked, rejected)
+
+
+def _bearings(pts: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Normalised image rays (N,3) of pixel points (N,2)."""
+    return np.c_[pts, np.ones(len(pts))] @ np.linalg.inv(K).T
+
+
+def epipolar_px(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray, f: float) -> np.ndarray:
+    """Sampson distance (px) of rays ``x0`` and rotated rays ``x1r = R x1`` under translation ``t``
+    (E = [t]x R), for focal length ``f``."""
+    l1 = np.cross(t, x1r)  # E x1
+    l0 = np.cross(x0, t)  # E^T x0 = -[t]x x0 -> x0 x t
+    num = np.abs(np.sum(x0 * l1, axis=1))
+    den = np.sqrt(l1[:, 0] ** 2 + l1[:, 1] ** 2 + l0[:, 0] ** 2 + l0[:, 1] ** 2)
+    return num / np.maximum(den, 1e-12) * f
+
+
+def ransac_known_rotation(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, R_c0_c1: np.ndarray, thr_px: float,
+                          iterations: int, seed: int = 0) -> np.ndarray:
+    """Inlier mask of the 2-point translation RANSAC given the rotation (x0 ~ R x1 + t).
+
+    Without parallax (rotation-compensated flow below ``thr_px`` for most tracks) the translation is
+    unobservable: a track is then an inlier when its rotation-compensated flow is below ``2 thr_px``,
+    which also rejects features stuck to the image (fixed pattern) while the camera turns.
+    """
+    n = len(p0)
+    f = 0.5 * (K[0, 0] + K[1, 1])
+    x0 = _bearings(p0, K)
+    x1r = _bearings(p1, K) @ R_c0_c1.T
+    proj = x1r[:, :2] / x1r[:, 2:3]
+    flow = np.linalg.norm(x0[:, :2] - proj, axis=1) * f
+    if n < 2 or np.median(flow) < thr_px:
+        return flow < 2.0 * thr_px
+    nrm = np.cross(x0, x1r)  # each row is orthogonal to t
+    rng = np.random.default_rng(seed)
+    best, best_count = np.ones(n, bool), -1
+    for _ in range(iterations):
+        i, j = rng.choice(n, 2, replace=False)
+        t = np.cross(nrm[i], nrm[j])
+        if np.linalg.norm(t) < 1e-12:
+            continue
+        inl = epipolar_px(x0, x1r, t / np.linalg.norm(t), f) < thr_px
+        if inl.sum() > best_count:
+            best, best_count = inl, int(inl.sum())
+    if best_count >= 2:  # refine t on the inliers (smallest singular vector) and re-score
+        t = np.linalg.svd(nrm[best])[2][-1]
+        best = epipolar_px(x0, x1r, t, f) < thr_px
+    return best

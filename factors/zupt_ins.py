@@ -1,0 +1,135 @@
+"""ZUPT-aided INS on the foot-mounted IMU (``run --mode zupt``): a 15-state error-state EKF.
+
+Error state ``dx = [dp, dv, dtheta, db_a, db_g]`` (world-frame attitude error, ``R = Exp(dtheta) R_hat``),
+``F = I + Fc dt`` with ``Fc[dp,dv] = I``, ``Fc[dv,dtheta] = -[f_w]x``, ``Fc[dv,db_a] = -R``,
+``Fc[dtheta,db_g] = -R``; predict/update with filterpy's ``predict``/``update``. During detected stance
+the measurement is ``v = 0``: ``H = [0 I 0 0 0]``, ``z = -v_hat``, ``R = zupt_sigma^2 I``.
+
+Observability: position, velocity, roll, pitch and (with the rotation of gait) the accelerometer
+biases are corrected; **yaw is unobservable** from ZUPTs, so the heading drifts with the vertical
+gyro bias (an error of b rad/s gives b*t rad after t s, i.e. a lateral error ~ b*t*d/2 after a
+straight walk of d m). The reported yaw sigma grows accordingly.
+
+Output: the foot IMU's track (position and INS heading) at ``output_rate_hz``. It is the *foot*,
+0.1-0.3 m from the hand-held body, so score it against the body's ground truth horizontally and
+expect a sub-metre floor from that offset.
+"""
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import predict, update
+
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
+from hybrid_tio.core.conventions import make_T, ns_to_s, skew, so3_exp
+from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.sensors import ImuSensor
+from hybrid_tio.core.sequence import ImuData, Sequence
+from hybrid_tio.core.trajectory import Trajectory
+from hybrid_tio.core.config_tree import with_overrides
+from hybrid_tio.factors.baseline_config import EkfConfig, ZuptConfig
+from hybrid_tio.factors.strapdown import StaticInit, imu_events, mechanise_step, output_stamps, static_init
+from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
+
+P, V, TH, BA, BG = (slice(3 * i, 3 * i + 3) for i in range(5))
+LONG_STOP_S = 2.0
+"""Stance runs at least this long (s) are also reported as ``zupt_long_stop`` events."""
+H_ZUPT = np.hstack([np.zeros((3, 3)), np.eye(3), np.zeros((3, 9))])
+
+
+def initial_covariance(cfg: EkfConfig) -> np.ndarray:
+    """15x15 initial error covariance (position exact: the start defines the origin)."""
+    s = np.r_[[1e-6] * 3, [cfg.init_sigma_velocity] * 3, [cfg.init_sigma_attitude] * 2, [cfg.init_sigma_yaw],
+              [cfg.init_sigma_accel_bias] * 3, [cfg.init_sigma_gyro_bias] * 3]
+    return np.diag(s**2)
+
+
+def transition(R: np.ndarray, f_w: np.ndarray, dt: float, sensor: ImuSensor, cfg: EkfConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete (F, Q) of the error state over ``dt`` s at attitude ``R`` and world specific force ``f_w``."""
+    F = np.eye(15)
+    F[P, V] = np.eye(3) * dt
+    F[V, TH] = -skew(f_w) * dt
+    F[V, BA] = -R * dt
+    F[TH, BG] = -R * dt
+    qa = (sensor.accel_noise_density * cfg.accel_noise_scale) ** 2
+    qg = (sensor.gyro_noise_density * cfg.gyro_noise_scale) ** 2
+    Q = np.zeros((15, 15))
+    Q[V, V] = np.eye(3) * qa * dt  # R qa R^T = qa I
+    Q[TH, TH] = np.eye(3) * qg * dt
+    Q[BA, BA] = np.eye(3) * sensor.accel_random_walk**2 * dt
+    Q[BG, BG] = np.eye(3) * sensor.gyro_random_walk**2 * dt
+    return F, Q
+
+
+def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit, out_ns: np.ndarray,
+               cfg: EkfConfig) -> dict[str, np.ndarray]:
+    """Run the ES-EKF from the end of the still window. ``zv`` is the per-sample zero-velocity mask.
+
+    Returns arrays at the IMU sample at or before each output stamp: ``t_ns``, ``R`` (M,3,3),
+    ``p`` (M,3), ``v`` (M,3), ``sigma`` (M,15) and the final biases ``b_a``, ``b_g``.
+    """
+    R, v, p = init.R.copy(), np.zeros(3), np.zeros(3)
+    ba, bg = np.zeros(3), init.gyro_bias.copy()
+    Pk = initial_covariance(cfg)
+    Rz = np.eye(3) * cfg.zupt_sigma**2
+    t = imu.stamps_ns
+    m = len(out_ns)
+    rec = {"t_ns": np.empty(m, np.int64), "R": np.empty((m, 3, 3)), "p": np.empty((m, 3)), "v": np.empty((m, 3)), "sigma": np.empty((m, 15))}
+    j = 0
+    dx0 = np.zeros(15)
+    for k in range(init.index, len(t)):
+        if k > init.index:
+            dt = (t[k] - t[k - 1]) * 1e-9
+            R_prev = R
+            R, v, p, f_w = mechanise_step(R, v, p, imu.gyro[k - 1] - bg, imu.accel[k - 1] - ba, dt)
+            F, Q = transition(R_prev, f_w, dt, sensor, cfg)
+            _, Pk = predict(dx0, Pk, F, Q)
+            if zv[k]:
+                dx, Pk = update(dx0.copy(), Pk, -v, Rz, H_ZUPT)
+                p, v = p + dx[P], v + dx[V]
+                R = so3_exp(dx[TH]) @ R
+                ba, bg = ba + dx[BA], bg + dx[BG]
+                Pk = 0.5 * (Pk + Pk.T)
+        while j < m and (k + 1 == len(t) or t[k + 1] > out_ns[j]):
+            rec["t_ns"][j], rec["R"][j], rec["p"][j], rec["v"][j] = t[k], R, p, v
+            rec["sigma"][j] = np.sqrt(np.diag(Pk))
+            j += 1
+    keep = np.r_[True, np.diff(rec["t_ns"][:j]) > 0]
+    out = {k_: a[:j][keep] for k_, a in rec.items()}
+    out["b_a"], out["b_g"] = ba, bg
+    return out
+
+
+def foot_sensor(seq: Sequence) -> tuple[ImuData, ImuSensor]:
+    """The foot IMU stream and its description, or a ``DataError`` saying it is missing."""
+    if seq.foot_imu is None:
+        raise DataError(seq.root / "foot_imu" / "data.csv", "zupt mode needs a foot-mounted IMU (foot_imu/ stream) and this sequence has none")
+    sensor = seq.sensors.foot_imu or seq.sensors.imu
+    return seq.foot_imu, sensor
+
+
+def estimate_zupt(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
+    """ZUPT-aided INS of the foot IMU; the trajectory is the foot's track (INS heading)."""
+    cfg = with_overrides(ZuptConfig(), opts.params)
+    imu, sensor = foot_sensor(seq)
+    where = str(seq.root / "foot_imu" / "data.csv")
+    init = static_init(imu, sensor, cfg.init, where)
+    sa, sg = resolve_sigmas(cfg.detector, sensor.accel_noise_density, sensor.gyro_noise_density, sensor.rate_hz)
+    _, zv = detect(imu.accel, imu.gyro, sensor.rate_hz, sa, sg, cfg.detector)
+    out_ns = output_stamps(int(imu.stamps_ns[init.index]), int(imu.stamps_ns[-1]), cfg.output_rate_hz)
+    res = run_filter(imu, sensor, zv, init, out_ns, cfg.ekf)
+    poses = np.stack([make_T(R, p) for R, p in zip(res["R"], res["p"])])
+    events = imu_events(seq, imu, sensor, "foot_imu")
+    events.append({"type": "static_init", "t_s": ns_to_s(init.t0_ns), "t_end_s": ns_to_s(int(imu.stamps_ns[init.index])),
+                   "gyro_bias": init.gyro_bias.tolist()})
+    starts, ends = runs(zv)
+    longest = 0.0
+    for s, e in zip(starts, ends):
+        t0, t1 = ns_to_s(int(imu.stamps_ns[s])), ns_to_s(int(imu.stamps_ns[e - 1]))
+        longest = max(longest, t1 - t0)
+        events.append({"type": "zupt", "t_s": t0, "t_end_s": t1})  # foot-IMU clock
+        if t1 - t0 >= LONG_STOP_S:
+            events.append({"type": "zupt_long_stop", "t_s": t0, "t_end_s": t1})
+    info = {"estimator": "zupt_es_ekf", "detector": cfg.detector.detector, "stance_fraction": float(zv.mean()),
+            "stance_phases": int(len(starts)), "longest_stance_s": longest, "final_yaw_sigma_rad": float(res["sigma"][-1, 8]),
+            "accel_bias": res["b_a"].tolist(), "gyro_bias": res["b_g"].tolist(), "trajectory_frame": "foot IMU (not the body)"}
+    return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses), "ok", events, info=info)
