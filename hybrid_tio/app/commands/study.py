@@ -1,0 +1,65 @@
+"""``hybrid-tio study ...``: studies that orchestrate runs and write Markdown + PNG + JSON."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.group("study")
+def study_group() -> None:
+    """Studies: each writes a Markdown report, PNG plots and a JSON record, and reruns cheaply."""
+
+
+@study_group.command("calibration")
+@click.option("--data", "data_dir", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Suite folder with manifest.yaml (its validation/test lists), or a folder of sequences split by tag or sub-folder name.")
+@click.option("--model", "model_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="DeepTIO model folder (default: the shipped model).")
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder: calibration.md, calibration.json, plots/, runs/ (the cache).")
+@click.option("--val-split", default="val", show_default=True, help="Calibration split: manifest split, tag or folder name.")
+@click.option("--test-split", default="test", show_default=True, help="Test split (never fitted on): manifest split, tag or folder name.")
+@click.option("--primary", type=click.Choice(["scale", "per_axis", "log_affine"]), default="scale", show_default=True,
+              help="Recalibration used for the goal check and the recalibrated graph run.")
+@click.option("--oracle", default=None, metavar="SIGMA_ROT_RAD,SIGMA_TRANS_M",
+              help="Study the graph's ground-truth oracle measurements with these sigmas (rad, m) instead of the network.")
+@click.option("--no-fused", is_flag=True, help="Skip the graph runs and the fused-state NEES (keyframe marginals, rad and m).")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots (reliability diagram, z histograms, NEES over time in s).")
+def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: str, test_split: str, primary: str,
+                oracle: str | None, no_fused: bool, no_plots: bool) -> None:
+    """NEES/ANEES (dimensionless), coverage and recalibration of the learned 6-DoF covariance."""
+    from hybrid_tio.eval.study_calibration import CalibrationStudyConfig, run_study
+
+    cfg = CalibrationStudyConfig(val_split=val_split, test_split=test_split, primary=primary, oracle=oracle, fused=not no_fused,
+                                 plots=not no_plots)
+    res = run_study(data_dir, model_dir, out, cfg)
+    s = res["measurements"]["test_recalibrated"][primary]
+    verdict = "met" if res["measurements"]["goal"][primary]["met"] else "NOT met"
+    click.echo(f"test ANEES/d {res['measurements']['test_raw']['anees_over_d']:.3f} raw -> {s['anees_over_d']:.3f} {primary}; "
+               f"95 % coverage {s['coverage']['0.95']:.3f}; goal {verdict} -> {out / 'calibration.md'}")
+
+
+@study_group.command("zupt")
+@click.option("--data", "data_dir", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              help="Folder of sequences (or a suite folder with manifest.yaml); hand-held sequences are used.")
+@click.option("--model", "model_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="DeepTIO model folder for the graph and end2end runs (default: the shipped model).")
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder: zupt.md, zupt.json, plots/, runs/ (the cache).")
+@click.option("--tag", default=None, help="Only sequences with this tag, e.g. smoke.")
+@click.option("--split", default="test", show_default=True,
+              help="With a suite manifest.yaml in --data: only this split ('all': every sequence).")
+@click.option("--oracle", default=None, metavar="SIGMA_ROT_RAD,SIGMA_TRANS_M",
+              help="Feed the graph methods ground-truth oracle measurements with these sigmas (rad, m) instead of the network.")
+@click.option("--align", type=click.Choice(["se3", "sim3", "none"]), default="se3", show_default=True,
+              help="Alignment before ATE (m).")
+@click.option("--no-plots", is_flag=True, help="Skip the per-sequence trajectory plots (world x-y, m).")
+def zupt(data_dir: Path, model_dir: Path | None, out: Path, tag: str | None, split: str, oracle: str | None, align: str,
+         no_plots: bool) -> None:
+    """ATE (m) with and without zero-velocity information, per sequence and condition, and standstill detection."""
+    from hybrid_tio.eval.study_zupt import ZuptStudyConfig, run_study
+
+    res = run_study(data_dir, model_dir, out, ZuptStudyConfig(tag=tag, split=None if split == "all" else split, oracle=oracle,
+                                                           align=align, plots=not no_plots))
+    click.echo(f"{len(res['table']['rows'])} sequences, {len(res['runs'])} runs ({res['runs_reused']} reused) -> {out / 'zupt.md'}")
