@@ -42,24 +42,30 @@ def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: st
 
 @study_group.command("zupt")
 @click.option("--data", "data_dir", required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
-              help="Folder of sequences (or a suite folder with manifest.yaml); hand-held sequences are used.")
+              help="Folder of sequences, or a suite folder with manifest.yaml; its hand-held sequences in the chosen conditions are used.")
 @click.option("--model", "model_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
               help="DeepTIO model folder for the graph and end2end runs (default: the shipped model).")
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder: zupt.md, zupt.json, plots/, runs/ (the cache).")
-@click.option("--tag", default=None, help="Only sequences with this tag, e.g. smoke.")
-@click.option("--split", default="test", show_default=True,
-              help="With a suite manifest.yaml in --data: only this split ('all': every sequence).")
+              help="Output folder: zupt.md, zupt.json, config.yaml, plots/*.png, runs/ (the cache).")
+@click.option("--condition", "conditions", multiple=True, default=("smoke",), show_default=True,
+              help="Visibility condition to select (simulator truth or tag); repeat for several.")
+@click.option("--with-benign", is_flag=True, help="Also select benign sequences, for contrast.")
+@click.option("--split", type=click.Choice(["all", "train", "val", "validation", "test"]), default="all", show_default=True,
+              help="With a suite manifest.yaml in --data: only this split.")
+@click.option("--extras", is_flag=True, help="Add the graph without standstill factors and IMU-only strapdown as columns.")
 @click.option("--oracle", default=None, metavar="SIGMA_ROT_RAD,SIGMA_TRANS_M",
               help="Feed the graph methods ground-truth oracle measurements with these sigmas (rad, m) instead of the network.")
-@click.option("--align", type=click.Choice(["se3", "sim3", "none"]), default="se3", show_default=True,
-              help="Alignment before ATE (m).")
-@click.option("--no-plots", is_flag=True, help="Skip the per-sequence trajectory plots (world x-y, m).")
-def zupt(data_dir: Path, model_dir: Path | None, out: Path, tag: str | None, split: str, oracle: str | None, align: str,
-         no_plots: bool) -> None:
-    """ATE (m) with and without zero-velocity information, per sequence and condition, and standstill detection."""
+@click.option("--max-dt", "max_dt_s", type=float, default=0.02, show_default=True,
+              help="Association tolerance between trajectory stamps, s.")
+@click.option("--no-plots", is_flag=True, help="Skip the per-sequence top-view plots (world x-y, m).")
+def zupt(data_dir: Path, model_dir: Path | None, out: Path, conditions: tuple[str, ...], with_benign: bool, split: str, extras: bool,
+         oracle: str | None, max_dt_s: float, no_plots: bool) -> None:
+    """Fig. 7(d) with ground truth: graph, DeepTIO, ZUPT INS and VIO in smoke; ATE (m, % of distance), sim3 scale, shape similarity."""
     from hybrid_tio.eval.study_zupt import ZuptStudyConfig, run_study
 
-    res = run_study(data_dir, model_dir, out, ZuptStudyConfig(tag=tag, split=None if split == "all" else split, oracle=oracle,
-                                                           align=align, plots=not no_plots))
-    click.echo(f"{len(res['table']['rows'])} sequences, {len(res['runs'])} runs ({res['runs_reused']} reused) -> {out / 'zupt.md'}")
+    conds = list(dict.fromkeys(list(conditions) + (["benign"] if with_benign else [])))
+    cfg = ZuptStudyConfig(conditions=conds, split=None if split == "all" else split, extras=extras, oracle=oracle, max_dt_s=max_dt_s,
+                          plots=not no_plots)
+    res = run_study(data_dir, model_dir, out, cfg)
+    failed = sum(m["status"] == "failed" for s in res["sequences"] for m in s["methods"].values())
+    click.echo(f"{len(res['sequences'])} sequences, {res['runs_total']} runs ({res['runs_reused']} reused, {failed} failed) -> {out / 'zupt.md'}")

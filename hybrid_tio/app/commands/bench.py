@@ -1,0 +1,46 @@
+"""``hybrid-tio bench``: performance measurements."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from hybrid_tio.app.commands.model_info import _size
+
+
+@click.group("bench")
+def bench_group() -> None:
+    """Benchmarks (rates in frame pairs per second, throughput in GFLOP/s)."""
+
+
+@bench_group.command("inference")
+@click.option("--preset", type=click.Choice(["compact", "paper"]), default="compact", show_default=True, help="Network preset.")
+@click.option("--size", default=None, metavar="WxH", help="Input size in px (default: the preset's).")
+@click.option("--pairs", type=int, default=8, show_default=True, help="Frame pairs per network call.")
+@click.option("--min-seconds", type=float, default=2.0, show_default=True, help="Minimum timing per measurement, s.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def inference(preset: str, size: str | None, pairs: int, min_seconds: float, as_json: bool) -> None:
+    """Eager fp32 vs fast (channels_last + bf16) inference, with the measured bf16 GEMM peak."""
+    from hybrid_tio.learned.bench import bench_inference
+
+    res = bench_inference(preset, _size(size), pairs, min_seconds)
+    if as_json:
+        click.echo(json.dumps(res))
+    else:
+        for k, v in res.items():
+            click.echo(f"{k:26s} {v}")
+
+
+@bench_group.command("model")
+@click.option("--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None, help="Model folder (default: the shipped models/compact).")
+@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True, help="Suite folder with manifest.yaml.")
+@click.option("--split", type=click.Choice(["train", "val", "test"]), default="test", show_default=True, help="Split to evaluate.")
+@click.option("--mode", type=click.Choice(["end2end", "vinet"]), default="end2end", show_default=True, help="Learned run mode.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for the per-sequence run outputs.")
+def model_cmd(model: Path | None, data: Path, split: str, mode: str, out: Path) -> None:
+    """ATE/RPE (m, deg; RPE over 1 s) and covariance calibration (ANEES/d, 95 % coverage) per sequence, as JSON."""
+    from hybrid_tio.learned.evaluate import evaluate_model
+    from hybrid_tio.learned.inference import DEFAULT_MODEL
+
+    click.echo(json.dumps(evaluate_model(model or DEFAULT_MODEL, data, split, out, mode), indent=2))

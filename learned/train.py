@@ -1,0 +1,530 @@
+"""Training stages of DeepTIO: flow (optical-flow pre-training of the FlowNetS encoders on simulated
+ground-truth flow, ``hybrid_tio.learned.flow_pretrain``), teacher (VINet on RGB + IMU),
+hallucination (Ψ_H imitates the frozen teacher's visual features, both standardised as the fusion
+sees them: ``model.standardise``), odometry (everything else, Ψ_H frozen), finetune (alternately
+freezing selective fusion and the regressor), then covariance recalibration and the model bundle.
+
+Run folder (``--out``): ``config.yaml`` (the resolved ``TrainConfig``), ``normalisation.json``
+(training-split statistics), ``git_revision.txt``, ``flow.safetensors`` (pre-trained encoder, the
+initialisation of every FlowNetS encoder of the later stages), ``metrics.csv`` (one row per stage and epoch),
+``state_<stage>.safetensors`` (resumable, rewritten atomically after every epoch),
+``<stage>.safetensors`` (the stage's weights, the next stage's only input) and ``model/`` (the
+bundle ``hybrid-tio run --model`` reads). Epoch e of stage s draws its cuts and dropout masks from
+seeds derived from (seed, s, e) only, so a resumed run repeats an uninterrupted one exactly.
+Under ``torchrun`` each rank takes an equal share of every global batch and DistributedDataParallel
+averages the gradients (gloo on CPU, nccl on GPU); rank 0 writes the files.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Literal
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from safetensors.torch import load_file, save_file
+from tqdm import tqdm
+
+from hybrid_tio.core import atomic
+from hybrid_tio.core.config_tree import load_yaml, save_yaml, to_dict
+from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.learned import checkpoint, normalisation
+from hybrid_tio.learned.bundle import BundleConfig, save_bundle
+from hybrid_tio.learned.dataset import Batch, DataConfig, PairDataset, read_manifest
+from hybrid_tio.learned.encoders import FlowNetSEncoder
+from hybrid_tio.learned.flow_pretrain import FlowHeads, FlowPretrainConfig, multiscale_epe, pretrain_encoder, render_flow_pairs
+from hybrid_tio.learned.losses import PoseLossConfig, gaussian_nll, hallucination_loss, pose_loss
+from hybrid_tio.learned.model import DeepTIO, build
+from hybrid_tio.learned.normalisation import Normalisation
+from hybrid_tio.learned.presets import ModelConfig, preset, variant
+
+STAGES: tuple[str, ...] = ("flow", "teacher", "hallucination", "odometry", "finetune")
+"""Stage order of ``--stage all``."""
+CHI2_6_95 = 12.5916
+"""chi^2 quantile, 6 dof, 95 %."""
+
+
+@dataclass
+class StageConfig:
+    """Optimiser and length of one stage."""
+
+    epochs: int = 200
+    """Epochs (paper: 200 for both stages)."""
+    optimizer: Literal["adam", "rmsprop", "sgd"] = "adam"
+    """Optimiser (paper: Adam for the hallucination, RMSProp for the odometry stage; sgd for gradient checks)."""
+    lr: float = 1e-4
+    """Initial learning rate (paper: 1e-4 hallucination, 1e-3 odometry)."""
+    lr_step_epochs: int = 25
+    """Epochs between learning-rate drops (paper: 25)."""
+    lr_drop: float = 0.25
+    """Fraction the learning rate drops by at each step (paper: 25 %)."""
+    batch_cuts: int = 4
+    """Cuts of consecutive pairs per optimiser step (global, over all DDP ranks)."""
+
+
+@dataclass
+class UncertaintyConfig:
+    """Covariance-head training (TLIO schedule)."""
+
+    nll_warmup_epochs: int = 10
+    """Epochs trained on the regression loss alone before switching to the NLL (TLIO: 10)."""
+    beta: float = 0.0
+    """beta of beta-NLL against variance collapse (0 = plain NLL; Seitzer et al. suggest 0.5)."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run depends on."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    """Network."""
+    data: DataConfig = field(default_factory=DataConfig)
+    """Pairs and cuts."""
+    loss: PoseLossConfig = field(default_factory=PoseLossConfig)
+    """Regression loss (paper eq. 6 on radian labels)."""
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
+    """NLL schedule."""
+    flow: FlowPretrainConfig = field(default_factory=FlowPretrainConfig)
+    """Optical-flow pre-training (replaces the paper's FlowNetSimple initialisation)."""
+    hallucination_loss: Literal["huber", "l2"] = "huber"
+    """Hallucination loss (paper: Huber, delta = 1; l2 for the Table I comparison)."""
+    teacher: StageConfig = field(default_factory=lambda: StageConfig(optimizer="adam", lr=1e-4))
+    """VINet teacher on RGB + IMU."""
+    hallucination: StageConfig = field(default_factory=lambda: StageConfig(optimizer="adam", lr=1e-4))
+    """Ψ_H against the frozen teacher (paper: Adam, 1e-4, 200 epochs)."""
+    odometry: StageConfig = field(default_factory=lambda: StageConfig(optimizer="rmsprop", lr=1e-3))
+    """The rest with Ψ_H frozen (paper: RMSProp, 1e-3, -25 % every 25 epochs, 200 epochs)."""
+    finetune: StageConfig = field(default_factory=lambda: StageConfig(epochs=20, optimizer="rmsprop", lr=1e-4))
+    """Alternately freeze selective fusion (even epochs) and the regressor (odd epochs)."""
+    grad_clip: float = 10.0
+    """Gradient-norm clip (TLIO clips gradients)."""
+    max_cuts_per_epoch: int = 0
+    """Upper bound on cuts per epoch (0 = all)."""
+    max_val_cuts: int = 100
+    """Validation cuts per epoch, evenly spread over the split (0 = all); recalibration uses them all."""
+    seed: int = 0
+    """Seed of initialisation, cut order and dropout."""
+
+
+def train_preset(name: str, variant_name: str = "all_sf") -> TrainConfig:
+    """Training config for a model preset.
+
+    ``compact`` is sized for ``--stage all`` in about 40 min on 2 shared CPU cores whatever the suite
+    size: every epoch is a random draw of at most 320 cuts (80 steps of 4 cuts of 8 pairs), and the
+    flow pre-training is off (on this budget it did not beat the zero-flow baseline; see the model card).
+    """
+    cfg = TrainConfig(model=preset(name, variant_name))
+    if name == "compact":
+        cfg.max_cuts_per_epoch = 320
+        cfg.flow = dataclasses.replace(cfg.flow, epochs=0)
+        cfg.teacher = StageConfig(epochs=6, optimizer="adam", lr=1e-3, lr_step_epochs=3)
+        cfg.hallucination = StageConfig(epochs=4, optimizer="adam", lr=1e-3, lr_step_epochs=2)
+        cfg.odometry = StageConfig(epochs=24, optimizer="rmsprop", lr=1e-3, lr_step_epochs=8)
+        cfg.finetune = StageConfig(epochs=4, optimizer="rmsprop", lr=2e-4, lr_step_epochs=2)
+        cfg.uncertainty = UncertaintyConfig(nll_warmup_epochs=12)
+    return cfg
+
+
+# ------------------------------------------------------------------------------------ utilities
+@dataclass
+class Dist:
+    """Process group facts (rank 0 of 1 without torchrun)."""
+
+    rank: int = 0
+    world: int = 1
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def init_distributed() -> Dist:
+    """Join the torchrun process group when ``WORLD_SIZE`` > 1."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return Dist()
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return Dist(dist.get_rank(), dist.get_world_size())
+
+
+def _seed(*parts: int) -> int:
+    return int(np.random.SeedSequence(list(parts)).generate_state(1)[0])
+
+
+def git_revision() -> str:
+    """``git describe`` of the source tree, or ``unknown``."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _tensor(x: np.ndarray | None, device: torch.device) -> torch.Tensor | None:
+    return None if x is None else torch.from_numpy(x).to(device)
+
+
+def _make_optimizer(params: list[nn.Parameter], sc: StageConfig):
+    kinds = {"adam": torch.optim.Adam, "rmsprop": torch.optim.RMSprop, "sgd": torch.optim.SGD}
+    opt = kinds[sc.optimizer](params, lr=sc.lr)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=sc.lr_step_epochs, gamma=1.0 - sc.lr_drop)
+    return opt, sched
+
+
+def _freeze(module: nn.Module | None, frozen: bool) -> None:
+    if module is not None:
+        for p in module.parameters():
+            p.requires_grad_(not frozen)
+
+
+def odometry_loss(out: dict, y: torch.Tensor, use_nll: bool, cfg: TrainConfig) -> torch.Tensor:
+    """Regression loss during the warm-up, then the (beta-)NLL of ``e = y_hat - y`` under L L^T."""
+    if not use_nll:
+        return pose_loss(out["t"], out["r"], y, cfg.loss)
+    e = torch.cat([out["t"], out["r"]], dim=-1) - y
+    return gaussian_nll(e, out["L"], out["log_diag"], cfg.uncertainty.beta)
+
+
+def spread(cuts: list, limit: int) -> list:
+    """At most ``limit`` (0 = all) of ``cuts``, evenly spaced."""
+    if not limit or len(cuts) <= limit:
+        return cuts
+    return [cuts[i] for i in np.linspace(0, len(cuts) - 1, limit).astype(int)]
+
+
+def pose_errors(model: nn.Module, ds: PairDataset, norm: Normalisation, teacher: bool, device: torch.device, limit: int = 0, batch: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Errors e (M, 6) and covariances (M, 6, 6) in label space over the deterministic cuts of ``ds``
+    (at most ``limit`` of them, evenly spaced; 0 = all)."""
+    model.eval()
+    es, covs = [], []
+    cuts = spread(ds.all_cuts(), limit)
+    with torch.no_grad():
+        for i in range(0, len(cuts), batch):
+            b = ds.batch(cuts[i:i + batch], norm)
+            if teacher:
+                out, y = model(_tensor(b.rgb, device), _tensor(b.imu, device)), b.y_rgb
+            else:
+                out, y = model(_tensor(b.thermal, device), _tensor(b.imu, device)), b.y
+            e = torch.cat([out["t"], out["r"]], -1).cpu().numpy() - y
+            L = out["L"].cpu().double().numpy()
+            es.append(e.reshape(-1, 6))
+            covs.append((L @ np.swapaxes(L, -1, -2)).reshape(-1, 6, 6))
+    return np.concatenate(es).astype(np.float64), np.concatenate(covs)
+
+
+def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float]:
+    """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof)."""
+    nees = np.einsum("ni,ni->n", e, np.linalg.solve(cov, e[..., None])[..., 0])
+    return {"t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())), "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
+            "anees_per_dof": float(nees.mean() / 6.0), "coverage95": float((nees <= CHI2_6_95).mean())}
+
+
+# ------------------------------------------------------------------------------------ the run
+class Run:
+    """One run folder and the data it trains on."""
+
+    def __init__(self, cfg: TrainConfig, data_root: Path, out: Path, resume: bool, dist_: Dist | None = None, progress: bool = True):
+        self.cfg = cfg
+        self.out = Path(out)
+        self.resume = resume
+        self.d = dist_ or init_distributed()
+        self.progress = progress and self.d.main
+        self.device = torch.device(f"cuda:{self.d.rank % max(torch.cuda.device_count(), 1)}" if torch.cuda.is_available() else "cpu")
+        splits = read_manifest(data_root)
+        self.train_seqs = [Sequence.open(p) for p in splits["train"]]
+        self.val_seqs = [Sequence.open(p) for p in (splits["val"] or splits["train"])]
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._record_config()
+        self._datasets: dict[tuple[str, bool], PairDataset] = {}
+        self.norm = self._normalisation()
+
+    # -- records
+    def _record_config(self) -> None:
+        path = self.out / "config.yaml"
+        if path.is_file():
+            saved = load_yaml(path, TrainConfig)
+            if to_dict(saved.model) != to_dict(self.cfg.model):
+                raise ConfigError(f"{path}: this run folder holds a different model config; use another --out")
+        if self.d.main:
+            save_yaml(path, self.cfg)
+            atomic.write_text(self.out / "git_revision.txt", git_revision() + "\n")
+
+    def dataset(self, split: str, rgb: bool) -> PairDataset:
+        key = (split, rgb)
+        if key not in self._datasets:
+            seqs = self.train_seqs if split == "train" else self.val_seqs
+            self._datasets[key] = PairDataset(seqs, self.cfg.model.width, self.cfg.model.height, self.cfg.model.imu_samples, self.cfg.data, need_rgb=rgb)
+        return self._datasets[key]
+
+    def _normalisation(self) -> Normalisation:
+        path = self.out / "normalisation.json"
+        if path.is_file():
+            return normalisation.load(path)
+        has_rgb = all(s.rgb is not None for s in self.train_seqs)
+        ds = self.dataset("train", has_rgb)
+        cuts = spread(ds.all_cuts(), 200)
+        if not cuts:
+            raise ConfigError(f"the training split has no cut of {self.cfg.data.cut_length} pairs")
+        frames = sorted({(c.seq, int(i)) for c in cuts for i in c.frames})
+        th = [ds.data[s].thermal(i) for s, i in frames]
+        rgb = [ds.data[s].rgb(i) for s, i in frames] if has_rgb else []
+        norm = normalisation.compute(th, rgb, ds.raw_imu_windows(cuts))
+        if self.d.main:
+            normalisation.save(path, norm)
+        return norm
+
+    # -- generic epoch loop
+    def _epochs(self, stage: str, sc: StageConfig, models: dict[str, nn.Module], params: list[nn.Parameter],
+                step_loss: Callable[[Batch, int], torch.Tensor], validate: Callable[[], dict[str, float]],
+                ds: PairDataset, before_epoch: Callable[[int], None] | None = None) -> None:
+        state_path = self.out / f"state_{stage}.safetensors"
+        opt, sched = _make_optimizer(params, sc)
+        start = 0
+        if state_path.is_file():
+            if not self.resume:
+                raise ConfigError(f"{state_path} exists: pass --resume to continue that run or choose another --out")
+            start = checkpoint.load_train_state(state_path, models, opt, sched)["epoch"] + 1
+        if sc.batch_cuts % self.d.world:
+            raise ConfigError(f"batch_cuts {sc.batch_cuts} is not divisible by the {self.d.world} DDP ranks")
+        stage_id = STAGES.index(stage)
+        for epoch in range(start, sc.epochs):
+            t0 = time.perf_counter()
+            if before_epoch:
+                before_epoch(epoch)
+            rng = np.random.default_rng(_seed(self.cfg.seed, stage_id, epoch))
+            torch.manual_seed(_seed(self.cfg.seed, stage_id, epoch, 1 + self.d.rank))
+            cuts = ds.epoch_cuts(rng)
+            if self.cfg.max_cuts_per_epoch:
+                cuts = cuts[: self.cfg.max_cuts_per_epoch]
+            n_steps = len(cuts) // sc.batch_cuts
+            if n_steps == 0:
+                raise ConfigError(f"stage {stage}: {len(cuts)} cuts are fewer than one batch of {sc.batch_cuts}")
+            losses = []
+            bar = tqdm(range(n_steps), desc=f"{stage} {epoch + 1}/{sc.epochs}", disable=not self.progress, mininterval=2.0, leave=False)
+            for k in bar:
+                mine = cuts[k * sc.batch_cuts:(k + 1) * sc.batch_cuts][self.d.rank::self.d.world]
+                loss = step_loss(ds.batch(mine, self.norm), epoch)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_([p for p in params if p.grad is not None], self.cfg.grad_clip)
+                opt.step()
+                losses.append(float(loss.detach()))
+                bar.set_postfix(loss=f"{losses[-1]:.4g}", refresh=False)
+            lr = opt.param_groups[0]["lr"]
+            sched.step()
+            metrics = validate()
+            if self.d.main:
+                self._append_metrics({"stage": stage, "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)), **metrics, "wall_s": time.perf_counter() - t0})
+                checkpoint.save_train_state(state_path, models, opt, sched, {"stage": stage, "epoch": epoch})
+            if self.d.world > 1:
+                dist.barrier()
+
+    def _append_metrics(self, row: dict) -> None:
+        path = self.out / "metrics.csv"
+        rows: list[dict] = []
+        if path.is_file():
+            lines = path.read_text().splitlines()
+            head = lines[0].split(",")
+            rows = [dict(zip(head, ln.split(","))) for ln in lines[1:] if ln]
+            rows = [r for r in rows if not (r["stage"] == row["stage"] and int(r["epoch"]) >= row["epoch"])]
+        rows.append({k: (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in row.items()})
+        cols = list(dict.fromkeys(k for r in rows for k in r))
+        text = ",".join(cols) + "\n" + "".join(",".join(str(r.get(c, "")) for c in cols) + "\n" for r in rows)
+        atomic.write_text(path, text)
+
+    def _wrap(self, module: nn.Module) -> nn.Module:
+        if self.d.world == 1:
+            return module
+        return nn.parallel.DistributedDataParallel(module, find_unused_parameters=True)
+
+    def _save_stage(self, stage: str, model: nn.Module) -> None:
+        if self.d.main:
+            checkpoint.save_weights(self.out / f"{stage}.safetensors", model, self.cfg.model, stage=stage)
+        if self.d.world > 1:
+            dist.barrier()
+
+    def _load_stage(self, stage: str, model: nn.Module) -> None:
+        path = self.out / f"{stage}.safetensors"
+        if not path.is_file():
+            raise ConfigError(f"{path} not found: run --stage {stage} first")
+        checkpoint.load_weights(path, model, self.cfg.model)
+
+    def _new(self, teacher: bool) -> nn.Module:
+        """A fresh model; its FlowNetS encoders start from ``flow.safetensors`` when that exists."""
+        torch.manual_seed(_seed(self.cfg.seed, 99, int(teacher)))
+        model = build(self.cfg.model, teacher=teacher)
+        flow = self.out / "flow.safetensors"
+        if flow.is_file():
+            state = load_file(str(flow))
+            for name in ("thermal", "halluc", "visual"):
+                branch = getattr(model, name, None)
+                if branch is not None:
+                    checkpoint.check_state(flow, branch.encoder, state)
+                    branch.encoder.load_state_dict(state)
+        return model.to(self.device)
+
+    def _odo_validate(self, model: nn.Module, teacher: bool) -> Callable[[], dict[str, float]]:
+        def run() -> dict[str, float]:
+            e, cov = pose_errors(model, self.dataset("val", teacher), self.norm, teacher, self.device, self.cfg.max_val_cuts)
+            model.train()
+            return {f"val_{k}": v for k, v in calibration_metrics(e, cov).items()}
+        return run
+
+    # -- stages
+    def flow(self) -> None:
+        fc, m = self.cfg.flow, self.cfg.model
+        torch.manual_seed(_seed(self.cfg.seed, 0, 0))
+        encoder = FlowNetSEncoder(m.encoder.channels)
+        if fc.epochs > 0:
+            t0 = time.perf_counter()
+            data = render_flow_pairs(fc, m.width, m.height, self.cfg.seed)
+            zero = float(multiscale_epe([torch.zeros(len(data[1]), 2, *s) for s in _level_sizes(encoder, m)], torch.from_numpy(data[1]), torch.from_numpy(data[2])))
+
+            def record(epoch: int, loss: float) -> None:
+                if self.d.main:
+                    self._append_metrics({"stage": "flow", "epoch": epoch, "lr": fc.lr, "train_loss": loss, "zero_flow_loss": zero, "wall_s": time.perf_counter() - t0})
+
+            pretrain_encoder(encoder, m.encoder.channels, data, fc, _seed(self.cfg.seed, 0, 1), record)
+        if self.d.main:
+            _save_state(self.out / "flow.safetensors", encoder)
+        if self.d.world > 1:
+            dist.barrier()
+
+    def teacher(self) -> None:
+        model = self._new(teacher=True)
+        ddp = self._wrap(model)
+        sc, cfg = self.cfg.teacher, self.cfg
+        warm = cfg.uncertainty.nll_warmup_epochs
+
+        def loss(b: Batch, epoch: int) -> torch.Tensor:
+            return odometry_loss(ddp(_tensor(b.rgb, self.device), _tensor(b.imu, self.device)), _tensor(b.y_rgb, self.device), epoch >= warm, cfg)
+
+        model.train()
+        self._epochs("teacher", sc, {"teacher": model}, list(model.parameters()), loss, self._odo_validate(model, True), self.dataset("train", True))
+        self._save_stage("teacher", model)
+
+    def hallucination(self) -> None:
+        if not variant(self.cfg.model.variant).halluc:
+            raise ConfigError(f"variant {self.cfg.model.variant!r} has no hallucination encoder")
+        teacher = self._new(teacher=True)
+        self._load_stage("teacher", teacher)
+        teacher.eval()
+        _freeze(teacher, True)
+        model: DeepTIO = self._new(teacher=False)
+        ddp = self._wrap(model.halluc)
+        kind = self.cfg.hallucination_loss
+
+        def features(b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+            th = _tensor(b.thermal, self.device)
+            pair6 = th.flatten(0, 1).repeat_interleave(3, dim=1)
+            with torch.no_grad():
+                a_v = teacher.visual_features(_tensor(b.rgb, self.device)).flatten(0, 1)
+            return ddp(pair6)[1], a_v
+
+        def loss(b: Batch, epoch: int) -> torch.Tensor:
+            return hallucination_loss(*features(b), kind)
+
+        def validate() -> dict[str, float]:
+            ds = self.dataset("val", True)
+            cuts = spread(ds.all_cuts(), self.cfg.max_val_cuts)
+            with torch.no_grad():
+                vals = [float(hallucination_loss(*features(ds.batch(cuts[i:i + 8], self.norm)), kind)) for i in range(0, len(cuts), 8)]
+            return {"val_halluc_loss": float(np.mean(vals))}
+
+        model.train()
+        self._epochs("hallucination", self.cfg.hallucination, {"model": model}, list(model.halluc.parameters()), loss, validate, self.dataset("train", True))
+        self._save_stage("hallucination", model)
+
+    def _odometry_like(self, stage: str, init_from: str | None, sc: StageConfig, always_nll: bool, alternate: bool) -> None:
+        model: DeepTIO = self._new(teacher=False)
+        if init_from:
+            self._load_stage(init_from, model)
+        _freeze(model.halluc, True)  # Ψ_H is never trained after its own stage
+        params = [p for p in model.parameters() if p.requires_grad]
+        ddp = self._wrap(model)
+        cfg = self.cfg
+
+        def before(epoch: int) -> None:
+            if alternate:  # even epochs: fusion frozen, regressor trains; odd epochs: the reverse
+                _freeze(model.fusion, epoch % 2 == 0)
+                _freeze(model.regressor, epoch % 2 == 1)
+
+        def loss(b: Batch, epoch: int) -> torch.Tensor:
+            out = ddp(_tensor(b.thermal, self.device), _tensor(b.imu, self.device))
+            return odometry_loss(out, _tensor(b.y, self.device), always_nll or epoch >= cfg.uncertainty.nll_warmup_epochs, cfg)
+
+        model.train()
+        if model.halluc is not None:
+            model.halluc.eval()
+        self._epochs(stage, sc, {"model": model}, params, loss, self._odo_validate(model, False), self.dataset("train", False), before)
+        self._save_stage(stage, model)
+
+    def odometry(self) -> None:
+        has_h = variant(self.cfg.model.variant).halluc
+        self._odometry_like("odometry", "hallucination" if has_h else None, self.cfg.odometry, False, False)
+
+    def finetune(self) -> None:
+        self._odometry_like("finetune", "odometry", self.cfg.finetune, True, True)
+
+    def package(self) -> dict[str, float]:
+        """Recalibrate the covariance on the validation split (s* = ANEES/d) and write ``model/``."""
+        model: DeepTIO = self._new(teacher=False)
+        self._load_stage("finetune", model)
+        e, cov = pose_errors(model, self.dataset("val", False), self.norm, False, self.device)
+        before = calibration_metrics(e, cov)
+        scale = before["anees_per_dof"]
+        after = calibration_metrics(e, cov * scale)
+        teacher = None
+        if (self.out / "teacher.safetensors").is_file():
+            teacher = self._new(teacher=True)
+            self._load_stage("teacher", teacher)
+        if self.d.main:
+            save_bundle(self.out / "model", BundleConfig(model=self.cfg.model, data=self.cfg.data, cov_scale=scale), model, self.norm, teacher)
+        return {**{f"val_{k}": v for k, v in before.items()}, "cov_scale": scale, "val_coverage95_calibrated": after["coverage95"]}
+
+
+def _level_sizes(encoder: FlowNetSEncoder, m: ModelConfig) -> list[tuple[int, int]]:
+    with torch.no_grad():
+        return [tuple(p.shape[-2:]) for p in FlowHeads(m.encoder.channels)(encoder, torch.zeros(1, 6, m.height, m.width))]
+
+
+def _save_state(path: Path, module: nn.Module) -> None:
+    with atomic.atomic_path(path) as tmp:
+        save_file({k: v.contiguous() for k, v in module.state_dict().items()}, str(tmp))
+
+
+def train(stage: str, cfg: TrainConfig, data: Path, out: Path, resume: bool = False, progress: bool = True) -> dict[str, float] | None:
+    """Run ``stage`` (or ``all``: every stage the variant needs, then packaging) into ``out``."""
+    if stage != "all" and stage not in STAGES:
+        raise ConfigError(f"unknown stage {stage!r}; choose from {list(STAGES) + ['all']}")
+    run = Run(cfg, Path(data), Path(out), resume, progress=progress)
+    try:
+        if stage != "all":
+            getattr(run, stage)()
+            return None
+        has_h = variant(cfg.model.variant).halluc
+        for s in STAGES:
+            if s in ("teacher", "hallucination") and not has_h:
+                continue
+            if s == "flow" and cfg.flow.epochs == 0:
+                continue
+            if resume and (run.out / f"{s}.safetensors").is_file():
+                continue
+            getattr(run, s)()
+        return run.package()
+    finally:
+        if run.d.world > 1 and dist.is_initialized():
+            dist.destroy_process_group()
+
+
+def with_epochs(cfg: TrainConfig, epochs: int) -> TrainConfig:
+    """Copy of ``cfg`` with every stage set to ``epochs`` epochs."""
+    return dataclasses.replace(cfg, **{s: dataclasses.replace(getattr(cfg, s), epochs=epochs) for s in STAGES})

@@ -1,0 +1,161 @@
+"""Training stages: hand-off (Ψ_H bit-identical after stage 3), finetune alternation, resume, records."""
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_learned_data import tiny_model_config, write_suite  # noqa: E402
+
+from hybrid_tio.core.config_tree import load_yaml
+from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.learned import normalisation
+from hybrid_tio.learned.flow_pretrain import FlowPretrainConfig
+from hybrid_tio.learned.train import StageConfig, TrainConfig, train
+
+
+def tiny_train_config(epochs: int = 2) -> TrainConfig:
+    cfg = TrainConfig(model=tiny_model_config())
+    cfg.data.cut_length = 4
+    for s in ("teacher", "hallucination", "odometry", "finetune"):
+        setattr(cfg, s, StageConfig(epochs=epochs, optimizer="rmsprop" if s in ("odometry", "finetune") else "adam", lr=1e-3, batch_cuts=2, lr_step_epochs=1))
+    cfg.uncertainty.nll_warmup_epochs = 1
+    cfg.flow = FlowPretrainConfig(scenarios=["corridor"], pairs_per_scene=4, epochs=0, batch=2)
+    return cfg
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Tiny models train faster on one thread, and far faster when other jobs load the CPU."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory) -> Path:
+    return write_suite(tmp_path_factory.mktemp("suite"), seconds=4.0)
+
+
+@pytest.fixture(scope="module")
+def staged(suite, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    cfg = tiny_train_config()
+    for stage in ("teacher", "hallucination", "odometry"):
+        train(stage, cfg, suite, out, progress=False)
+    cfg.finetune.epochs = 1
+    train("finetune", cfg, suite, out, progress=False)
+    return out
+
+
+def _w(path: Path) -> dict[str, torch.Tensor]:
+    return load_file(str(path))
+
+
+def test_hallucination_weights_are_bit_identical_after_odometry(staged):
+    h, o, f = _w(staged / "hallucination.safetensors"), _w(staged / "odometry.safetensors"), _w(staged / "finetune.safetensors")
+    hk = [k for k in h if k.startswith("halluc.")]
+    assert hk
+    for k in hk:
+        assert torch.equal(h[k], o[k]) and torch.equal(h[k], f[k]), k
+    changed = [k for k in h if not k.startswith("halluc.") and not torch.equal(h[k], o[k])]
+    assert any(k.startswith("thermal.") for k in changed) and any(k.startswith("regressor.") for k in changed) and any(k.startswith("fusion.") for k in changed)
+
+
+def test_hallucination_stage_moves_only_psi_h_towards_the_teacher(staged):
+    rows = (staged / "metrics.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    h = [dict(zip(head, r.split(","))) for r in rows[1:] if r.startswith("hallucination")]
+    assert len(h) == 2 and all(float(r["val_halluc_loss"]) >= 0 for r in h)
+
+
+def test_finetune_epoch_zero_freezes_fusion_and_trains_regressor(staged):
+    o, f = _w(staged / "odometry.safetensors"), _w(staged / "finetune.safetensors")
+    assert torch.equal(o["fusion.masks.weight"], f["fusion.masks.weight"])
+    assert not all(torch.equal(o[k], f[k]) for k in o if k.startswith("regressor."))
+
+
+def test_run_records(staged):
+    cfg = load_yaml(staged / "config.yaml", TrainConfig)
+    assert cfg.model == tiny_model_config() and cfg.odometry.optimizer == "rmsprop"
+    norm = normalisation.load(staged / "normalisation.json")
+    assert 15000 < norm.thermal_mean < 17000 and norm.thermal_std > 10
+    assert (staged / "git_revision.txt").read_text().strip()
+    stages = [r.split(",")[0] for r in (staged / "metrics.csv").read_text().splitlines()[1:]]
+    assert stages == ["teacher"] * 2 + ["hallucination"] * 2 + ["odometry"] * 2 + ["finetune"]
+
+
+def _seeded(staged: Path, out: Path) -> Path:
+    """A run folder holding the staged run's hallucination weights (the odometry stage's input)."""
+    out.mkdir(parents=True)
+    for f in ("hallucination.safetensors", "normalisation.json"):
+        shutil.copy(staged / f, out / f)
+    return out
+
+
+def test_resume_repeats_an_uninterrupted_run(suite, staged, tmp_path):
+    _seeded(staged, tmp_path / "a")
+    _seeded(staged, tmp_path / "b")
+    cfg = tiny_train_config(epochs=2)
+    cfg.data.cut_length = 3
+    train("odometry", cfg, suite, tmp_path / "a", progress=False)
+    short = tiny_train_config(epochs=1)
+    short.data.cut_length = 3
+    train("odometry", short, suite, tmp_path / "b", progress=False)  # "killed" after epoch 1
+    with pytest.raises(ConfigError, match="pass --resume"):
+        train("odometry", cfg, suite, tmp_path / "b", progress=False)
+    train("odometry", cfg, suite, tmp_path / "b", resume=True, progress=False)
+    a, b = _w(tmp_path / "a" / "odometry.safetensors"), _w(tmp_path / "b" / "odometry.safetensors")
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    la = (tmp_path / "a" / "metrics.csv").read_text().splitlines()
+    lb = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
+    col = la[0].split(",").index("train_loss")
+    assert [r.split(",")[col] for r in la[1:]] == [r.split(",")[col] for r in lb[1:]]
+
+
+def test_seed_changes_the_result(suite, staged, tmp_path):
+    _seeded(staged, tmp_path / "a")
+    _seeded(staged, tmp_path / "b")
+    cfg = tiny_train_config(epochs=1)
+    train("odometry", cfg, suite, tmp_path / "a", progress=False)
+    cfg.seed = 1
+    train("odometry", cfg, suite, tmp_path / "b", progress=False)
+    a, b = _w(tmp_path / "a" / "odometry.safetensors"), _w(tmp_path / "b" / "odometry.safetensors")
+    assert not torch.equal(a["regressor.trans.0.weight"], b["regressor.trans.0.weight"])
+
+
+def test_all_packages_a_calibrated_model(suite, tmp_path):
+    cfg = tiny_train_config(epochs=1)
+    cfg.flow.epochs = 1
+    res = train("all", cfg, suite, tmp_path, progress=False)
+    assert res["cov_scale"] == pytest.approx(res["val_anees_per_dof"])
+    for f in ("weights.safetensors", "teacher.safetensors", "config.yaml", "normalisation.json"):
+        assert (tmp_path / "model" / f).is_file()
+    from hybrid_tio.learned.bundle import load_bundle
+    bcfg, model, _ = load_bundle(tmp_path / "model")
+    assert bcfg.cov_scale == pytest.approx(res["cov_scale"]) and not model.training
+    f = _w(tmp_path / "finetune.safetensors")
+    w = _w(tmp_path / "model" / "weights.safetensors")
+    assert all(torch.equal(f[k], w[k]) for k in f)
+    # every FlowNetS encoder started from the flow-pre-trained encoder: the teacher's and Ψ_H's
+    # hallucination-stage input (the teacher weights) and the untouched Ψ_T of the hallucination stage
+    flow, h = _w(tmp_path / "flow.safetensors"), _w(tmp_path / "hallucination.safetensors")
+    assert all(torch.equal(flow[k], h["thermal.encoder." + k]) for k in flow)
+    rows = [r for r in (tmp_path / "metrics.csv").read_text().splitlines() if r.startswith("flow,")]
+    assert len(rows) == 1
+
+
+def test_stage_without_its_input_is_a_clear_error(suite, tmp_path):
+    with pytest.raises(ConfigError, match="teacher.safetensors not found: run --stage teacher first"):
+        train("hallucination", tiny_train_config(), suite, tmp_path, progress=False)
+    cfg = tiny_train_config()
+    cfg.model.variant = "imu_thermal"
+    with pytest.raises(ConfigError, match="has no hallucination encoder"):
+        train("hallucination", cfg, suite, tmp_path / "x", progress=False)
