@@ -137,8 +137,10 @@ class _Clock:
         return cls(s_to_ns(cfg.time_offset_imu_s), t_cam0, cfg.duration_s + 2 * t_cam0, t_cam0 + np.arange(n) / cfg.cameras.thermal_rate_hz)
 
     def span_grid(self, rate_hz: float) -> np.ndarray:
-        """Times (s) at ``rate_hz`` from the first to the last camera frame."""
-        return np.arange(self.t_frames[0], self.t_frames[-1] + 1e-9, 1.0 / rate_hz)
+        """Times (s) at ``rate_hz`` from the first camera frame, ending exactly at the last one (so that
+        every frame has ground truth around it)."""
+        t = np.arange(self.t_frames[0], self.t_frames[-1] + 1e-9, 1.0 / rate_hz)
+        return t if self.t_frames[-1] - t[-1] < 1e-9 else np.append(t, self.t_frames[-1])
 
     def in_span(self, intervals) -> list[list[float]]:
         """``[(a, b)]`` clipped to the camera span (intervals outside it dropped)."""
