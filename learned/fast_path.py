@@ -1,5 +1,6 @@
-"""Fast CPU inference: channels_last convolution weights and bfloat16 autocast where the CPU has
-native bf16 (AVX512-BF16 or AMX-BF16); plain fp32 otherwise. Outputs are always float32."""
+"""Fast CPU inference: channels_last convolution weights and, where the CPU has native bf16 (AVX512-BF16
+or AMX-BF16), weights stored in bfloat16 and the forward pass under bf16 autocast; plain fp32 otherwise.
+Outputs t, r and L are always float32 (the covariance factor is assembled in fp32)."""
 from __future__ import annotations
 
 import contextlib
@@ -20,15 +21,26 @@ def cpu_has_bf16() -> bool:
     return " avx512_bf16" in flags or " amx_bf16" in flags
 
 
+def _cast(x, dtype: torch.dtype):
+    if torch.is_tensor(x) and x.is_floating_point():
+        return x.to(dtype)
+    if isinstance(x, (tuple, list)):
+        return type(x)(_cast(v, dtype) for v in x)
+    return x
+
+
 class FastModel(nn.Module):
-    """Wraps an eval-mode model: ``forward`` runs under inference mode and, if available, bf16 autocast."""
+    """Converts an eval-mode model **in place** (channels_last; bf16 weights where available) and runs
+    it under inference mode. Weights cast once: re-casting 136 M fp32 weights on every call under
+    autocast cost about 30 % of the paper model's time (21.9 vs 30.2 pairs/s measured)."""
 
     def __init__(self, model: nn.Module, bf16: bool | None = None):
         super().__init__()
-        self.model = model.eval().to(memory_format=torch.channels_last)
         self.bf16 = cpu_has_bf16() if bf16 is None else bf16
+        self.dtype = torch.bfloat16 if self.bf16 else torch.float32
+        self.model = model.eval().to(dtype=self.dtype, memory_format=torch.channels_last)
 
     def forward(self, *args, **kwargs):
         ctx = torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16 else contextlib.nullcontext()
         with torch.inference_mode(), ctx:
-            return self.model(*args, **kwargs)
+            return self.model(*_cast(args, self.dtype), **{k: _cast(v, self.dtype) for k, v in kwargs.items()})

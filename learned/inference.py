@@ -61,6 +61,7 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
     if len(chain) < 2:
         raise DataError(seq.root / "thermal" / "data.csv", f"only {len(chain)} network frame(s) at stride {stride}: need at least 2")
     T_bc = cam.T_body_sensor
+    scale = 1.0 if teacher else cfg.cov_scale  # the recalibration was fitted on DeepTIO, not on the teacher
     stamps = seq.thermal.stamps_ns[chain]
     first = seq.imu_between(int(stamps[0]), int(stamps[0]) + int(START_WINDOW_S * 1e9))
     if len(first) == 0:
@@ -80,13 +81,13 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
             for k in range(len(frames) - 1):
                 T_cam = T_from_label(y[k])
                 T_body = conjugate_relative_pose(T_cam, T_bc)
-                cov = label_cov_to_gtsam(cfg.cov_scale * (L[k] @ L[k].T), T_cam, y[k, 3:], T_bc)
+                cov = label_cov_to_gtsam(scale * (L[k] @ L[k].T), T_cam, y[k, 3:], T_bc)
                 meas.append(RelativePose(int(seq.thermal.stamps_ns[frames[k]]), int(seq.thermal.stamps_ns[frames[k + 1]]), T_body, cov))
                 pose = pose @ T_body
                 poses.append(pose)
     traj = Trajectory(ns_to_s(stamps), np.stack(poses))
     info = {"model": str(folder), "frames": int(len(chain)), "stride": stride, "pair_rate_hz": float(seq.sensors.thermal.rate_hz / stride),
-            "fast_path": bool(fast), "bf16": bool(fast and net.bf16), "cov_scale": cfg.cov_scale, "variant": cfg.model.variant}
+            "fast_path": bool(fast), "bf16": bool(fast and net.bf16), "cov_scale": scale, "variant": cfg.model.variant}
     return EstimatorOutput(trajectory=traj, measurements=meas, info=info)
 
 
@@ -97,5 +98,6 @@ def estimate_end2end(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
 
 
 def estimate_vinet(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
-    """The VINet teacher end to end on RGB + IMU (needs ``teacher.safetensors`` in the model folder)."""
+    """The VINet teacher end to end on RGB + IMU (needs ``teacher.safetensors`` in the model folder);
+    its covariance is not recalibrated (``cov_scale`` belongs to DeepTIO)."""
     return _estimate(seq, opts, teacher=True)

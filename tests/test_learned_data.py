@@ -164,3 +164,31 @@ def test_chains_stay_inside_the_ground_truth(tmp_path):
     assert chain[-1] == len(seq.thermal) - 2
     b = ds.batch(ds.all_cuts(), compute([seq.thermal.load(0)], [], np.zeros((1, 5, 7))))  # every label is covered
     assert np.all(np.isfinite(b.y))
+
+
+def test_multi_rate_gives_several_strides_with_their_dt(seq):
+    ds = PairDataset([seq], 64, 48, 5, DataConfig(target_fps=5.0, cut_length=2, gap_factors=[0.5, 1.0, 2.0]))
+    assert ds.strides == [[2, 3, 6]]
+    cuts = ds.all_cuts()
+    gaps = {int(np.diff(c.frames)[0]) for c in cuts}
+    assert gaps == {2, 3, 6}
+    for c in cuts:
+        w = ds.raw_imu_windows([c])
+        np.testing.assert_allclose(w[:, :, 6], np.diff(c.frames)[0] / 15.0 / 4)
+
+
+def test_normalisation_known_values_and_bad_file(tmp_path):
+    from hybrid_tio.core.errors import DataError
+    from hybrid_tio.learned import normalisation
+    th = [np.full((2, 2), 100, np.uint16), np.full((2, 2), 300, np.uint16)]
+    w = np.zeros((2, 3, 7))
+    w[..., 6] = 0.05
+    n = normalisation.compute(th, [], w)
+    assert n.thermal_mean == 200.0 and n.thermal_std == 100.0
+    assert n.imu_std[6] == pytest.approx(0.05 * 0.05 + 1e-6)  # constant dt: floored std
+    np.testing.assert_allclose(n.thermal(np.array([[300]], np.uint16)), [[1.0]])
+    normalisation.save(tmp_path / "n.json", n)
+    assert normalisation.load(tmp_path / "n.json") == n
+    (tmp_path / "bad.json").write_text('{"thermal_mean": 1}')
+    with pytest.raises(DataError, match="bad.json: malformed normalisation statistics"):
+        normalisation.load(tmp_path / "bad.json")

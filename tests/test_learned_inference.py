@@ -101,6 +101,7 @@ def test_stride_override(bundle, seq_path, tmp_path):
 def test_vinet_mode_runs_the_teacher(bundle, seq_path, tmp_path):
     rec = run("vinet", seq_path, tmp_path, RunOptions(model=bundle))
     assert rec["status"] == "ok" and len(read_measurements(tmp_path / "measurements.csv")[0]) == 14
+    assert rec["cov_scale"] == 1.0  # the bundle's 2.0 was fitted on DeepTIO, not on the teacher
 
 
 def test_size_mismatch_names_both_sizes(bundle, tmp_path):
