@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hybrid_tio.app.runner import EstimatorOutput, RunOptions
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.conventions import conjugate_relative_pose, gravity_aligned_rotation, make_T, ns_to_s
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.relpose import RelativePose

@@ -139,7 +139,7 @@ def test_fast_path_is_close_to_fp32_on_a_fixed_input():
 def test_evaluate_model_on_a_split(bundle, tmp_path):
     from test_learned_data import write_suite
 
-    from hybrid_tio.learned.evaluate import evaluate_model
+    from hybrid_tio.eval.model_eval import evaluate_model
 
     suite = write_suite(tmp_path / "suite", seconds=2.0)
     res = evaluate_model(bundle, suite, "test", tmp_path / "runs")
