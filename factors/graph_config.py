@@ -85,6 +85,10 @@ class RelPoseConfig:
     """Relative poses spanning longer than this (a missing thermal stretch) are dropped, s."""
     gate_holdoff_s: float = 1.0
     """The gate is off for this long after a (re)start, when the prediction is still uncertain, s."""
+    gate_max_consecutive: int = 3
+    """After this many consecutive gated factors the gate admits the next one: a run of rejections
+    means the IMU-only prediction has drifted, not that every measurement is an outlier (without this
+    the gate locks out all measurements for the rest of the run)."""
     min_sigma_rot: float = 1e-4
     """Floor on rotation sigmas (eigenvalue clamp), rad."""
     min_sigma_trans: float = 1e-4

@@ -8,7 +8,8 @@ points (the network's rate); stretches without measurements get IMU-only keyfram
 Events (``run.json``; each has ``t_s``, intervals also ``t_end_s``): ``init``, ``time_offset``,
 ``zupt`` (standstill intervals), ``nuc_freeze`` (with the measurements it affected), ``imu_only``
 (no measurements), ``imu_gap_bridged``, ``imu_gap_cut`` (keyframes inside the gap are skipped and the
-window restarts after it), ``imu_saturated``, ``relpose_gated`` (chi-square gate), ``relpose_too_long``,
+window restarts after it), ``imu_saturated``, ``relpose_gated`` (chi-square gate), ``relpose_gate_reopened`` (admitted after
+``gate_max_consecutive`` rejections in a row), ``relpose_too_long``,
 ``relpose_outside_window``, ``measurement_skipped`` (bad rows of measurements.csv), ``recovery``
 (smoother exception, re-initialised from the last good estimate), ``marginals_unavailable``.
 """
@@ -127,6 +128,7 @@ def fuse(imu: ImuData, sensor: ImuSensor, meas: list[RelativePose], cfg: GraphCo
     rc = cfg.relpose
     reported: set[tuple[str, int]] = set()
     t_started = int(kf[0])
+    gated_in_a_row = 0
     for k in range(1, len(kf)):
         tic, cpu = time.perf_counter(), time.process_time()
         t = int(kf[k])
@@ -166,8 +168,12 @@ def fuse(imu: ImuData, sensor: ImuSensor, meas: list[RelativePose], cfg: GraphCo
             if rc.chi2_gate is not None and not rep.saturated and (t - t_started) / NS_PER_S > rc.gate_holdoff_s:
                 d2 = mahalanobis(m, relative_pose(sm.current[i].pose, guess.pose), rc)
                 if d2 > rc.chi2_gate:
-                    events.append({"type": "relpose_gated", "t_s": ns_to_s(m.t0_ns), "t_end_s": ns_to_s(t), "chi2": d2})
-                    continue
+                    if gated_in_a_row < rc.gate_max_consecutive:
+                        gated_in_a_row += 1
+                        events.append({"type": "relpose_gated", "t_s": ns_to_s(m.t0_ns), "t_end_s": ns_to_s(t), "chi2": d2})
+                        continue
+                    events.append({"type": "relpose_gate_reopened", "t_s": ns_to_s(m.t0_ns), "t_end_s": ns_to_s(t), "chi2": d2})
+            gated_in_a_row = 0
             graph.add(make_relpose_factor(X(i), X(k), m, rc))
         if still[k - 1]:
             for f in standstill_factors(X(kp), X(k), V(k), cfg.standstill):

@@ -177,3 +177,23 @@ def test_moving_start_gets_a_wide_tilt_prior_and_converges():
     tilt_cov = (R @ res.states[-1].pose_cov[:3, :3] @ R.T)[:2, :2]
     assert np.abs(tilt).max() < 0.01  # tilt recovered from the motion
     assert tilt @ np.linalg.solve(tilt_cov, tilt) < chi2.ppf(0.999, 2)
+
+
+def test_chi2_gate_reopens_instead_of_locking_out_every_measurement():
+    """An accelerometer step the bias model cannot follow makes the IMU prediction drift: the gate then
+    rejects good measurements. Without reopening it rejects all of them for the rest of the run (the
+    estimate goes IMU-only and diverges); with it the measurements pull the estimate back."""
+    from hybrid_tio.core.config_tree import with_overrides
+
+    imu, sensor, gt, _, rng = scenario(8, duration_s=8.0)
+    accel = imu.accel.copy()
+    accel[imu.stamps_ns / 1e9 - BASE_S > 3.0, 0] += 1.5
+    stepped = ImuData(imu.stamps_ns, imu.gyro, accel)
+    meas = oracle(gt, rng)
+    errors = {}
+    for n in (3, 10**6):
+        res = fuse(stepped, sensor, meas, with_overrides(GraphConfig(), {"relpose.gate_max_consecutive": n}))
+        errors[n] = np.abs(gauge_errors(res.states, gt)[:, 3:]).max()
+        reopened = [e for e in res.events if e["type"] == "relpose_gate_reopened"]
+        assert (len(reopened) > 0) == (n == 3)
+    assert errors[3] < 2.0 < 10.0 < errors[10**6]
