@@ -13,7 +13,7 @@ from scipy import stats
 from hybrid_tio.core import atomic
 
 
-def _figure(w: float, h: float) -> Figure:
+def figure(w: float, h: float) -> Figure:
     fig = Figure(figsize=(w, h), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -32,7 +32,7 @@ def trajectory_figure(estimates: Mapping[str, np.ndarray], gt_xyz: np.ndarray | 
     """Top view (world x-y, m) of ground truth and estimates. ``estimates``: label -> (N,3) positions
     (already aligned to the ground truth); ``floor_plan``: (S,2,2) wall segments in world x-y, m,
     drawn behind and clipped to a square around the trajectories (margin 20 %, at least 2 m)."""
-    fig = _figure(5.0, 4.5)
+    fig = figure(5.0, 4.5)
     ax = fig.add_subplot()
     if floor_plan is not None and len(floor_plan):
         for seg in np.asarray(floor_plan):
@@ -64,7 +64,7 @@ def trajectory_figure(estimates: Mapping[str, np.ndarray], gt_xyz: np.ndarray | 
 def reliability_figure(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], title: str = "Reliability") -> Figure:
     """Reliability diagram: empirical fraction with NEES <= chi2_d(p) against nominal p, per label;
     the diagonal is perfect calibration, below it overconfident."""
-    fig = _figure(4.5, 4.5)
+    fig = figure(4.5, 4.5)
     ax = fig.add_subplot()
     ax.plot([0, 1], [0, 1], "k:", lw=1, label="calibrated")
     for label, (p, emp) in curves.items():
@@ -86,7 +86,7 @@ def z_histogram_figure(z: np.ndarray, axis_names: Sequence[str], title: str = "P
     d = z.shape[1]
     cols = min(d, 3)
     rows = int(np.ceil(d / cols))
-    fig = _figure(3.0 * cols, 2.4 * rows)
+    fig = figure(3.0 * cols, 2.4 * rows)
     xs = np.linspace(-4, 4, 200)
     for i in range(d):
         ax = fig.add_subplot(rows, cols, i + 1)
@@ -101,7 +101,7 @@ def z_histogram_figure(z: np.ndarray, axis_names: Sequence[str], title: str = "P
 def nees_time_figure(t_s: np.ndarray, eps: np.ndarray, d: int, title: str = "NEES over time") -> Figure:
     """NEES per sample against time (s), log scale (values below 0.01 drawn at 0.01, e.g. the gauge-
     aligned first keyframe), with the 95 % single-sample chi2_d bounds."""
-    fig = _figure(6.0, 3.0)
+    fig = figure(6.0, 3.0)
     ax = fig.add_subplot()
     ax.semilogy(t_s, np.maximum(eps, 1e-2), ".", ms=3, label="NEES")
     lo, hi = stats.chi2.ppf([0.025, 0.975], d)

@@ -69,3 +69,13 @@ def zupt(data_dir: Path, model_dir: Path | None, out: Path, conditions: tuple[st
     res = run_study(data_dir, model_dir, out, cfg)
     failed = sum(m["status"] == "failed" for s in res["sequences"] for m in s["methods"].values())
     click.echo(f"{len(res['sequences'])} sequences, {res['runs_total']} runs ({res['runs_reused']} reused, {failed} failed) -> {out / 'zupt.md'}")
+
+
+def _mount_learning_studies() -> None:
+    from hybrid_tio.app.commands.study_learning import ablation, rate
+
+    study_group.add_command(ablation)
+    study_group.add_command(rate)
+
+
+_mount_learning_studies()
