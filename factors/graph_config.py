@@ -170,7 +170,13 @@ class TimeOffsetConfig:
     """Camera-IMU time offset (recorded IMU stamps = true time + offset)."""
 
     mode: Literal["estimate", "fixed"] = "estimate"
-    """estimate: from relative-pose rotations vs gyro; fixed: use ``value_s``."""
+    """estimate: from rotations vs gyro; fixed: use ``value_s``."""
+    source: Literal["images", "measurements"] = "images"
+    """Rotations compared with the gyro. images: global thermal-image shifts
+    (``factors.image_rotation``), independent of the IMU; measurements: the relative poses fed to the
+    graph. The network reads the IMU itself, so its rotations follow the IMU clock and hide an offset:
+    use measurements only for IMU-free sources (the oracle). When the images leave the offset
+    unobservable (no texture, no turns) the measurements are tried next."""
     value_s: float = 0.0
     """Offset used when ``mode`` is fixed, s."""
     search_s: float = 2.5

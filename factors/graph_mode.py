@@ -29,6 +29,7 @@ from hybrid_tio.core.sensors import ImuSensor, WheelSensor
 from hybrid_tio.core.sequence import ImuData, Sequence, WheelData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.graph_config import GraphConfig, PriorConfig, graph_config_from_params
+from hybrid_tio.factors.image_rotation import image_rotations
 from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, widen
 from hybrid_tio.factors.oracle import oracle_relative_poses, parse_oracle_sigmas
 from hybrid_tio.factors.preintegration import LongImuGap, integrate_window, make_preintegration_params
@@ -285,10 +286,17 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         offset = cfg.time_offset.value_s
         events.append({"type": "time_offset", "t_s": t_first, "offset_s": offset, "mode": "fixed"})
     else:
-        est = estimate_time_offset(meas, seq.imu, cfg.time_offset)
+        est, used_source = None, cfg.time_offset.source
+        if used_source == "images":
+            est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg.time_offset)
+            if not est.observable:
+                used_source = "measurements"
+        if used_source == "measurements":
+            est = estimate_time_offset(meas, seq.imu, cfg.time_offset)
         offset = est.offset_s
         events.append({"type": "time_offset", "t_s": t_first, "offset_s": offset, "observable": est.observable,
-                       "contrast": est.contrast, "separation": est.separation, "used": est.used, "mode": "estimate"})
+                       "contrast": est.contrast, "separation": est.separation, "used": est.used, "mode": "estimate",
+                       "source": used_source})
     imu = shift_imu(seq.imu, offset)
 
     wheel = (seq.wheel, seq.sensors.wheel) if seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None else None

@@ -1,0 +1,46 @@
+"""Image-only rotation for the time-offset search: known shifts, and a misaligned simulated walk."""
+import numpy as np
+import pytest
+
+from hybrid_tio.core.conventions import so3_log
+from hybrid_tio.core.sensors import CameraSensor
+from hybrid_tio.core.writer import SequenceWriter
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.factors.graph_config import TimeOffsetConfig
+from hybrid_tio.factors.image_rotation import image_rotations
+from hybrid_tio.factors.time_offset import estimate_time_offset
+from tests.conftest import write_tiny_sequence
+
+
+def test_known_image_shift_gives_the_rotation_about_the_camera_y_axis(tmp_path):
+    """Scene content moving 3 px left per frame = the camera turning right by 3 / fx rad per frame about
+    its y axis; a static fixed pattern on top (as in a bolometer) must not pull the estimate to zero."""
+    root = write_tiny_sequence(tmp_path / "s", n_frames=2, width=64, height=48)
+    seq = Sequence.open(root)
+    rng = np.random.default_rng(1)
+    scene = 400 * rng.standard_normal((48, 64 + 3 * 20))
+    fpn = 100 * rng.standard_normal((48, 64))
+    w = SequenceWriter(tmp_path / "shift", name="shift", platform="handheld", sensors=seq.sensors)
+    for k in range(20):
+        w.add_frame("thermal", 1_000_000_000 + k * 100_000_000, (16384 + scene[:, 3 * k:3 * k + 64] + fpn).astype(np.uint16))
+    w.write_imu("imu", seq.imu.stamps_ns, seq.imu.gyro, seq.imu.accel)
+    shifted = Sequence.open(w.close())
+    cam: CameraSensor = shifted.sensors.thermal
+    rots = image_rotations(shifted.thermal, cam)
+    assert len(rots) == 19
+    w_cam = np.array([so3_log(r.T[:3, :3]) for r in rots])  # T_body_sensor is identity: body = camera axes
+    np.testing.assert_allclose(w_cam[:, 1], 3.0 / cam.intrinsics[0], rtol=0.05)
+    assert np.abs(w_cam[:, 0]).max() < 0.1 * 3.0 / cam.intrinsics[0]
+    assert np.abs(w_cam[:, 2]).max() < 1e-12  # roll about the optical axis is not observed
+
+
+@pytest.mark.slow
+def test_offset_from_images_on_a_misaligned_simulated_walk(tmp_path):
+    from hybrid_tio.sim.config import SimConfig
+    from hybrid_tio.sim.simulate import simulate_sequence
+
+    out = simulate_sequence(SimConfig(scenario="office", duration_s=25.0, seed=3, time_offset_imu_s=1.3), tmp_path / "walk", progress=False)
+    seq = Sequence.open(out)
+    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, TimeOffsetConfig())
+    assert est.observable
+    assert est.offset_s == pytest.approx(1.3, abs=0.02)
