@@ -81,7 +81,7 @@ def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffset
     offset = float(fine[j] + np.clip(shift, -1.0, 1.0) * step)
     med, best_cost = float(np.median(cost[finite])), max(float(fc[j]), 1e-12)
     separation = (med - best_cost) * len(meas)  # summed whitened cost the best offset saves over a typical one
-    observable = separation >= cfg.min_separation
+    observable = separation >= cfg.min_separation and separation >= cfg.min_separation_per_window * len(meas)
     return OffsetEstimate(offset if observable else 0.0, observable, med / best_cost, separation, len(meas))
 
 
