@@ -15,6 +15,7 @@ window restarts after it), ``imu_saturated``, ``relpose_gated`` (chi-square gate
 """
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field
 
@@ -269,7 +270,15 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     imu_path = seq.root / "imu" / "data.csv"
     if seq.imu is None or len(seq.imu) < 2:
         raise DataError(imu_path, "graph mode needs the body IMU: fewer than 2 samples")
-    meas, events, source = measurement_source(seq, opts, cfg)
+    # The offset from the images comes first, so that the network reads IMU windows of the right time.
+    from_images = None
+    if cfg.time_offset.mode == "estimate" and cfg.time_offset.source == "images":
+        from_images = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg.time_offset)
+    net_seq = seq
+    if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
+        net_seq = copy.copy(seq)
+        net_seq.imu = shift_imu(seq.imu, from_images.offset_s)
+    meas, events, source = measurement_source(net_seq, opts, cfg)
 
     if cfg.nuc.enabled and len(seq.thermal) > 2:
         mad, level = frame_changes(seq.thermal, cfg.nuc.stride)
@@ -286,13 +295,9 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         offset = cfg.time_offset.value_s
         events.append({"type": "time_offset", "t_s": t_first, "offset_s": offset, "mode": "fixed"})
     else:
-        est, used_source = None, cfg.time_offset.source
-        if used_source == "images":
-            est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg.time_offset)
-            if not est.observable:
-                used_source = "measurements"
-        if used_source == "measurements":
-            est = estimate_time_offset(meas, seq.imu, cfg.time_offset)
+        est, used_source = from_images, "images"
+        if est is None or not est.observable:
+            est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
         offset = est.offset_s
         events.append({"type": "time_offset", "t_s": t_first, "offset_s": offset, "observable": est.observable,
                        "contrast": est.contrast, "separation": est.separation, "used": est.used, "mode": "estimate",

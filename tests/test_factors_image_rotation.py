@@ -34,13 +34,41 @@ def test_known_image_shift_gives_the_rotation_about_the_camera_y_axis(tmp_path):
     assert np.abs(w_cam[:, 2]).max() < 1e-12  # roll about the optical axis is not observed
 
 
-@pytest.mark.slow
-def test_offset_from_images_on_a_misaligned_simulated_walk(tmp_path):
+@pytest.fixture(scope="module")
+def misaligned_walk(tmp_path_factory):
     from hybrid_tio.sim.config import SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
-    out = simulate_sequence(SimConfig(scenario="office", duration_s=25.0, seed=3, time_offset_imu_s=1.3), tmp_path / "walk", progress=False)
-    seq = Sequence.open(out)
+    out = tmp_path_factory.mktemp("walk") / "walk"
+    return simulate_sequence(SimConfig(scenario="office", duration_s=25.0, seed=3, time_offset_imu_s=1.3), out, progress=False)
+
+
+@pytest.mark.slow
+def test_offset_from_images_on_a_misaligned_simulated_walk(misaligned_walk):
+    seq = Sequence.open(misaligned_walk)
     est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, TimeOffsetConfig())
     assert est.observable
     assert est.offset_s == pytest.approx(1.3, abs=0.02)
+
+
+@pytest.mark.slow
+def test_graph_feeds_the_network_imu_on_the_camera_clock(misaligned_walk, monkeypatch):
+    """Graph mode estimates the offset from the images first, so the network reads IMU windows of the
+    right time; the run reports the offset in truth's convention."""
+    from hybrid_tio.app.runner import RunOptions
+    from hybrid_tio.factors.graph_mode import estimate_graph
+    from hybrid_tio.factors.oracle import oracle_relative_poses
+    from hybrid_tio.learned import inference
+
+    seen = {}
+
+    def fake_network(seq, model_dir):
+        seen["imu_t0_ns"] = int(seq.imu.stamps_ns[0])
+        return oracle_relative_poses(seq.groundtruth, seq.thermal.stamps_ns[::3], 0.005, 0.01, np.random.default_rng(0))
+
+    monkeypatch.setattr(inference, "predict_relative_poses", fake_network, raising=False)
+    seq = Sequence.open(misaligned_walk)
+    out = estimate_graph(seq, RunOptions())
+    assert out.info["time_offset_s"] == pytest.approx(1.3, abs=0.02)
+    shift_ns = int(seq.imu.stamps_ns[0]) - seen["imu_t0_ns"]
+    assert shift_ns == pytest.approx(1.3e9, abs=0.02e9)
