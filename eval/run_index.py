@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_tio.core.covariance_file import read_covariance_csv
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.relpose import RelativePose, read_measurements
 from hybrid_tio.core.trajectory import Trajectory, read_tum
@@ -26,7 +27,6 @@ MODE_METHODS: dict[str, str] = {
 END2END_VARIANTS: dict[str, str] = {"all_sf": "DeepTIO", "imu_thermal_sf": "Vanilla DeepTIO"}
 """end2end model variant (run.json ``variant``) -> method name; other variants read "DeepTIO (<variant>)"."""
 
-COVARIANCE_COLUMNS = 1 + 36 + 9
 """``covariance.csv``: t_s, 36 pose-covariance entries (row-major, GTSAM order), 9 velocity entries."""
 
 
@@ -132,26 +132,3 @@ def find_sequence_dirs(root: str | Path) -> list[Path]:
     return sorted(found)
 
 
-def read_covariance_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``covariance.csv`` -> (stamps_s (N,), pose covariances (N,6,6) GTSAM order [rot, trans],
-    velocity covariances (N,3,3)). Malformed rows raise ``DataError`` naming the line."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "file not found")
-    rows = []
-    for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
-        s = raw.strip()
-        if not s or s.startswith("t_s") or s.startswith("#"):
-            continue
-        parts = s.split(",")
-        if len(parts) != COVARIANCE_COLUMNS:
-            raise DataError(path, f"expected {COVARIANCE_COLUMNS} columns, got {len(parts)}", line=lineno)
-        try:
-            v = np.array([float(x) for x in parts])
-        except ValueError:
-            raise DataError(path, "unparsable row", line=lineno) from None
-        if not np.all(np.isfinite(v)):
-            raise DataError(path, "NaN or infinite value", line=lineno)
-        rows.append(v)
-    a = np.array(rows).reshape(-1, COVARIANCE_COLUMNS)
-    return a[:, 0], a[:, 1:37].reshape(-1, 6, 6), a[:, 37:].reshape(-1, 3, 3)

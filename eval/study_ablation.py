@@ -516,7 +516,7 @@ def _markdown(res: dict, cfg: AblationStudyConfig, per_seq: dict[str, dict[str, 
     lines += [f"- graph fusion lowers ATE against end2end for {len(gb)} of {n_both} variants" + (f" ({', '.join(gb)})" if gb else ""), ""]
     cells = {(s, f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}"): tables.Cell(r["ate_m"]) if _finite(r.get("ate_m"))
              else tables.Cell(status="n/a") for v in cfg.variants for s, r in per_seq[v].items()}
-    shape = tables.TableShape(f"end2end ATE (m) per test sequence and variant", tuple(dict.fromkeys(c for _, c in cells)))
+    shape = tables.TableShape("end2end ATE (m) per test sequence and variant", tuple(dict.fromkeys(c for _, c in cells)))
     lines += ["## Per sequence", "", tables.to_markdown(tables.build_table(shape, cells))]
     if cfg.plots:
         lines += ["![ATE per variant](plots/table3_ate.png)", ""]

@@ -26,7 +26,8 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval import calibration as cal
 from hybrid_tio.eval import plots
-from hybrid_tio.eval.run_index import find_sequence_dirs, read_covariance_csv
+from hybrid_tio.core.covariance_file import read_covariance_csv
+from hybrid_tio.eval.run_index import find_sequence_dirs
 from hybrid_tio.eval.study_cache import cached_run, code_revision
 
 

@@ -2,7 +2,6 @@
 import subprocess
 import sys
 
-import pytest
 from click.testing import CliRunner
 
 from hybrid_tio.app.cli import COMMANDS, LazyGroup, cli

@@ -134,18 +134,18 @@ def test_run_index_errors_name_the_file(tmp_path):
 
 
 def test_covariance_csv_round_trip(tmp_path):
-    from hybrid_tio.app.runner import write_covariance_csv
+    from hybrid_tio.core.covariance_file import read_covariance_csv, write_covariance_csv
 
     rng = np.random.default_rng(0)
     P, V = rng.normal(size=(3, 6, 6)), rng.normal(size=(3, 3, 3))
     write_covariance_csv(tmp_path / "covariance.csv", np.array([0.5, 1.0, 1.5]), P, V)
-    t, P2, V2 = run_index.read_covariance_csv(tmp_path / "covariance.csv")
+    t, P2, V2 = read_covariance_csv(tmp_path / "covariance.csv")
     np.testing.assert_allclose(t, [0.5, 1.0, 1.5])
     np.testing.assert_allclose(P2, P, rtol=1e-9)
     np.testing.assert_allclose(V2, V, rtol=1e-9)
     (tmp_path / "covariance.csv").write_text("t_s\n1.0,2.0\n")
     with pytest.raises(DataError, match=r"covariance.csv:2: expected 46 columns"):
-        run_index.read_covariance_csv(tmp_path / "covariance.csv")
+        read_covariance_csv(tmp_path / "covariance.csv")
 
 
 def test_cli_report(runs, monkeypatch):

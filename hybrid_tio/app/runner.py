@@ -15,6 +15,7 @@ import numpy as np
 
 from hybrid_tio.core import atomic
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions  # noqa: F401 (RunOptions re-exported for callers)
+from hybrid_tio.core.covariance_file import write_covariance_csv
 from hybrid_tio.core.relpose import write_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import write_tum
@@ -38,15 +39,6 @@ def resolve_mode(mode: str) -> Callable[[Sequence, RunOptions], EstimatorOutput]
         raise ValueError(f"unknown mode {mode!r}; choose from {sorted(MODES)}")
     module, func = MODES[mode].split(":")
     return getattr(importlib.import_module(module), func)
-
-
-def write_covariance_csv(path: Path, stamps: np.ndarray, pose_cov: np.ndarray, vel_cov: np.ndarray) -> None:
-    """``covariance.csv``: t_s, 36 pose-covariance entries (row-major, GTSAM order), 9 velocity entries."""
-    header = "t_s," + ",".join(f"P{i}{j}" for i in range(6) for j in range(6)) + "," + ",".join(f"V{i}{j}" for i in range(3) for j in range(3))
-    rows = [header]
-    for t, P, V in zip(stamps, pose_cov, vel_cov):
-        rows.append(f"{t:.9f}," + ",".join(f"{x:.10g}" for x in np.ravel(P)) + "," + ",".join(f"{x:.10g}" for x in np.ravel(V)))
-    atomic.write_text(path, "\n".join(rows) + "\n")
 
 
 def run(mode: str, sequence: str | Path, out: str | Path, options: RunOptions | None = None) -> dict:
