@@ -187,6 +187,12 @@ class TimeOffsetConfig:
     """The estimate is accepted only when (median cost - best cost) x windows reaches this (a
     chi-square log-likelihood gap; a turn contributes ~20 per window); otherwise the motion does not
     make the offset observable and 0 is used (with an event)."""
+    min_turning_windows: int = 100
+    """An estimate from the images also needs this many windows turning by more than ``turning_rad``: the offset is
+    seen only through rotation, and a short or mostly still stretch aliases (a 6 s walk with a 3 s
+    standstill gave a spurious -1.5 s; test-split hand-held sequences have 166-215)."""
+    turning_rad: float = 0.02
+    """Rotation of a window that counts as turning, rad."""
     min_separation_per_window: float = 2.0
     """The same gap per window must also reach this: a long sequence of weak evidence (a slow planar
     robot, whose image shifts are dominated by parallax) must not pass on its length alone (on the

@@ -273,7 +273,8 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     # The offset from the images comes first, so that the network reads IMU windows of the right time.
     from_images = None
     if cfg.time_offset.mode == "estimate" and cfg.time_offset.source == "images":
-        from_images = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg.time_offset)
+        from_images = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg.time_offset,
+                                          min_turning=cfg.time_offset.min_turning_windows)
     net_seq = seq
     if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
         net_seq = copy.copy(seq)

@@ -17,6 +17,8 @@ from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 
+MIN_COVERAGE = 0.9
+"""Fraction of the windows a candidate offset's shifted IMU must cover for its cost to count."""
 TRUNCATION = 25.0
 """Per-measurement cost cap (squared whitened residual): wrong offsets saturate, outliers stay bounded."""
 
@@ -43,7 +45,8 @@ def _gyro_integral(imu: ImuData) -> tuple[np.ndarray, np.ndarray]:
 
 
 def offset_cost(meas: list[RelativePose], imu: ImuData, offsets_s: np.ndarray) -> np.ndarray:
-    """Mean truncated whitened cost per candidate offset (s); inf where under half the windows are covered."""
+    """Mean truncated whitened cost per candidate offset (s); inf where the shifted IMU covers under
+    ``MIN_COVERAGE`` of the windows (a cost over a few windows, e.g. only a standstill, is no evidence)."""
     t, C = _gyro_integral(imu)
     t0 = np.array([m.t0_ns - imu.stamps_ns[0] for m in meas]) / NS_PER_S
     t1 = np.array([m.t1_ns - imu.stamps_ns[0] for m in meas]) / NS_PER_S
@@ -58,11 +61,14 @@ def offset_cost(meas: list[RelativePose], imu: ImuData, offsets_s: np.ndarray) -
     cost = np.minimum(np.sum((pred - r[None]) ** 2, axis=-1) / var[None], TRUNCATION)
     n = valid.sum(axis=1)
     mean = np.where(valid, cost, 0.0).sum(axis=1) / np.maximum(n, 1)
-    return np.where(n >= 0.5 * len(meas), mean, np.inf)
+    return np.where(n >= MIN_COVERAGE * len(meas), mean, np.inf)
 
 
-def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffsetConfig) -> OffsetEstimate:
-    """Search ``[-cfg.search_s, cfg.search_s]`` for the offset that best aligns rotations with the gyro."""
+def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffsetConfig, min_turning: int = 0) -> OffsetEstimate:
+    """Search ``[-cfg.search_s, cfg.search_s]`` for the offset that best aligns rotations with the gyro.
+
+    ``min_turning``: windows turning by more than ``cfg.turning_rad`` needed for an observable estimate
+    (noisy sources such as image shifts need many; precise relative poses need none)."""
     if len(meas) < 3 or len(imu) < 2:
         return OffsetEstimate(0.0, False, 1.0, 0.0, len(meas))
     grid = np.arange(-cfg.search_s, cfg.search_s + 0.5 * cfg.coarse_step_s, cfg.coarse_step_s)
@@ -81,7 +87,11 @@ def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffset
     offset = float(fine[j] + np.clip(shift, -1.0, 1.0) * step)
     med, best_cost = float(np.median(cost[finite])), max(float(fc[j]), 1e-12)
     separation = (med - best_cost) * len(meas)  # summed whitened cost the best offset saves over a typical one
-    observable = separation >= cfg.min_separation and separation >= cfg.min_separation_per_window * len(meas)
+    # A minimum on the edge of the search range is no estimate: the cost there averages over only the
+    # windows the shifted IMU still covers, and the true minimum may lie outside.
+    inside = abs(offset) < cfg.search_s - cfg.coarse_step_s
+    turning = sum(1 for m in meas if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
+    observable = inside and turning >= min_turning and separation >= cfg.min_separation and separation >= cfg.min_separation_per_window * len(meas)
     return OffsetEstimate(offset if observable else 0.0, observable, med / best_cost, separation, len(meas))
 
 

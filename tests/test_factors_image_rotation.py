@@ -46,7 +46,8 @@ def misaligned_walk(tmp_path_factory):
 @pytest.mark.slow
 def test_offset_from_images_on_a_misaligned_simulated_walk(misaligned_walk):
     seq = Sequence.open(misaligned_walk)
-    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, TimeOffsetConfig())
+    cfg = TimeOffsetConfig()
+    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg, min_turning=cfg.min_turning_windows)
     assert est.observable
     assert est.offset_s == pytest.approx(1.3, abs=0.02)
 
@@ -72,3 +73,15 @@ def test_graph_feeds_the_network_imu_on_the_camera_clock(misaligned_walk, monkey
     assert out.info["time_offset_s"] == pytest.approx(1.3, abs=0.02)
     shift_ns = int(seq.imu.stamps_ns[0]) - seen["imu_t0_ns"]
     assert shift_ns == pytest.approx(1.3e9, abs=0.02e9)
+
+
+def test_weak_image_evidence_is_not_an_estimate(tmp_path):
+    """Six seconds that are half standing still: the image evidence is weak and aliases (a spurious
+    offset near the edge of the +-2.5 s range). It must be reported unobservable, never applied."""
+    from hybrid_tio.sim.config import SimConfig
+    from hybrid_tio.sim.simulate import simulate_sequence
+
+    seq = Sequence.open(simulate_sequence(SimConfig(scenario="corridor", duration_s=6.0, seed=7), tmp_path / "short", progress=False))
+    cfg = TimeOffsetConfig()
+    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg, min_turning=cfg.min_turning_windows)
+    assert not est.observable and est.offset_s == 0.0
