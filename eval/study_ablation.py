@@ -36,9 +36,9 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.run_index import load_run
 from hybrid_tio.eval.study_cache import cached_run, code_revision
-from hybrid_tio.eval.study_training import (BudgetConfig, Log, Platform, TrainLog, TrainUnit, budget, budget_text, budgeted, ensure_trained,
-                                            full_budget_estimate, l2_unit, no_log, select_splits, shared_unit, sized,
-                                            training_revision, variant_unit, write_training_manifest)
+from hybrid_tio.eval.study_training import (BudgetConfig, Log, Platform, TrainLog, TrainUnit, budget, budget_text, ensure_trained,
+                                            full_budget_estimate, l2_unit, no_log, prepare_training, shared_unit, training_revision,
+                                            variant_unit)
 from hybrid_tio.learned import checkpoint, normalisation
 from hybrid_tio.learned.dataset import PairDataset
 from hybrid_tio.learned.model import build, count_params
@@ -371,10 +371,8 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfi
         variant(v)
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
-    cache = Path(train_cache) if train_cache else out_dir / "train"
-    splits = select_splits(Path(data_dir), cfg.platform, cfg.budget)
-    manifest_dir = write_training_manifest(cache / "data", splits)
-    base = budgeted(sized(cfg.train, splits.train[0]), cfg.budget)
+    setup = prepare_training(data_dir, out_dir, train_cache, cfg.platform, cfg.budget, cfg.train)
+    cache, splits, manifest_dir, base = setup.cache, setup.splits, setup.manifest_dir, setup.base
     record = TrainLog()
     notes: list[str] = []
     needs_h = any(variant(v).halluc for v in cfg.variants) or cfg.table1

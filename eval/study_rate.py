@@ -30,8 +30,8 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots
 from hybrid_tio.eval.run_index import load_run
 from hybrid_tio.eval.study_cache import cached_run, code_revision
-from hybrid_tio.eval.study_training import (BudgetConfig, Log, Platform, TrainLog, budget_text, budgeted, ensure_trained, no_log, select_splits,
-                                            shared_unit, sized, training_revision, variant_unit, write_training_manifest)
+from hybrid_tio.eval.study_training import (BudgetConfig, Log, Platform, TrainLog, budget_text, ensure_trained, no_log, prepare_training,
+                                            shared_unit, training_revision, variant_unit)
 from hybrid_tio.learned.bundle import BundleConfig
 from hybrid_tio.learned.dataset import frame_stride
 from hybrid_tio.learned.presets import variant
@@ -152,10 +152,8 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | 
         raise ConfigError("no frame gaps to evaluate")
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
-    cache = Path(train_cache) if train_cache else out_dir / "train"
-    splits = select_splits(Path(data_dir), cfg.platform, cfg.budget)
-    manifest_dir = write_training_manifest(cache / "data", splits)
-    base = budgeted(sized(cfg.train, splits.train[0]), cfg.budget)
+    setup = prepare_training(data_dir, out_dir, train_cache, cfg.platform, cfg.budget, cfg.train)
+    cache, splits, manifest_dir, base = setup.cache, setup.splits, setup.manifest_dir, setup.base
     multi = dataclasses.replace(base, data=dataclasses.replace(base.data, gap_factors=list(cfg.multi_rate_factors)))
     record = TrainLog()
     shared_dir = ensure_trained(shared_unit(base), manifest_dir, cache, record, log) if v.halluc else None

@@ -358,3 +358,28 @@ def sized(cfg: TrainConfig, seq_path: Path) -> TrainConfig:
     """``cfg`` with the network's input size set to the sequence's thermal size (px)."""
     cam = Sequence.open(seq_path).sensors.thermal
     return dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, width=cam.width, height=cam.height))
+
+
+@dataclass
+class TrainingSetup:
+    """What every learning study starts from: its splits, their cached training manifest and the base
+    training config (input size from the data, epochs from the budget)."""
+
+    cache: Path
+    """Folder of cached trained models."""
+    splits: Splits
+    """Train/validation/test sequences after the platform filter and budget."""
+    manifest_dir: Path
+    """Folder holding the training manifest of ``splits``."""
+    base: TrainConfig
+    """The study's training config, sized and budgeted."""
+
+
+def prepare_training(data_dir: str | Path, out_dir: Path, train_cache: str | Path | None, platform: Platform,
+                     b: BudgetConfig, train_cfg: TrainConfig) -> TrainingSetup:
+    """Select the splits, write their manifest into the cache (default ``out_dir/train``) and size and
+    budget ``train_cfg``."""
+    cache = Path(train_cache) if train_cache else out_dir / "train"
+    splits = select_splits(Path(data_dir), platform, b)
+    manifest_dir = write_training_manifest(cache / "data", splits)
+    return TrainingSetup(cache, splits, manifest_dir, budgeted(sized(train_cfg, splits.train[0]), b))
