@@ -15,7 +15,7 @@ from pathlib import Path
 
 from hybrid_tio.app.runner import RunOptions, run
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.learned.dataset import read_manifest
+from hybrid_tio.core.manifest import read_manifest
 
 MODES = {
     "handheld": ("end2end", "graph", "vinet", "vio", "zupt", "imu"),

@@ -18,7 +18,7 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.calibration import measurement_errors, nees
 from hybrid_tio.eval.metrics import evaluate
-from hybrid_tio.learned.dataset import read_manifest
+from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.learned.train import CHI2_6_95
 
 

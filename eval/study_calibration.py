@@ -170,7 +170,7 @@ def split_sequences(data_dir: Path, cfg: CalibrationStudyConfig) -> dict[str, li
     tags or path contain the split's name."""
     data_dir = Path(data_dir)
     if (data_dir / "manifest.yaml").is_file():
-        from hybrid_tio.learned.dataset import read_manifest
+        from hybrid_tio.core.manifest import read_manifest
 
         lists = read_manifest(data_dir)
         out = {}

@@ -33,7 +33,8 @@ from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval.study_cache import content_hash
 from hybrid_tio.learned import checkpoint
-from hybrid_tio.learned.dataset import PairDataset, read_manifest
+from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.learned.dataset import PairDataset
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.presets import variant
 from hybrid_tio.learned.train import TrainConfig, train, train_preset
@@ -140,10 +141,20 @@ def select_splits(data_dir: Path, platform: Platform, b: BudgetConfig) -> Splits
 
 
 def write_training_manifest(folder: Path, splits: Splits) -> Path:
-    """``folder/manifest.yaml`` listing the selected train/val sequences by absolute path; returns ``folder``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    doc = {"train": [str(p.resolve()) for p in splits.train], "val": [str(p.resolve()) for p in splits.val], "test": []}
-    atomic.write_text(folder / "manifest.yaml", yaml.safe_dump(doc, sort_keys=False))
+    """``folder/manifest.yaml`` listing the selected train/val sequences, each reached through a link
+    ``folder/sequences/<name>`` (manifest entries stay inside their folder); returns ``folder``."""
+    links = folder / "sequences"
+    links.mkdir(parents=True, exist_ok=True)
+    names: dict[str, list[str]] = {"train": [], "val": [], "test": []}
+    for split, paths in (("train", splits.train), ("val", splits.val)):
+        for p in paths:
+            link = links / p.name
+            if link.is_symlink() and link.resolve() != p.resolve():
+                link.unlink()
+            if not link.is_symlink():
+                link.symlink_to(p.resolve(), target_is_directory=True)
+            names[split].append(f"sequences/{p.name}")
+    atomic.write_text(folder / "manifest.yaml", yaml.safe_dump(names, sort_keys=False))
     return folder
 
 

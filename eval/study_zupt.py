@@ -182,7 +182,7 @@ def select_sequences(data_dir: Path, cfg: ZuptStudyConfig) -> list[Sequence]:
     data_dir = Path(data_dir)
     manifest = data_dir / "manifest.yaml"
     if manifest.is_file():
-        from hybrid_tio.learned.dataset import read_manifest
+        from hybrid_tio.core.manifest import read_manifest
 
         lists = read_manifest(data_dir)
         key = "val" if cfg.split == "validation" else cfg.split

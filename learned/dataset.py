@@ -11,10 +11,8 @@ A training sample is a cut of ``cut_length`` consecutive pairs (paper: 8).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-import yaml
 
 from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.errors import DataError
@@ -194,33 +192,3 @@ class PairDataset:
                     ysr.append(np.stack([self._pair_labels(c.seq, int(a), int(b), "rgb") for a, b in zip(c.frames[:-1], c.frames[1:])]))
         f32 = lambda xs: np.stack(xs).astype(np.float32) if xs else None  # noqa: E731
         return Batch(f32(th), f32(imu), f32(ys) if labels else None, f32(rgb), f32(ysr))
-
-
-def read_manifest(root: str | Path) -> dict[str, list[Path]]:
-    """Split lists of a suite folder: ``manifest.yaml`` with ``train``, ``val`` (or ``validation``) and
-    ``test`` lists of sequence names or paths relative to the suite folder (or mappings with a
-    ``path``/``name`` key), at the top level or under ``splits`` (``hybrid_tio.sim.suite``)."""
-    root = Path(root)
-    path = root / "manifest.yaml"
-    if not path.is_file():
-        raise DataError(path, "suite manifest not found (needs train/val/test lists)")
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise DataError(path, f"invalid YAML: {exc}") from None
-    if not isinstance(doc, dict):
-        raise DataError(path, "top level must be a mapping")
-    splits = doc.get("splits", doc)
-    out: dict[str, list[Path]] = {}
-    for split, alias in (("train", "train"), ("val", "validation"), ("test", "test")):
-        items = splits.get(split) or splits.get(alias) or []
-        paths = []
-        for it in items:
-            name = it.get("path", it.get("name")) if isinstance(it, dict) else it
-            if not isinstance(name, str):
-                raise DataError(path, f"entry {it!r} of {split} is not a sequence name")
-            paths.append(root / name)
-        out[split] = paths
-    if not out["train"]:
-        raise DataError(path, "the train split is empty")
-    return out

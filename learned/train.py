@@ -37,7 +37,8 @@ from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.learned import checkpoint, normalisation
 from hybrid_tio.learned.bundle import BundleConfig, save_bundle
-from hybrid_tio.learned.dataset import Batch, DataConfig, PairDataset, read_manifest
+from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.learned.dataset import Batch, DataConfig, PairDataset
 from hybrid_tio.learned.encoders import FlowNetSEncoder
 from hybrid_tio.learned.flow_pretrain import FlowHeads, FlowPretrainConfig, multiscale_epe, pretrain_encoder, render_flow_pairs
 from hybrid_tio.learned.losses import PoseLossConfig, gaussian_nll, hallucination_loss, pose_loss

@@ -12,7 +12,9 @@ from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.writer import SequenceWriter
-from hybrid_tio.learned.dataset import DataConfig, PairDataset, frame_stride, imu_window, read_manifest
+from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.learned.dataset import DataConfig, PairDataset, frame_stride, imu_window
 from hybrid_tio.learned.encoders import conv_output_size
 from hybrid_tio.learned.normalisation import compute
 from hybrid_tio.learned.presets import EncoderConfig, ModelConfig
@@ -192,3 +194,10 @@ def test_normalisation_known_values_and_bad_file(tmp_path):
     (tmp_path / "bad.json").write_text('{"thermal_mean": 1}')
     with pytest.raises(DataError, match="bad.json: malformed normalisation statistics"):
         normalisation.load(tmp_path / "bad.json")
+
+
+@pytest.mark.parametrize("entry", ["/etc", "../elsewhere", "a/../../b"])
+def test_manifest_entries_may_not_leave_the_suite_folder(tmp_path, entry):
+    (tmp_path / "manifest.yaml").write_text(f"train: ['{entry}']\n")
+    with pytest.raises(DataError, match="outside the suite folder"):
+        read_manifest(tmp_path)
