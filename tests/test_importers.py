@@ -10,7 +10,7 @@ from hybrid_tio.core.conventions import R_from_euler, make_T, quat_xyzw_from_R
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.importers.rosbag import decode_image, import_rosbag
-from test_sequence_io import run_cli
+from tests.support.cli import run_cli
 
 pytest.importorskip("rosbags")
 from rosbags.rosbag1 import Writer as Writer1  # noqa: E402

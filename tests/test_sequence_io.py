@@ -2,33 +2,16 @@
 the file and the line or timestamp, from the library and from the CLI (exit 2, stderr, no traceback)."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-from conftest import write_tiny_sequence
-from hybrid_tio.app.cli import main
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
-
-
-def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
-    """Run ``hybrid_tio.app.cli:main`` in-process; returns (exit code, stdout, stderr)."""
-    old = sys.argv
-    sys.argv = ["hybrid-tio", *args]
-    try:
-        main()
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    finally:
-        sys.argv = old
-    out, err = capsys.readouterr()
-    assert "Traceback" not in out + err
-    return code, out, err
+from tests.support.cli import run_cli
+from tests.support.sequences import write_tiny_sequence
 
 
 def edit_lines(path: Path, fn) -> None:
@@ -72,7 +55,7 @@ def test_missing_png(seq, capsys):
 def test_corrupt_png(seq, capsys):
     f = _thermal_file(seq, 1)
     f.write_bytes(f.read_bytes()[:40])  # truncated file
-    with pytest.raises(DataError, match=rf"{f.name}:3 \(t={f.stem} ns\): corrupt"):
+    with pytest.raises(DataError, match=rf"thermal/data.csv:3 \(t={f.stem} ns\): image .*{f.name}: corrupt"):
         Sequence.open(seq).thermal.load(1)
     code, _, err = run_cli(["validate", str(seq)], capsys)
     assert code == 2 and f.name in err and "corrupt" in err
@@ -87,7 +70,7 @@ def test_wrong_bit_depth_channels_or_size(seq, capsys, img, match):
     with pytest.raises(DataError, match=match):
         Sequence.open(seq).thermal.load(0)
     code, _, err = run_cli(["validate", str(seq)], capsys)
-    assert code == 2 and f"{f.name}:2" in err and match in err
+    assert code == 2 and f"thermal/data.csv:2 (t={f.stem} ns): image {f}: " in err and match in err
 
 
 def test_non_monotonic_and_duplicate_timestamps(seq, capsys):
@@ -190,3 +173,59 @@ def test_writer_orders_rows_refuses_duplicates_and_takes_sensors_at_close(tmp_pa
     s = Sequence.open(tmp_path / "w")
     assert s.thermal.stamps_ns.tolist() == [100, 200, 300] and s.thermal.load(2)[0, 0] == 300
     assert s.platform == "robot" and s.sensors.thermal.intrinsics == [1.0, 1.0, 2.5, 2.0]
+
+
+def test_a_byte_order_mark_is_accepted(seq):
+    for csv in (seq / "imu" / "data.csv", seq / "thermal" / "data.csv"):
+        csv.write_bytes(b"\xef\xbb\xbf" + csv.read_bytes())
+    (seq / "sequence.yaml").write_bytes(b"\xef\xbb\xbf" + (seq / "sequence.yaml").read_bytes())
+    s = Sequence.open(seq)
+    assert (len(s.imu), len(s.thermal), s.findings) == (70, 6, [])
+
+
+def test_an_unparsable_value_names_its_column(seq):
+    edit_lines(seq / "imu" / "data.csv", lambda L: L[:4] + [L[4].replace(",9.80665", ",9.8O665", 1)] + L[5:])
+    with pytest.raises(DataError, match=r"imu/data.csv:5 \(t=\d+ ns\): column 7: unparsable value '9.8O665'"):
+        Sequence.open(seq)
+
+
+@pytest.mark.parametrize("field,value", [("rate_hz", "fast"), ("gyro_noise_density", "[1, 2]"), ("saturation_accel", "true")])
+def test_a_bad_sensor_field_names_the_field_and_its_line(seq, capsys, field, value):
+    yml = seq / "sequence.yaml"
+    lines = yml.read_text().splitlines()
+    imu_at = lines.index("  imu:")
+    k = next(i for i in range(imu_at, len(lines)) if lines[i].strip().startswith(f"{field}:"))
+    lines[k] = f"    {field}: {value}"
+    yml.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError, match=rf"sequence.yaml:{k + 1}: sensors.imu.{field}: expected a number, got "):
+        Sequence.open(seq)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and f"sequence.yaml:{k + 1}: sensors.imu.{field}" in err
+
+
+def test_unusable_imu_rows_are_dropped_and_become_input_events(seq):
+    def edit(L):
+        for row, accel_x in ((6, "1e6"), (7, "1e20"), (12, "nan")):  # file lines 7, 8 and 13
+            cells = L[row].split(",")
+            cells[4] = accel_x
+            L[row] = ",".join(cells)
+        return L
+    edit_lines(seq / "imu" / "data.csv", edit)
+    s = Sequence.open(seq)
+    assert len(s.imu) == 67 and np.abs(s.imu.accel).max() < 10
+    events = [e.to_dict() for e in s.input_events()]
+    csv = seq / "imu" / "data.csv"
+    assert events == [
+        {"type": "imu_samples_dropped", "t_s": 0.95, "t_end_s": 0.96, "message": f"{csv}:7", "stream": "imu", "samples": 2,
+         "reason": "beyond the sensor range"},
+        {"type": "imu_samples_dropped", "t_s": 1.01, "message": f"{csv}:13", "stream": "imu", "samples": 1,
+         "reason": "non-finite value"},
+    ]
+    assert [(f.level, f.line) for f in s.findings if f.level == "error"] == [("error", 13), ("error", 7)]
+
+
+def test_a_long_imu_hole_is_an_input_event(tmp_path):
+    seq = write_tiny_sequence(tmp_path / "s", n_frames=40)
+    edit_lines(seq / "imu" / "data.csv", lambda L: [x for x in L if x.startswith("#") or not 2e9 < int(x.split(",")[0]) < 4e9])
+    assert [e.to_dict() for e in Sequence.open(seq).input_events()] == [
+        {"type": "imu_gap", "t_s": 2.0, "t_end_s": 4.0, "stream": "imu", "duration_s": 2.0}]

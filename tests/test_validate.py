@@ -6,11 +6,17 @@ import json
 import numpy as np
 import pytest
 
-from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors, WheelSensor
+from hybrid_tio.core.sensors import (
+    CameraSensor,
+    ImuSensor,
+    Radiometry,
+    Sensors,
+    WheelSensor,
+)
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.validate import validate_sequence
 from hybrid_tio.core.writer import SequenceWriter
-from test_sequence_io import run_cli
+from tests.support.cli import run_cli
 
 N, RATE, H, W = 24, 20.0, 24, 32
 
@@ -104,17 +110,34 @@ def test_bad_rgb_frame_is_reported(tmp_path, capsys):
     assert code == 2 and f.name in err
 
 
-def test_rate_mismatch_and_saturation_warnings(tmp_path):
-    seq = _write(tmp_path / "s")
+def _set_gyro_x(seq, row: int, value: str) -> None:
     csv = seq / "imu" / "data.csv"
     lines = csv.read_text().splitlines()
-    row = lines[20].split(",")
-    row[1] = "40.0"  # beyond the 34.9 rad/s gyro range
-    lines[20] = ",".join(row)
+    cells = lines[row].split(",")
+    cells[1] = value
+    lines[row] = ",".join(cells)
     csv.write_text("\n".join(lines) + "\n")
+
+
+def test_rate_mismatch_and_saturation_warnings(tmp_path):
+    seq = _write(tmp_path / "s")
+    _set_gyro_x(seq, 20, "34.9")  # at the 34.9 rad/s gyro range: saturated, still used
     text = (seq / "sequence.yaml").read_text().replace("rate_hz: 50.0", "rate_hz: 40.0")  # the wheel
     (seq / "sequence.yaml").write_text(text)
     rep = validate_sequence(seq, frames=False)
-    msgs = [f.message for f in rep.findings]
-    assert rep.ok and "1 gyro sample(s) at the sensor range 34.9 (clipped)" in msgs
-    assert "measured rate 50.000 Hz but sequence.yaml says 40 Hz" in msgs
+    found = [(f.level, f.line, f.message) for f in rep.findings]
+    assert rep.ok and ("warning", 21, "1 gyro sample(s) at the sensor range 34.9 rad s^-1 (saturated)") in found
+    assert ("warning", None, "measured rate 50.000 Hz but sequence.yaml says 40 Hz") in found
+
+
+@pytest.mark.parametrize("value", ["40.0", "1e20", "-1e6"])
+def test_a_sample_beyond_the_range_is_an_error_with_its_line(tmp_path, capsys, value):
+    seq = _write(tmp_path / "s")
+    _set_gyro_x(seq, 20, value)
+    rep = validate_sequence(seq, frames=False)
+    errors = [f for f in rep.findings if f.level == "error"]
+    assert not rep.ok and len(errors) == 1 and errors[0].line == 21 and errors[0].path.name == "data.csv"
+    assert errors[0].message.startswith("1 gyro sample(s) beyond the sensor range 34.9 rad s^-1") and "dropped" in errors[0].message
+    assert not any("saturated" in f.message for f in rep.findings)
+    code, _, err = run_cli(["validate", "--no-frames", str(seq)], capsys)
+    assert code == 2 and "imu/data.csv:21" in err and "beyond the sensor range" in err

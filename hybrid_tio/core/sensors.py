@@ -9,6 +9,27 @@ import numpy as np
 from hybrid_tio.core.errors import ConfigError
 
 
+class SensorFieldError(ConfigError):
+    """A missing or bad field of ``sensors:``; ``keys`` is its path below ``sensors`` (e.g. ``("imu", "rate_hz")``)."""
+
+    def __init__(self, where: str, keys: tuple[str, ...], message: str):
+        self.keys = keys
+        self.message = f"sensors.{'.'.join(keys)}: {message}"
+        super().__init__(f"{where}: {self.message}")
+
+
+def _number(d: dict, key: str, where: str, keys: tuple[str, ...], cast: type = float, default: Any = None) -> Any:
+    """``d[key]`` as a finite ``cast`` (float or int); ``default`` when absent and a default is given."""
+    if key not in d:
+        if default is not None:
+            return default
+        raise SensorFieldError(where, (*keys, key), "missing")
+    v = d[key]
+    if not (_is_number(v) and (cast is float or float(v).is_integer())):
+        raise SensorFieldError(where, (*keys, key), f"expected {'a number' if cast is float else 'an integer'}, got {v!r}")
+    return cast(v)
+
+
 def _matrix4(value: Any, where: str) -> np.ndarray:
     T = np.asarray(value, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
@@ -115,50 +136,63 @@ class Sensors:
     wheel: WheelSensor | None = None
 
 
-def _camera_from_dict(d: dict, where: str) -> CameraSensor:
+def _camera_from_dict(d: dict, where: str, name: str) -> CameraSensor:
+    keys = (name,)
+    if not isinstance(d, dict):
+        raise SensorFieldError(where, keys, f"expected a mapping, got {d!r}")
+    intr = d.get("intrinsics")
+    if not isinstance(intr, list) or len(intr) != 4 or not all(_is_number(x) for x in intr):
+        raise SensorFieldError(where, (*keys, "intrinsics"), f"expected [fx, fy, cx, cy] in px, got {intr!r}")
+    rad = d.get("radiometry")
     try:
-        rad = d.get("radiometry")
-        return CameraSensor(
-            rate_hz=float(d["rate_hz"]),
-            width=int(d["width"]),
-            height=int(d["height"]),
-            intrinsics=[float(x) for x in d["intrinsics"]],
-            T_body_sensor=_matrix4(d.get("T_body_sensor", np.eye(4).tolist()), where),
-            radiometry=Radiometry(**rad) if rad else None,
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        radiometry = Radiometry(**rad) if rad else None
+    except TypeError as exc:
+        raise SensorFieldError(where, (*keys, "radiometry"), str(exc)) from None
+    return CameraSensor(
+        rate_hz=_number(d, "rate_hz", where, keys),
+        width=_number(d, "width", where, keys, int),
+        height=_number(d, "height", where, keys, int),
+        intrinsics=[float(x) for x in intr],
+        T_body_sensor=_matrix4(d.get("T_body_sensor", np.eye(4).tolist()), f"{where}: sensors.{name}"),
+        radiometry=radiometry,
+    )
 
 
-def _imu_from_dict(d: dict, where: str) -> ImuSensor:
-    try:
-        kw = {k: float(d[k]) for k in ("rate_hz", "gyro_noise_density", "gyro_random_walk", "accel_noise_density", "accel_random_walk")}
-        for k in ("saturation_gyro", "saturation_accel"):
-            if k in d:
-                kw[k] = float(d[k])
-        return ImuSensor(T_body_sensor=_matrix4(d.get("T_body_sensor", np.eye(4).tolist()), where), **kw)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: missing or bad field {exc}") from None
+def _is_number(x: Any) -> bool:
+    return not isinstance(x, bool) and isinstance(x, (int, float)) and bool(np.isfinite(x))
+
+
+def _imu_from_dict(d: dict, where: str, name: str) -> ImuSensor:
+    keys = (name,)
+    if not isinstance(d, dict):
+        raise SensorFieldError(where, keys, f"expected a mapping, got {d!r}")
+    kw = {k: _number(d, k, where, keys) for k in ("rate_hz", "gyro_noise_density", "gyro_random_walk", "accel_noise_density", "accel_random_walk")}
+    for k in ("saturation_gyro", "saturation_accel"):
+        if k in d:
+            kw[k] = _number(d, k, where, keys)
+    return ImuSensor(T_body_sensor=_matrix4(d.get("T_body_sensor", np.eye(4).tolist()), f"{where}: sensors.{name}"), **kw)
 
 
 def sensors_from_dict(d: dict, where: str = "sequence.yaml") -> Sensors:
-    """Parse the ``sensors`` mapping of ``sequence.yaml``."""
+    """Parse the ``sensors`` mapping of ``sequence.yaml``. A bad field raises ``SensorFieldError`` naming it."""
     if not isinstance(d, dict) or "thermal" not in d or "imu" not in d:
         raise ConfigError(f"{where}: sensors must contain at least 'thermal' and 'imu'")
     wheel = None
     if d.get("wheel"):
         w = d["wheel"]
+        if not isinstance(w, dict):
+            raise SensorFieldError(where, ("wheel",), f"expected a mapping, got {w!r}")
         wheel = WheelSensor(
-            rate_hz=float(w["rate_hz"]),
+            rate_hz=_number(w, "rate_hz", where, ("wheel",)),
             T_body_sensor=_matrix4(w.get("T_body_sensor", np.eye(4).tolist()), f"{where}: sensors.wheel"),
-            speed_noise=float(w.get("speed_noise", 0.02)),
-            yaw_rate_noise=float(w.get("yaw_rate_noise", 0.02)),
+            speed_noise=_number(w, "speed_noise", where, ("wheel",), default=0.02),
+            yaw_rate_noise=_number(w, "yaw_rate_noise", where, ("wheel",), default=0.02),
         )
     return Sensors(
-        thermal=_camera_from_dict(d["thermal"], f"{where}: sensors.thermal"),
-        imu=_imu_from_dict(d["imu"], f"{where}: sensors.imu"),
-        rgb=_camera_from_dict(d["rgb"], f"{where}: sensors.rgb") if d.get("rgb") else None,
-        foot_imu=_imu_from_dict(d["foot_imu"], f"{where}: sensors.foot_imu") if d.get("foot_imu") else None,
+        thermal=_camera_from_dict(d["thermal"], where, "thermal"),
+        imu=_imu_from_dict(d["imu"], where, "imu"),
+        rgb=_camera_from_dict(d["rgb"], where, "rgb") if d.get("rgb") else None,
+        foot_imu=_imu_from_dict(d["foot_imu"], where, "foot_imu") if d.get("foot_imu") else None,
         wheel=wheel,
     )
 

@@ -1,9 +1,11 @@
 """Lazy reader of the on-disk sequence format (``docs/format.md``).
 
 Opening a sequence parses the CSVs and ``sequence.yaml`` (fast) but decodes no image; images
-are decoded on access. Structural faults raise ``DataError`` naming the file and line; safe
-repairs (dropped duplicate IMU rows, dropped NaN rows) and suspicious data (gaps) are kept as
-``Finding`` records so that ``validate`` can report them and estimators can react.
+are decoded on access. Structural faults raise ``DataError`` naming the file and line. Rows that
+cannot be used as read are dropped by one rule (non-finite values, identical duplicates, IMU samples
+beyond the sensor's declared range), so every consumer sees the same samples; each drop is a
+``Finding`` for ``validate`` and a typed run event (``Sequence.input_events``) that the runner puts
+in every run's ``run.json``. Suspicious data (gaps, saturation) are findings too.
 """
 from __future__ import annotations
 
@@ -17,7 +19,13 @@ import yaml
 
 from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.errors import ConfigError, DataError
-from hybrid_tio.core.sensors import Sensors, sensors_from_dict
+from hybrid_tio.core.events import EventType, RunEvent, event
+from hybrid_tio.core.sensors import (
+    ImuSensor,
+    SensorFieldError,
+    Sensors,
+    sensors_from_dict,
+)
 from hybrid_tio.core.trajectory import Trajectory, read_tum
 
 IMU_HEADER = "#timestamp [ns],w_x [rad s^-1],w_y [rad s^-1],w_z [rad s^-1],a_x [m s^-2],a_y [m s^-2],a_z [m s^-2]"
@@ -28,6 +36,28 @@ GAP_FACTOR = 2.5
 """A stream gap is any interval longer than this many nominal periods."""
 LONG_IMU_GAP_S = 0.5
 """IMU gaps longer than this (s) are errors for ``validate``; estimators cut the IMU chain there."""
+SATURATION_FRACTION = 0.999
+"""IMU samples at or beyond this fraction of the sensor's range count as saturated (clipped by the sensor)."""
+RANGE_TOLERANCE = 0.01
+"""An IMU sample beyond its sensor's declared range by more than this fraction cannot have been measured:
+it is dropped and its neighbours are bridged (samples between the range and this margin are saturated)."""
+
+
+@dataclass(frozen=True)
+class DroppedRows:
+    """Rows of a numeric stream that were read but not used (``reason``), with their stamps (ns) and lines."""
+
+    stream: str
+    reason: str
+    stamps_ns: np.ndarray
+    lines: np.ndarray
+
+    def runs(self) -> list[tuple[int, int, int]]:
+        """Runs of consecutive file lines: (first index, last index, count) into ``stamps_ns``."""
+        breaks = np.flatnonzero(np.diff(self.lines) != 1) + 1
+        starts = np.r_[0, breaks]
+        ends = np.r_[breaks, len(self.lines)]
+        return [(int(a), int(b) - 1, int(b - a)) for a, b in zip(starts, ends)]
 
 
 @dataclass
@@ -46,14 +76,16 @@ class Finding:
         return f"[{self.level}] {where}{when}: {self.message}"
 
 
-def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_cols_ok: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Parse ``#timestamp [ns],...`` rows (EuRoC/ASL style). Returns (stamps_ns int64, values (N, ncols-1),
-    line numbers). With ``extra_cols_ok`` rows may carry more columns (ignored). NaN rows are dropped
-    and identical duplicated rows removed, both recorded in ``findings``; other faults raise ``DataError``."""
+def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_cols_ok: bool = False,
+                     dropped: list[DroppedRows] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Parse ``#timestamp [ns],...`` rows (EuRoC/ASL style; a UTF-8 byte-order mark is accepted). Returns
+    (stamps_ns int64, values (N, ncols-1), line numbers). With ``extra_cols_ok`` rows may carry more
+    columns (ignored). Rows with NaN/inf (an ``error`` finding) and identical duplicated rows (a
+    ``repair``) are dropped and, when ``dropped`` is given, listed there; other faults raise ``DataError``."""
     if not path.is_file():
         raise DataError(path, "file not found")
     stamps, rows, lines = [], [], []
-    with path.open("r", encoding="utf-8", errors="replace") as fh:
+    with path.open("r", encoding="utf-8-sig", errors="replace") as fh:
         for lineno, raw in enumerate(fh, start=1):
             s = raw.strip()
             if not s or s.startswith("#"):
@@ -64,9 +96,13 @@ def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_c
             parts = parts[:ncols]
             try:
                 t = int(parts[0])
+            except ValueError:
+                raise DataError(path, f"column 1 (timestamp, integer ns): unparsable value {parts[0][:40]!r}", line=lineno) from None
+            try:
                 vals = [float(p) for p in parts[1:]]
             except ValueError:
-                raise DataError(path, f"unparsable row {s[:60]!r}", line=lineno) from None
+                col = next(k for k, p in enumerate(parts[1:], start=2) if not _is_float(p))
+                raise DataError(path, f"column {col}: unparsable value {parts[col - 1][:40]!r}", line=lineno, t_ns=t) from None
             stamps.append(t)
             rows.append(vals)
             lines.append(lineno)
@@ -77,8 +113,8 @@ def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_c
     ln = np.array(lines)
     bad = ~np.all(np.isfinite(val), axis=1)
     if bad.any():
-        idx = np.flatnonzero(bad)
-        findings.append(Finding("error", path, f"{len(idx)} row(s) with NaN/inf dropped (first shown)", int(ln[idx[0]]), int(st[idx[0]])))
+        _drop_note(path, "non-finite value", st, ln, bad, "error", f"{int(bad.sum())} row(s) with NaN/inf dropped (first shown)",
+                   findings, dropped)
         st, val, ln = st[~bad], val[~bad], ln[~bad]
         if len(st) == 0:
             raise DataError(path, "empty stream: every row is NaN")
@@ -92,11 +128,65 @@ def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_c
         if not np.all(same):
             i = int(dup[~same][0])
             raise DataError(path, "duplicate timestamp with different values", line=int(ln[i]), t_ns=int(st[i]))
-        findings.append(Finding("repair", path, f"dropped {len(dup)} duplicated row(s)", int(ln[dup[0]]), int(st[dup[0]])))
-        keep = np.ones(len(st), bool)
-        keep[dup] = False
-        st, val, ln = st[keep], val[keep], ln[keep]
+        drop = np.zeros(len(st), bool)
+        drop[dup] = True
+        _drop_note(path, "duplicated row", st, ln, drop, "repair", f"dropped {len(dup)} duplicated row(s)", findings, dropped)
+        st, val, ln = st[~drop], val[~drop], ln[~drop]
     return st, val, ln
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _drop_note(path: Path, reason: str, stamps: np.ndarray, lines: np.ndarray, mask: np.ndarray, level: Literal["error", "repair"],
+               message: str, findings: list[Finding], dropped: list[DroppedRows] | None) -> None:
+    """Record the rows under ``mask`` as dropped: one finding at the first, and a ``DroppedRows`` entry."""
+    idx = np.flatnonzero(mask)
+    findings.append(Finding(level, path, message, int(lines[idx[0]]), int(stamps[idx[0]])))
+    if dropped is not None:
+        dropped.append(DroppedRows(path.parent.name, reason, stamps[idx].copy(), lines[idx].copy()))
+
+
+def imu_range_check(path: Path, stamps: np.ndarray, lines: np.ndarray, gyro: np.ndarray, accel: np.ndarray, sensor: ImuSensor,
+                    findings: list[Finding]) -> np.ndarray:
+    """Mask of samples beyond the declared range (``RANGE_TOLERANCE``): each axis group gives one error
+    finding at its first such row. Samples at the range (saturated, still used) give one warning per group."""
+    out = np.zeros(len(stamps), bool)
+    for what, values, limit, unit in (("gyro", gyro, sensor.saturation_gyro, "rad s^-1"), ("accel", accel, sensor.saturation_accel, "m s^-2")):
+        peak = np.max(np.abs(values), axis=1)
+        beyond = peak > limit * (1.0 + RANGE_TOLERANCE)
+        at = (peak >= SATURATION_FRACTION * limit) & ~beyond
+        if beyond.any():
+            i = int(np.flatnonzero(beyond)[0])
+            findings.append(Finding("error", path, f"{int(beyond.sum())} {what} sample(s) beyond the sensor range {limit:g} {unit} "
+                                    f"(first |value| {peak[i]:.6g}): impossible, dropped and bridged", int(lines[i]), int(stamps[i])))
+        if at.any():
+            i = int(np.flatnonzero(at)[0])
+            findings.append(Finding("warning", path, f"{int(at.sum())} {what} sample(s) at the sensor range {limit:g} {unit} (saturated)",
+                                    int(lines[i]), int(stamps[i])))
+        out |= beyond
+    return out
+
+
+def yaml_line(text: str, keys: tuple[str, ...]) -> int | None:
+    """1-based line of the value at the key path ``keys`` of a YAML document (as deep as the path
+    exists), or None. Composes nodes only: no tag is constructed."""
+    try:
+        node = yaml.compose(text)
+    except yaml.YAMLError:
+        return None
+    line = None
+    for key in keys:
+        match = next((v for k, v in node.value if k.value == key), None) if isinstance(node, yaml.MappingNode) else None
+        if match is None:
+            break
+        node, line = match, match.start_mark.line + 1
+    return line
 
 
 def _check_gaps(path: Path, stamps: np.ndarray, lines: np.ndarray, rate_hz: float, findings: list[Finding], long_s: float | None) -> list[tuple[int, int]]:
@@ -126,7 +216,7 @@ class ImuData:
     def __len__(self) -> int:
         return len(self.stamps_ns)
 
-    def between(self, t0_ns: int, t1_ns: int) -> "ImuData":
+    def between(self, t0_ns: int, t1_ns: int) -> ImuData:
         """Samples with ``t0_ns <= t <= t1_ns``, chronological (the caller resamples if needed)."""
         i0 = int(np.searchsorted(self.stamps_ns, t0_ns, side="left"))
         i1 = int(np.searchsorted(self.stamps_ns, t1_ns, side="right"))
@@ -178,25 +268,25 @@ class ImageStream:
     def load(self, i: int) -> np.ndarray:
         """Decode frame ``i``: thermal -> (H, W) uint16 raw counts; rgb -> (H, W, 3) uint8 in RGB order."""
         path = self.files[i]
-        where = dict(line=int(self.lines[i]), t_ns=int(self.stamps_ns[i]))
-        csv = self.folder / "data.csv"
+        csv, where = self.folder / "data.csv", {"line": int(self.lines[i]), "t_ns": int(self.stamps_ns[i])}
         if not path.is_file():
             raise DataError(csv, f"image {path.name} is missing", **where)
         img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if img is None:
-            raise DataError(path, "corrupt or unreadable image", **where)
+            raise DataError(csv, f"image {path}: corrupt or unreadable", **where)
         if self.kind == "thermal":
             if img.dtype != np.uint16:
-                raise DataError(path, f"thermal frames must be 16-bit raw counts, got {img.dtype}", **where)
+                raise DataError(csv, f"image {path}: thermal frames must be 16-bit raw counts, got {img.dtype}", **where)
             if img.ndim != 2:
-                raise DataError(path, f"thermal frames must have 1 channel, got {img.shape[2]}", **where)
+                raise DataError(csv, f"image {path}: thermal frames must have 1 channel, got {img.shape[2]}", **where)
         else:
             if img.dtype != np.uint8:
-                raise DataError(path, f"RGB frames must be 8-bit, got {img.dtype}", **where)
+                raise DataError(csv, f"image {path}: RGB frames must be 8-bit, got {img.dtype}", **where)
             if img.ndim != 3 or img.shape[2] != 3:
-                raise DataError(path, f"RGB frames must have 3 channels, got shape {img.shape}", **where)
+                raise DataError(csv, f"image {path}: RGB frames must have 3 channels, got shape {img.shape}", **where)
         if self.shape is not None and img.shape[:2] != tuple(self.shape):
-            raise DataError(path, f"frame is {img.shape[1]}x{img.shape[0]} px, sequence.yaml says {self.shape[1]}x{self.shape[0]}", **where)
+            raise DataError(csv, f"image {path}: frame is {img.shape[1]}x{img.shape[0]} px, sequence.yaml says "
+                            f"{self.shape[1]}x{self.shape[0]}", **where)
         return img if self.kind == "thermal" else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
@@ -208,7 +298,7 @@ def read_image_csv(folder: Path, kind: Literal["thermal", "rgb"], findings: list
         raise DataError(csv, "file not found")
     data_dir = (folder / "data").resolve()
     stamps, files, lines = [], [], []
-    for lineno, raw in enumerate(csv.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+    for lineno, raw in enumerate(csv.read_text(encoding="utf-8-sig", errors="replace").splitlines(), start=1):
         s = raw.strip()
         if not s or s.startswith("#"):
             continue
@@ -251,21 +341,24 @@ class Sequence:
         groundtruth: ``Trajectory`` of ``T_world_body`` or None.
         truth: simulator-only facts (dict) or None. Estimators must never read it.
         findings: repairs, warnings and errors found while opening.
+        dropped: the rows that were read but not used (see ``input_events``).
     """
 
     def __init__(self) -> None:  # populated by open()
         self.root: Path
         self.sensors: Sensors
         self.findings: list[Finding] = []
+        self.dropped: list[DroppedRows] = []
 
     @classmethod
-    def open(cls, path: str | Path) -> "Sequence":
+    def open(cls, path: str | Path) -> Sequence:
         root = Path(path)
         yml = root / "sequence.yaml"
         if not yml.is_file():
             raise DataError(yml, "not a sequence folder: sequence.yaml not found")
+        text = yml.read_text(encoding="utf-8-sig")
         try:
-            meta = yaml.safe_load(yml.read_text(encoding="utf-8"))
+            meta = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             line = getattr(getattr(exc, "problem_mark", None), "line", None)
             raise DataError(yml, f"invalid YAML: {exc}", line=None if line is None else line + 1) from None
@@ -281,21 +374,22 @@ class Sequence:
         seq.tags = list(meta.get("tags", []) or [])
         try:
             seq.sensors = sensors_from_dict(meta.get("sensors"), str(yml))
+        except SensorFieldError as exc:
+            raise DataError(yml, exc.message, line=yaml_line(text, ("sensors", *exc.keys))) from None
         except ConfigError as exc:
             raise DataError(yml, str(exc).removeprefix(f"{yml}: ")) from None
         seq.truth = meta.get("truth")
 
         seq.thermal = read_image_csv(root / "thermal", "thermal", seq.findings)
         seq.rgb = read_image_csv(root / "rgb", "rgb", seq.findings) if (root / "rgb").exists() else None
-        seq.imu = seq._read_imu(root / "imu" / "data.csv", seq.sensors.imu.rate_hz)
+        seq.imu = seq._read_imu(root / "imu" / "data.csv", seq.sensors.imu)
         seq.foot_imu = None
         if (root / "foot_imu").exists():
-            rate = seq.sensors.foot_imu.rate_hz if seq.sensors.foot_imu else seq.sensors.imu.rate_hz
-            seq.foot_imu = seq._read_imu(root / "foot_imu" / "data.csv", rate)
+            seq.foot_imu = seq._read_imu(root / "foot_imu" / "data.csv", seq.sensors.foot_imu or seq.sensors.imu)
         seq.wheel = None
         if (root / "wheel").exists():
             p = root / "wheel" / "data.csv"
-            st, val, ln = read_numeric_csv(p, 3, seq.findings)
+            st, val, ln = read_numeric_csv(p, 3, seq.findings, dropped=seq.dropped)
             rate = seq.sensors.wheel.rate_hz if seq.sensors.wheel else 50.0
             _check_gaps(p, st, ln, rate, seq.findings, None)
             seq.wheel = WheelData(st, val[:, 0], val[:, 1])
@@ -311,10 +405,36 @@ class Sequence:
                 _check_gaps(stream.folder / "data.csv", stream.stamps_ns, stream.lines, cam.rate_hz, seq.findings, None)
         return seq
 
-    def _read_imu(self, path: Path, rate_hz: float) -> ImuData:
-        st, val, ln = read_numeric_csv(path, 7, self.findings)
-        gaps = _check_gaps(path, st, ln, rate_hz, self.findings, LONG_IMU_GAP_S)
+    def _read_imu(self, path: Path, sensor: ImuSensor) -> ImuData:
+        st, val, ln = read_numeric_csv(path, 7, self.findings, dropped=self.dropped)
+        beyond = imu_range_check(path, st, ln, val[:, 0:3], val[:, 3:6], sensor, self.findings)
+        if beyond.any():
+            self.dropped.append(DroppedRows(path.parent.name, "beyond the sensor range", st[beyond], ln[beyond]))
+            st, val, ln = st[~beyond], val[~beyond], ln[~beyond]
+            if len(st) == 0:
+                raise DataError(path, "empty stream: every sample is beyond the sensor range")
+        gaps = _check_gaps(path, st, ln, sensor.rate_hz, self.findings, LONG_IMU_GAP_S)
         return ImuData(st, val[:, 0:3].copy(), val[:, 3:6].copy(), gaps)
+
+    def input_events(self) -> list[RunEvent]:
+        """What every run of this sequence must record about its input, in time order: the dropped rows
+        (``imu_samples_dropped`` / ``wheel_samples_dropped``, one per run of consecutive lines) and the IMU
+        holes longer than ``LONG_IMU_GAP_S`` (``imu_gap``). Times are the stream's own stamps, s."""
+        out: list[RunEvent] = []
+        for d in self.dropped:
+            kind = EventType.WHEEL_SAMPLES_DROPPED if d.stream == "wheel" else EventType.IMU_SAMPLES_DROPPED
+            for a, b, n in d.runs():
+                t0, t1 = ns_to_s(int(d.stamps_ns[a])), ns_to_s(int(d.stamps_ns[b]))
+                out.append(event(kind, t0, t1 if n > 1 else None, f"{self.root / d.stream / 'data.csv'}:{int(d.lines[a])}",
+                                 stream=d.stream, samples=n, reason=d.reason))
+        for stream in ("imu", "foot_imu"):
+            data = getattr(self, stream)
+            if data is None:
+                continue
+            for a, b in data.gaps:
+                if b - a > LONG_IMU_GAP_S * 1e9:
+                    out.append(event(EventType.IMU_GAP, ns_to_s(a), ns_to_s(b), stream=stream, duration_s=ns_to_s(b - a)))
+        return sorted(out, key=lambda e: e.t_s)
 
     # --------------------------------------------------------------------------- access
     def imu_between(self, t0_ns: int, t1_ns: int) -> ImuData:

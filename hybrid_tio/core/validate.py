@@ -26,8 +26,6 @@ FROZEN_STRIDE = 4
 """Subsampling step (px) of the near-identity test."""
 RATE_TOLERANCE = 0.05
 """A measured rate further than this fraction from ``rate_hz`` in sequence.yaml is a warning."""
-SATURATION_FRACTION = 0.999
-"""IMU samples at or beyond this fraction of the sensor's range count as saturated (clipped)."""
 DECODE_CHUNK = 64
 """Frames decoded per batch by the thread pool."""
 
@@ -206,22 +204,11 @@ def _coverage(seq: Sequence) -> list[Finding]:
     return out
 
 
-def _rates_and_saturation(seq: Sequence, streams: list[StreamSummary]) -> list[Finding]:
-    """Warnings for measured rates off the nominal ones and for saturated (clipped) IMU samples."""
-    out = []
-    for st in streams:
-        if st.rate_nominal_hz and st.rate_measured_hz and abs(st.rate_measured_hz / st.rate_nominal_hz - 1) > RATE_TOLERANCE:
-            out.append(Finding("warning", Path(st.path), f"measured rate {st.rate_measured_hz:.3f} Hz but sequence.yaml says {st.rate_nominal_hz:g} Hz"))
-    for name in ("imu", "foot_imu"):
-        data, sensor = getattr(seq, name), getattr(seq.sensors, name) or seq.sensors.imu
-        if data is None:
-            continue
-        for what, values, limit in (("gyro", data.gyro, sensor.saturation_gyro), ("accel", data.accel, sensor.saturation_accel)):
-            hit = np.flatnonzero(np.any(np.abs(values) >= SATURATION_FRACTION * limit, axis=1))
-            if len(hit):
-                out.append(Finding("warning", seq.root / name / "data.csv",
-                                   f"{len(hit)} {what} sample(s) at the sensor range {limit:g} (clipped)", t_ns=int(data.stamps_ns[hit[0]])))
-    return out
+def _rates(streams: list[StreamSummary]) -> list[Finding]:
+    """Warnings for measured rates off the nominal ones (IMU range and saturation are checked on reading)."""
+    return [Finding("warning", Path(st.path), f"measured rate {st.rate_measured_hz:.3f} Hz but sequence.yaml says {st.rate_nominal_hz:g} Hz")
+            for st in streams
+            if st.rate_nominal_hz and st.rate_measured_hz and abs(st.rate_measured_hz / st.rate_nominal_hz - 1) > RATE_TOLERANCE]
 
 
 def validate_sequence(path: str | Path, *, frames: bool = True, mad_counts: float = FROZEN_MAD_COUNTS,
@@ -241,7 +228,7 @@ def validate_sequence(path: str | Path, *, frames: bool = True, mad_counts: floa
         streams.append(_summary("wheel", seq.root / "wheel" / "data.csv", seq.wheel.stamps_ns, s.wheel.rate_hz if s.wheel else None))
     if seq.groundtruth is not None:
         streams.append(_summary("groundtruth", seq.root / "groundtruth.tum", np.round(seq.groundtruth.stamps_s * 1e9).astype(np.int64), None))
-    findings = list(seq.findings) + _coverage(seq) + _rates_and_saturation(seq, streams)
+    findings = list(seq.findings) + _coverage(seq) + _rates(streams)
     frozen: list[FrozenRun] = []
     if frames:
         runs, bad = check_frames(seq.thermal, "thermal", mad_counts=mad_counts, stride=stride)
