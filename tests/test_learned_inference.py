@@ -2,15 +2,11 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_learned_data import tiny_model_config, write_moving_sequence  # noqa: E402
 
 from hybrid_tio.app.runner import RunOptions, run
 from hybrid_tio.core.conventions import conjugate_relative_pose, gravity_aligned_rotation
@@ -26,6 +22,8 @@ from hybrid_tio.learned.labels import T_from_label
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
 from hybrid_tio.learned.presets import preset
+from tests.support.models import tiny_model_config
+from tests.support.sequences import write_moving_sequence, write_suite
 
 Y0 = np.array([0.05, -0.01, 0.2, 0.01, -0.12, 0.02])
 """The constant label the rigged network outputs."""
@@ -137,9 +135,7 @@ def test_fast_path_is_close_to_fp32_on_a_fixed_input():
 
 
 def test_evaluate_model_on_a_split(bundle, tmp_path):
-    from test_learned_data import write_suite
-
-    from hybrid_tio.eval.model_eval import evaluate_model
+    from hybrid_tio.eval.studies.model_eval import evaluate_model
 
     suite = write_suite(tmp_path / "suite", seconds=2.0)
     res = evaluate_model(bundle, suite, "test", tmp_path / "runs")

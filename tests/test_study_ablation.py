@@ -14,9 +14,9 @@ import yaml
 
 from hybrid_tio.core.conventions import R_from_euler
 from hybrid_tio.core.errors import ConfigError, DataError
-from hybrid_tio.eval.study_ablation import (CLAIMS_TABLE1, CLAIMS_TABLE3, PAPER_TABLE1, PAPER_TABLE3, AblationStudyConfig, check_claims,
+from hybrid_tio.eval.studies.ablation import (CLAIMS_TABLE1, CLAIMS_TABLE3, PAPER_TABLE1, PAPER_TABLE3, AblationStudyConfig, check_claims,
                                             pair_errors, run_study, summarise_errors)
-from hybrid_tio.eval.study_training import BudgetConfig, budget, budgeted, select_splits, transplant_hallucination
+from hybrid_tio.eval.studies.training import BudgetConfig, budget, budgeted, select_splits, transplant_hallucination
 from hybrid_tio.learned import checkpoint
 from hybrid_tio.learned.model import build, count_params
 from hybrid_tio.learned.presets import EncoderConfig, ModelConfig
@@ -66,8 +66,8 @@ def write_mini_suite(root: Path) -> Path:
 def pinned_revisions():
     """Other work edits the tree while these tests run; a rerun "with the same code" needs a fixed revision."""
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("hybrid_tio.eval.study_cache.code_revision", lambda: "pinned-code")
-        mp.setattr("hybrid_tio.eval.study_training.training_revision", lambda: "pinned-training")
+        mp.setattr("hybrid_tio.eval.studies.cache.code_revision", lambda: "pinned-code")
+        mp.setattr("hybrid_tio.eval.studies.training.training_revision", lambda: "pinned-training")
         yield
 
 

@@ -20,8 +20,8 @@ from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.writer import SequenceWriter
 from hybrid_tio.eval import calibration as cal
-from hybrid_tio.eval import study_cache
-from hybrid_tio.eval import study_calibration as sc
+from hybrid_tio.eval.studies import cache as study_cache
+from hybrid_tio.eval.studies import calibration as sc
 
 SIGMA = np.diag([0.01, 0.01, 0.02, 0.05, 0.05, 0.02]) ** 2
 """Covariance the stand-in network reports; its errors are drawn from 2 * SIGMA."""

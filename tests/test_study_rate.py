@@ -14,9 +14,9 @@ from test_study_ablation import pinned_revisions, tiny_budget, tiny_train, write
 
 from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.errors import ConfigError
-from hybrid_tio.eval.study_ablation import AblationStudyConfig
-from hybrid_tio.eval.study_ablation import run_study as run_ablation
-from hybrid_tio.eval.study_rate import RateStudyConfig, gap_bundle, rate_findings, run_study
+from hybrid_tio.eval.studies.ablation import AblationStudyConfig
+from hybrid_tio.eval.studies.ablation import run_study as run_ablation
+from hybrid_tio.eval.studies.rate import RateStudyConfig, gap_bundle, rate_findings, run_study
 from hybrid_tio.learned.bundle import BundleConfig
 from hybrid_tio.learned.dataset import frame_stride
 

@@ -17,8 +17,9 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.writer import SequenceWriter
-from hybrid_tio.eval import metrics, study_cache
-from hybrid_tio.eval import study_zupt as sz
+from hybrid_tio.eval import metrics
+from hybrid_tio.eval.studies import cache as study_cache
+from hybrid_tio.eval.studies import zupt as sz
 
 STILL = [[1.0, 2.0], [3.0, 3.5]]
 K = {"graph": 1.1, "graph_nozv": 1.3, "zupt": 0.8}

@@ -40,7 +40,7 @@ def inference(preset: str, size: str | None, pairs: int, min_seconds: float, as_
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Folder for the per-sequence run outputs.")
 def model_cmd(model: Path | None, data: Path, split: str, mode: str, out: Path) -> None:
     """ATE/RPE (m, deg; RPE over 1 s) and covariance calibration (ANEES/d, 95 % coverage) per sequence, as JSON."""
-    from hybrid_tio.eval.model_eval import evaluate_model
+    from hybrid_tio.eval.studies.model_eval import evaluate_model
     from hybrid_tio.learned.inference import DEFAULT_MODEL
 
     click.echo(json.dumps(evaluate_model(model or DEFAULT_MODEL, data, split, out, mode), indent=2))

@@ -29,7 +29,7 @@ def study_group() -> None:
 def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: str, test_split: str, primary: str,
                 oracle: str | None, no_fused: bool, no_plots: bool) -> None:
     """NEES/ANEES (dimensionless), coverage and recalibration of the learned 6-DoF covariance."""
-    from hybrid_tio.eval.study_calibration import CalibrationStudyConfig, run_study
+    from hybrid_tio.eval.studies.calibration import CalibrationStudyConfig, run_study
 
     cfg = CalibrationStudyConfig(val_split=val_split, test_split=test_split, primary=primary, oracle=oracle, fused=not no_fused,
                                  plots=not no_plots)
@@ -61,7 +61,7 @@ def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: st
 def zupt(data_dir: Path, model_dir: Path | None, out: Path, conditions: tuple[str, ...], with_benign: bool, split: str, extras: bool,
          oracle: str | None, max_dt_s: float, no_plots: bool) -> None:
     """Fig. 7(d) with ground truth: graph, DeepTIO, ZUPT INS and VIO in smoke; ATE (m, % of distance), sim3 scale, shape similarity."""
-    from hybrid_tio.eval.study_zupt import ZuptStudyConfig, run_study
+    from hybrid_tio.eval.studies.zupt import ZuptStudyConfig, run_study
 
     conds = list(dict.fromkeys(list(conditions) + (["benign"] if with_benign else [])))
     cfg = ZuptStudyConfig(conditions=conds, split=None if split == "all" else split, extras=extras, oracle=oracle, max_dt_s=max_dt_s,

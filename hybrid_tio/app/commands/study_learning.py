@@ -35,7 +35,7 @@ def _log(msg: str) -> None:
 def ablation(data_dir: Path, out: Path, budget_name: str, variants: str | None, platform: str, train_cache: Path | None,
              no_graph: bool, no_table1: bool, no_plots: bool) -> None:
     """DeepTIO Table III (RPE t in m, r in deg, ATE in m, graph ATE in m, weights per variant) and Table I."""
-    from hybrid_tio.eval.study_ablation import AblationStudyConfig, budget, run_study
+    from hybrid_tio.eval.studies.ablation import AblationStudyConfig, budget, run_study
 
     cfg = AblationStudyConfig(budget=budget(budget_name), platform=platform, graph=not no_graph, table1=not no_table1, plots=not no_plots)  # type: ignore[arg-type]
     if variants:
@@ -58,8 +58,8 @@ def ablation(data_dir: Path, out: Path, budget_name: str, variants: str | None, 
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plot (ATE in m against gap in frames).")
 def rate(data_dir: Path, out: Path, budget_name: str, gaps: str, platform: str, train_cache: Path | None, no_plots: bool) -> None:
     """DeepTIO Fig. 6: ATE (m) against the frame gap (frames) for single-rate and multi-rate models."""
-    from hybrid_tio.eval.study_ablation import budget
-    from hybrid_tio.eval.study_rate import RateStudyConfig, run_study
+    from hybrid_tio.eval.studies.ablation import budget
+    from hybrid_tio.eval.studies.rate import RateStudyConfig, run_study
 
     try:
         gap_list = [int(g) for g in gaps.split(",") if g.strip()]

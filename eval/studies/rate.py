@@ -29,8 +29,8 @@ from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots
 from hybrid_tio.eval.run_index import load_run
-from hybrid_tio.eval.study_cache import cached_run, code_revision
-from hybrid_tio.eval.study_training import (BudgetConfig, Log, Platform, TrainLog, budget_text, ensure_trained, no_log, prepare_training,
+from hybrid_tio.eval.studies.cache import cached_run, code_revision
+from hybrid_tio.eval.studies.training import (BudgetConfig, Log, Platform, TrainLog, budget_text, ensure_trained, no_log, prepare_training,
                                             shared_unit, training_revision, variant_unit)
 from hybrid_tio.learned.bundle import BundleConfig
 from hybrid_tio.learned.dataset import frame_stride

@@ -31,7 +31,7 @@ from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import config_hash
 from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.eval.study_cache import content_hash
+from hybrid_tio.eval.studies.cache import content_hash
 from hybrid_tio.learned import checkpoint
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.learned.dataset import PairDataset
@@ -172,7 +172,7 @@ TRAINING_SOURCES = ("learned", "hybrid_tio/core")
 
 
 def training_revision() -> str:
-    """Hash of the training code (``TRAINING_SOURCES``). Unlike ``study_cache.code_revision`` it does
+    """Hash of the training code (``TRAINING_SOURCES``). Unlike ``studies.cache.code_revision`` it does
     not change when estimators or studies are edited, so those edits never retrain a model."""
     import hybrid_tio
 

@@ -1,11 +1,11 @@
 """``hybrid-tio study ablation``: DeepTIO's Table III (feature modalities and selective fusion) and
 Table I (VINet against "Fake VINet") reproduced on our data, plus graph-mode ATE for every variant.
 
-Training is shared and cached (``eval.study_training``): the teacher and the Huber Ψ_H are trained
+Training is shared and cached (``eval.studies.training``): the teacher and the Huber Ψ_H are trained
 once, a second Ψ_H with the L2 loss for Table I, and each variant's odometry stage starts from the
 shared Ψ_H.
 
-Evaluation on the test split (runs cached by ``eval.study_cache``): ``end2end`` per variant and
+Evaluation on the test split (runs cached by ``eval.studies.cache``): ``end2end`` per variant and
 sequence gives RPE over consecutive network frames (t in m, r in deg) and ATE (m, rigid
 alignment); ``graph`` fed with that run's ``measurements.csv`` gives graph-mode ATE (m). Table I
 compares the teacher with the teacher whose visual encoder is replaced by Ψ_H (L2 or Huber) fed
@@ -35,8 +35,8 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.run_index import load_run
-from hybrid_tio.eval.study_cache import cached_run, code_revision
-from hybrid_tio.eval.study_training import (BudgetConfig, Log, Platform, TrainLog, TrainUnit, budget, budget_text, ensure_trained,
+from hybrid_tio.eval.studies.cache import cached_run, code_revision
+from hybrid_tio.eval.studies.training import (BudgetConfig, Log, Platform, TrainLog, TrainUnit, budget, budget_text, ensure_trained,
                                             full_budget_estimate, l2_unit, no_log, prepare_training, shared_unit, training_revision,
                                             variant_unit)
 from hybrid_tio.learned import checkpoint, normalisation

@@ -4,7 +4,7 @@ On the smoke hand-held sequences below ``--data`` (truth condition or tag ``smok
 ``manifest.yaml``: of all its splits unless one is chosen; benign ones optionally, for contrast) it
 runs the hybrid graph, DeepTIO end to end, the foot-mounted ZUPT-aided INS and RGB VIO (optionally
 the graph without standstill factors and IMU-only strapdown), each through the cache of
-``study_cache``, and reports per sequence and method:
+``studies.cache``, and reports per sequence and method:
 
 * ATE after rigid (se3) alignment, m, and as % of the ground-truth path length over the run's span;
 * ATE after similarity (sim3) alignment, m, and the sim3 scale factor;
@@ -34,7 +34,7 @@ from hybrid_tio.core.trajectory import Trajectory, read_tum
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.report import MISALIGNED_S, ReportConfig, _slug, evaluate_run, floor_plan
 from hybrid_tio.eval.run_index import find_sequence_dirs, load_run
-from hybrid_tio.eval.study_cache import cached_run, code_revision
+from hybrid_tio.eval.studies.cache import cached_run, code_revision
 
 
 @dataclass

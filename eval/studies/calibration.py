@@ -28,7 +28,7 @@ from hybrid_tio.eval import calibration as cal
 from hybrid_tio.eval import plots
 from hybrid_tio.core.covariance_file import read_covariance_csv
 from hybrid_tio.eval.run_index import find_sequence_dirs
-from hybrid_tio.eval.study_cache import cached_run, code_revision
+from hybrid_tio.eval.studies.cache import cached_run, code_revision
 
 
 @dataclass
@@ -202,7 +202,7 @@ def split_sequences(data_dir: Path, cfg: CalibrationStudyConfig) -> dict[str, li
 def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path, cfg: CalibrationStudyConfig | None = None) -> dict:
     """The whole study: runs, analysis, ``calibration.md``, ``calibration.json`` and plots.
 
-    Runs are cached (``study_cache``): a rerun with the same code, model and sequences only redoes
+    Runs are cached (``studies.cache``): a rerun with the same code, model and sequences only redoes
     the analysis, so changing an analysis setting is cheap."""
     cfg = cfg or CalibrationStudyConfig()
     out_dir = Path(out_dir)
