@@ -9,7 +9,7 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.image_rotation import image_rotations
 from hybrid_tio.factors.time_offset import estimate_time_offset
-from tests.conftest import write_tiny_sequence
+from tests.support.sequences import write_tiny_sequence
 
 
 def test_known_image_shift_gives_the_rotation_about_the_camera_y_axis(tmp_path):

@@ -130,18 +130,13 @@ def test_params_override_and_reject_unknown_keys():
 @pytest.fixture(scope="module")
 def tiny_bundle(tmp_path_factory):
     """An untrained tiny DeepTIO bundle (the learned tests' helpers), 64x48 input."""
-    import sys
-    from pathlib import Path
-
     import torch
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from test_learned_data import tiny_model_config  # noqa: E402
 
     from hybrid_tio.learned.bundle import BundleConfig, save_bundle
     from hybrid_tio.learned.dataset import DataConfig
     from hybrid_tio.learned.model import build
     from hybrid_tio.learned.normalisation import Normalisation
+    from tests.support.models import tiny_model_config
 
     cfg = tiny_model_config()
     torch.manual_seed(0)
@@ -152,7 +147,7 @@ def tiny_bundle(tmp_path_factory):
 
 
 def test_network_source_feeds_the_graph_and_size_mismatch_is_named(tiny_bundle, tmp_path):
-    from test_learned_data import write_moving_sequence
+    from tests.support.sequences import write_moving_sequence
 
     seq_dir = write_moving_sequence(tmp_path / "s", seconds=3.0)
     rec = run("graph", seq_dir, tmp_path / "out", RunOptions(model=tiny_bundle))

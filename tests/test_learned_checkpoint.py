@@ -2,18 +2,14 @@
 from __future__ import annotations
 
 import pickle
-import sys
-from pathlib import Path
 
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_learned_data import tiny_model_config  # noqa: E402
-
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.learned import checkpoint
 from hybrid_tio.learned.model import DeepTIO
+from tests.support.models import tiny_model_config
 
 
 def test_weights_round_trip(tmp_path):

@@ -1,90 +1,17 @@
-"""Dataset windows, labels and the synthetic moving sequences the other learned tests share."""
+"""Dataset windows and labels on a synthetic moving sequence (``tests.support.sequences``)."""
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-from hybrid_tio.core.conventions import GRAVITY_W, R_from_euler, make_T
-from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.core.writer import SequenceWriter
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.learned.dataset import DataConfig, PairDataset, frame_stride, imu_window
 from hybrid_tio.learned.encoders import conv_output_size
 from hybrid_tio.learned.normalisation import compute
-from hybrid_tio.learned.presets import EncoderConfig, ModelConfig
-
-R_BODY_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-"""Forward-looking camera on a body with x forward, z up."""
-
-
-def tiny_model_config(variant: str = "all_sf", width: int = 64, height: int = 48) -> ModelConfig:
-    """A network small enough for unit tests (same structure as the presets)."""
-    return ModelConfig(preset="test", variant=variant, width=width, height=height,
-                       encoder=EncoderConfig(channels=[4, 4, 8, 8, 8, 8, 8, 8, 8], pooled_rows=1, pooled_cols=1),
-                       imu_samples=5, imu_hidden=4, regressor_hidden=8, regressor_layers=2, head_dims=[8], dropout=0.0)
-
-
-def write_moving_sequence(root: Path, *, seconds: float = 4.0, rate_hz: float = 15.0, width: int = 64, height: int = 48,
-                          yaw_rate: float = 0.6, speed: float = 0.5, seed: int = 0, rgb: bool = True) -> Path:
-    """A body driving a circle (constant yaw rate and forward speed) with a panoramic texture seen by a
-    forward camera: image shift follows yaw, so the images carry the rotation. IMU at 200 Hz is exact."""
-    rng = np.random.default_rng(seed)
-    fx = width / 2.0
-    pano_w = int(np.ceil(2 * np.pi * fx))
-    base = rng.normal(size=(height, pano_w // 4 + 1))
-    import cv2
-    tex = cv2.resize(base, (pano_w, height), interpolation=cv2.INTER_CUBIC)
-    sensors = Sensors(
-        thermal=CameraSensor(rate_hz=rate_hz, width=width, height=height, intrinsics=[fx, fx, width / 2, height / 2],
-                             T_body_sensor=make_T(R_BODY_CAM, [0.1, 0.0, 0.05]), radiometry=Radiometry()),
-        imu=ImuSensor(rate_hz=200.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5, accel_noise_density=1e-3, accel_random_walk=1e-4),
-        rgb=CameraSensor(rate_hz=rate_hz, width=width, height=height, intrinsics=[fx, fx, width / 2, height / 2],
-                         T_body_sensor=make_T(R_BODY_CAM, [0.1, 0.02, 0.05])) if rgb else None,
-    )
-    w = SequenceWriter(root, name=root.name, platform="handheld", sensors=sensors)
-    t0 = 1_000_000_000
-    n = int(seconds * rate_hz)
-    t_ns = t0 + (np.arange(n) * 1e9 / rate_hz).astype(np.int64)
-
-    def pose(t: float) -> np.ndarray:
-        yaw = yaw_rate * t
-        p = speed / yaw_rate * np.array([np.sin(yaw), 1 - np.cos(yaw), 0.0])
-        return make_T(R_from_euler(np.array([0.0, 0.0, yaw])), p)
-
-    for t in t_ns:
-        ts = (t - t0) / 1e9
-        shift = int(round(fx * yaw_rate * ts)) % pano_w
-        crop = np.roll(tex, -shift, axis=1)[:, :width]
-        w.add_frame("thermal", int(t), (16000 + 400 * crop + rng.normal(0, 3, crop.shape)).clip(0, 65535).astype(np.uint16))
-        if rgb:
-            g = (128 + 40 * crop).clip(0, 255).astype(np.uint8)
-            w.add_frame("rgb", int(t), np.stack([g, 255 - g, g // 2], axis=-1))
-    imu_t = np.arange(t0 - 200_000_000, int(t_ns[-1]) + 200_000_000, 5_000_000, dtype=np.int64)
-    ts = (imu_t - t0) / 1e9
-    gyro = np.tile([0.0, 0.0, yaw_rate], (len(ts), 1))
-    acc = []
-    for t in ts:
-        R = pose(t)[:3, :3]
-        a_w = speed * yaw_rate * np.array([-np.sin(yaw_rate * t), np.cos(yaw_rate * t), 0.0])
-        acc.append(R.T @ (a_w - GRAVITY_W))
-    w.write_imu("imu", imu_t, gyro, np.array(acc))
-    gt_t = np.arange(t0 - 100_000_000, int(t_ns[-1]) + 100_000_000, 10_000_000) / 1e9
-    w.write_groundtruth(Trajectory(gt_t, np.stack([pose(t - t0 / 1e9) for t in gt_t])))
-    return w.close(tags=["test"])
-
-
-def write_suite(root: Path, **kw) -> Path:
-    """Three short moving sequences and a manifest (train: 2, val: 1, test: 1 = the val one)."""
-    for i, name in enumerate(["a", "b", "c"]):
-        write_moving_sequence(root / name, seed=i, yaw_rate=0.4 + 0.2 * i, **kw)
-    (root / "manifest.yaml").write_text(yaml.safe_dump({"train": ["a", "b"], "val": ["c"], "test": ["c"]}))
-    return root
+from tests.support.sequences import write_moving_sequence
 
 
 @pytest.fixture(scope="module")

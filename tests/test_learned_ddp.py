@@ -11,8 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_learned_data import write_suite  # noqa: E402
+from tests.support.sequences import write_suite
 
 TINY = ["model.width=64", "model.height=48", "model.encoder.channels=[4,4,8,8,8,8,8,8,8]", "model.encoder.pooled_cols=1",
         "model.imu_samples=5", "model.imu_hidden=4", "model.regressor_hidden=8", "model.head_dims=[8]", "model.dropout=0.0",

@@ -1,18 +1,14 @@
 """ONNX export: onnxruntime reproduces the PyTorch outputs, including the carried LSTM state."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import torch
 from click.testing import CliRunner
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_learned_data import tiny_model_config  # noqa: E402
-
 from hybrid_tio.learned.export import example_inputs, export_onnx
 from hybrid_tio.learned.model import DeepTIO
+from tests.support.models import tiny_model_config
 
 
 def test_onnx_matches_torch(tmp_path):

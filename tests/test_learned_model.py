@@ -1,19 +1,15 @@
 """Network structure: paper parameter counts, capacity-matched variants, shapes, stateful LSTM, bounded covariance."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_learned_data import tiny_model_config  # noqa: E402
-
 from hybrid_tio.learned.encoders import KERNELS, FlowNetSEncoder, GridPool
 from hybrid_tio.learned.model import DeepTIO, VINet, build, count_params
 from hybrid_tio.learned.presets import FLOWNETS_CHANNELS, VARIANTS, preset
+from tests.support.models import tiny_model_config
 
 
 def flownets_conv6_params() -> int:

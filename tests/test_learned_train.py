@@ -2,21 +2,19 @@
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 from safetensors.torch import load_file
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_learned_data import tiny_model_config, write_suite  # noqa: E402
-
 from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.learned import normalisation
 from hybrid_tio.learned.flow_pretrain import FlowPretrainConfig
 from hybrid_tio.learned.train import StageConfig, TrainConfig, train
+from tests.support.models import tiny_model_config
+from tests.support.sequences import write_suite
 
 
 def tiny_train_config(epochs: int = 2) -> TrainConfig:
