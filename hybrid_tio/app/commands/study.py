@@ -73,9 +73,11 @@ def zupt(data_dir: Path, model_dir: Path | None, out: Path, conditions: tuple[st
 
 def _mount_learning_studies() -> None:
     from hybrid_tio.app.commands.study_learning import ablation, rate
+    from hybrid_tio.app.commands.study_sensitivity import sensitivity
 
     study_group.add_command(ablation)
     study_group.add_command(rate)
+    study_group.add_command(sensitivity)
 
 
 _mount_learning_studies()
