@@ -14,6 +14,7 @@ import numpy as np
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.conventions import GRAVITY_W, gravity_aligned_rotation, make_T, ns_to_s, so3_exp
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
@@ -84,17 +85,21 @@ def gyro_rotation(imu: ImuData, t0_ns: int, t1_ns: int, gyro_bias: np.ndarray) -
     return R
 
 
-def imu_events(seq: Sequence, imu: ImuData, sensor: ImuSensor, stream: str) -> list[dict]:
-    """Events for repaired/dropped rows and gaps found when reading, and for saturated samples."""
-    events: list[dict] = []
+def imu_events(seq: Sequence, imu: ImuData, sensor: ImuSensor, stream: str) -> list[RunEvent]:
+    """Events for the reader's findings on ``stream`` (repaired/dropped rows, gaps) and for saturated samples."""
     csv = seq.root / stream / "data.csv"
-    for f in seq.findings:
-        if f.path == csv:
-            events.append({"type": f"imu_{f.level}", "t_s": None if f.t_ns is None else ns_to_s(f.t_ns), "message": str(f)})
+    events = [event(EventType.INPUT_FINDING, None if f.t_ns is None else ns_to_s(f.t_ns), message=str(f), level=f.level, stream=stream)
+              for f in seq.findings if f.path == csv]
     sat = (np.abs(imu.gyro) >= SATURATION_MARGIN * sensor.saturation_gyro).any(axis=1) | (np.abs(imu.accel) >= SATURATION_MARGIN * sensor.saturation_accel).any(axis=1)
     for s, e in zip(*runs(sat)):
-        events.append({"type": "imu_saturation", "stream": stream, "t_s": ns_to_s(int(imu.stamps_ns[s])), "t_end_s": ns_to_s(int(imu.stamps_ns[e - 1])), "samples": int(e - s)})
+        events.append(event(EventType.IMU_SATURATED, ns_to_s(int(imu.stamps_ns[s])), ns_to_s(int(imu.stamps_ns[e - 1])),
+                            stream=stream, samples=int(e - s)))
     return events
+
+
+def static_init_event(init: StaticInit, imu: ImuData) -> RunEvent:
+    """The ``static_init`` event: the still window, up to its last sample (where integration starts)."""
+    return event(EventType.STATIC_INIT, ns_to_s(init.t0_ns), ns_to_s(int(imu.stamps_ns[init.index])), gyro_bias=init.gyro_bias.tolist())
 
 
 def output_stamps(t0_ns: int, t1_ns: int, rate_hz: float) -> np.ndarray:
@@ -131,7 +136,6 @@ def estimate_imu(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     ts, Rs, ps = integrate(seq.imu, init, out_ns)
     poses = np.stack([make_T(R, p) for R, p in zip(Rs, ps)])
     events = imu_events(seq, seq.imu, seq.sensors.imu, "imu")
-    events.append({"type": "static_init", "t_s": ns_to_s(init.t0_ns), "t_end_s": ns_to_s(int(seq.imu.stamps_ns[init.index])),
-                   "gyro_bias": init.gyro_bias.tolist()})
+    events.append(static_init_event(init, seq.imu))
     traj = Trajectory(ns_to_s(ts), poses)
-    return EstimatorOutput(traj, "ok", events, info={"estimator": "strapdown", "imu_samples": len(seq.imu)})
+    return EstimatorOutput(traj, "ok", events, info={"estimator": "strapdown", "imu_samples": len(seq.imu)}, config=cfg)

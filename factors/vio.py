@@ -20,7 +20,7 @@ keyframe is *lost*, and so is one whose vision update makes the newest IMU facto
 (``imu_consistency_max``: the update is rolled back and the window restarts from the IMU
 prediction). While lost the estimator carries on with the IMU (and standstill) factors only and
 returns to ``ok`` after ``recover_keyframes`` good keyframes. Any GTSAM exception restarts the
-window from the last estimate (event ``smoother_restart``). Lost intervals go to
+window from the last estimate (event ``recovery``). Lost intervals go to
 ``Trajectory.lost`` and events; the run's status is ``lost`` when there was any. The output has
 one pose per keyframe, each the last (fixed-lag smoothed) estimate it had in the window. The
 world frame is the start's gravity-aligned body frame (yaw 0, origin at the first keyframe).
@@ -35,7 +35,8 @@ from gtsam.symbol_shorthand import B, V, X
 
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.conventions import ns_to_s
-from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.errors import ConfigError, DataError
+from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.core.sequence import ImageStream, Sequence
 from hybrid_tio.core.trajectory import Trajectory
@@ -43,7 +44,7 @@ from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import VioConfig
 from hybrid_tio.factors.preintegration import LongImuGap, bias_prior_noise, integrate_window, make_preintegration_params
 from hybrid_tio.factors.standstill import imu_still_mask, standstill_factors, still_intervals
-from hybrid_tio.factors.strapdown import gyro_rotation, imu_events, static_init
+from hybrid_tio.factors.strapdown import gyro_rotation, imu_events, static_init, static_init_event
 from hybrid_tio.factors.vio_frontend import KltTracker, to_gray
 
 RELINEARIZE_THRESHOLD = 0.01
@@ -57,7 +58,7 @@ LOST_GAP_POSE_SIGMA = 1.0
 def select_camera(seq: Sequence, camera: str) -> tuple[ImageStream, CameraSensor]:
     """The image stream and its description for ``--camera``; a clear error when it is missing."""
     if camera not in ("rgb", "thermal"):
-        raise ValueError(f"camera must be 'rgb' or 'thermal', got {camera!r}")
+        raise ConfigError(f"camera must be 'rgb' or 'thermal', got {camera!r}")
     stream, cam = getattr(seq, camera), getattr(seq.sensors, camera)
     if stream is None or cam is None:
         raise DataError(seq.root / camera / "data.csv", f"vio --camera {camera} needs a {camera} stream and this sequence has none")
@@ -102,7 +103,7 @@ class VioBackend:
         self.state: gtsam.NavState | None = None
         self.bias = gtsam.imuBias.ConstantBias()
         self.still_mask = imu_still_mask(seq.imu, seq.sensors.imu, cfg.standstill)
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.imu_factors: dict[int, gtsam.CombinedImuFactor] = {}
 
     def _new_smoother(self) -> gtsam.IncrementalFixedLagSmoother:
@@ -114,7 +115,7 @@ class VioBackend:
     def _restart(self, k: int, t_ns: int, error: str) -> None:
         """A fresh window at key ``k`` from ``self.state``/``self.bias`` (after a GTSAM exception or a
         rejected update): a tight pose prior, the usual velocity prior and a tight bias prior."""
-        self.events.append({"type": "smoother_restart", "t_s": ns_to_s(t_ns), "error": " ".join(error.split())[:160]})
+        self.events.append(event(EventType.RECOVERY, ns_to_s(t_ns), message=" ".join(error.split())[:160]))
         self.smoother = self._new_smoother()
         self.tracks = {}
         c = self.cfg
@@ -155,7 +156,7 @@ class VioBackend:
                 self.imu_factors[k] = imu_factor
                 self.state = pim.predict(self.state, self.bias)
             except LongImuGap as gap:
-                self.events.append({"type": "imu_gap", "t_s": ns_to_s(gap.t_before_ns), "t_end_s": ns_to_s(gap.t_after_ns)})
+                self.events.append(event(EventType.IMU_GAP_CUT, ns_to_s(gap.t_before_ns), ns_to_s(gap.t_after_ns), str(gap)))
                 graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), gtsam.noiseModel.Isotropic.Sigma(6, LOST_GAP_POSE_SIGMA)))
                 graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
                 graph.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), gtsam.imuBias.ConstantBias(), bias_prior_noise(0.1, 0.01)))
@@ -176,7 +177,7 @@ class VioBackend:
             slots_for = []
         est = self.smoother.calculateEstimate()
         if slots_for and self._imu_error(k, est) > c.imu_consistency_max:
-            self.events.append({"type": "vision_rejected", "t_s": ns_to_s(t_ns), "imu_error": self._imu_error(k, est)})
+            self.events.append(event(EventType.VISION_REJECTED, ns_to_s(t_ns), imu_error=self._imu_error(k, est)))
             self.state, self.bias = predicted, bias_before
             self._restart(k, t_ns, "vision inconsistent with the IMU")
             self._record(k)
@@ -235,7 +236,7 @@ class VioBackend:
 class LossMonitor:
     """The ok/lost state machine: lost at the first bad keyframe, ok again after ``recover`` good ones."""
 
-    def __init__(self, recover: int, events: list[dict]):
+    def __init__(self, recover: int, events: list[RunEvent]):
         self.recover, self.events = recover, events
         self.lost: list[tuple[float, float]] = []
         self.since: int | None = None
@@ -247,12 +248,12 @@ class LossMonitor:
             self.good_run = 0
             if self.since is None:
                 self.since = t_ns
-                self.events.append({"type": "lost", "t_s": ns_to_s(t_ns), "reason": reason, **extra})
+                self.events.append(event(EventType.LOST, ns_to_s(t_ns), reason=reason, **extra))
         elif self.since is not None:
             self.good_run += 1
             if self.good_run >= self.recover:
                 self.lost.append((ns_to_s(self.since), ns_to_s(t_ns)))
-                self.events.append({"type": "recovered", "t_s": ns_to_s(t_ns), **extra})
+                self.events.append(event(EventType.RECOVERED, ns_to_s(t_ns), **extra))
                 self.since = None
         return self.since is None
 
@@ -260,7 +261,7 @@ class LossMonitor:
         """Close an open lost interval at ``t_end_ns``; returns all lost intervals (s)."""
         if self.since is not None:
             self.lost.append((ns_to_s(self.since), ns_to_s(t_end_ns)))
-            self.events.append({"type": "lost_until_end", "t_s": ns_to_s(self.since)})
+            self.events.append(event(EventType.LOST_UNTIL_END, ns_to_s(self.since)))
             self.since = None
         return self.lost
 
@@ -278,7 +279,7 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     tracker = KltTracker(cam.K, cfg.frontend)
     backend = VioBackend(seq, cam, cfg)
     events = imu_events(seq, seq.imu, seq.sensors.imu, "imu")
-    events.append({"type": "static_init", "t_s": ns_to_s(init.t0_ns), "t_end_s": ns_to_s(t_start), "gyro_bias": init.gyro_bias.tolist()})
+    events.append(static_init_event(init, seq.imu))
     monitor = LossMonitor(cfg.recover_keyframes, events)
     R_bc = cam.T_body_sensor[:3, :3]
     last_kf: int | None = None
@@ -307,4 +308,4 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     info = {"estimator": "kimera_like_vio", "camera": opts.camera, "keyframes": len(ks),
             "median_tracked": float(np.median(tracked_counts)) if tracked_counts else 0.0,
             "lost_s": float(sum(b - a for a, b in lost))}
-    return EstimatorOutput(traj, "lost" if lost else "ok", events, info=info)
+    return EstimatorOutput(traj, "lost" if lost else "ok", events, info=info, config=cfg)

@@ -17,12 +17,13 @@ from filterpy.kalman import predict, update
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.conventions import inv_T, make_T, ns_to_s, so3_exp
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.events import EventType, event
 from hybrid_tio.core.sensors import WheelSensor
 from hybrid_tio.core.sequence import ImuData, Sequence, WheelData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import WheelImuConfig
-from hybrid_tio.factors.strapdown import imu_events, output_stamps, static_init
+from hybrid_tio.factors.strapdown import imu_events, output_stamps, static_init, static_init_event
 
 
 def base_yaw_rate(imu: ImuData, T_body_base: np.ndarray) -> np.ndarray:
@@ -87,8 +88,8 @@ def estimate_wheel(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     T_base_body = inv_T(T_body_base)
     poses = np.stack([make_T(so3_exp(np.array([0.0, 0.0, x[2]])), np.array([x[0], x[1], 0.0])) @ T_base_body for x in res["x"]])
     events = imu_events(seq, imu, imu_s, "imu")
-    events.append({"type": "static_init", "t_s": ns_to_s(init.t0_ns), "t_end_s": ns_to_s(int(t_ns[0])), "gyro_bias": init.gyro_bias.tolist()})
+    events.append(static_init_event(init, imu))
     if seq.platform != "robot":
-        events.append({"type": "warning", "t_s": ns_to_s(int(t_ns[0])), "message": f"wheel mode on a {seq.platform!r} sequence"})
+        events.append(event(EventType.WARNING, ns_to_s(int(t_ns[0])), message=f"wheel mode on a {seq.platform!r} sequence"))
     info = {"estimator": "wheel_gyro_ekf", "final_gyro_bias_z": float(res["x"][-1, 3]), "final_yaw_sigma_rad": float(res["sigma"][-1, 2])}
-    return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses), "ok", events, info=info)
+    return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses), "ok", events, info=info, config=cfg)

@@ -57,17 +57,19 @@ def test_graph_feeds_the_network_imu_on_the_camera_clock(misaligned_walk, monkey
     """Graph mode estimates the offset from the images first, so the network reads IMU windows of the
     right time; the run reports the offset in truth's convention."""
     from hybrid_tio.app.runner import RunOptions
+    from hybrid_tio.core.estimator import EstimatorOutput
     from hybrid_tio.factors.graph_mode import estimate_graph
     from hybrid_tio.factors.oracle import oracle_relative_poses
     from hybrid_tio.learned import inference
 
     seen = {}
 
-    def fake_network(seq, model_dir):
+    def fake_network(seq, opts):  # the network's own entry point, which graph mode calls
         seen["imu_t0_ns"] = int(seq.imu.stamps_ns[0])
-        return oracle_relative_poses(seq.groundtruth, seq.thermal.stamps_ns[::3], 0.005, 0.01, np.random.default_rng(0))
+        meas = oracle_relative_poses(seq.groundtruth, seq.thermal.stamps_ns[::3], 0.005, 0.01, np.random.default_rng(0))
+        return EstimatorOutput(trajectory=seq.groundtruth, measurements=meas)
 
-    monkeypatch.setattr(inference, "predict_relative_poses", fake_network, raising=False)
+    monkeypatch.setattr(inference, "estimate_end2end", fake_network)
     seq = Sequence.open(misaligned_walk)
     out = estimate_graph(seq, RunOptions())
     assert out.info["time_offset_s"] == pytest.approx(1.3, abs=0.02)

@@ -10,7 +10,7 @@ from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.eval.calibration import state_errors
 from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig
-from hybrid_tio.factors.graph_mode import fuse
+from hybrid_tio.factors.graph.fusion import fuse
 from hybrid_tio.factors.oracle import oracle_relative_poses
 from hybrid_tio.factors.smoother import KeyframeSmoother
 from hybrid_tio.factors.time_offset import estimate_time_offset, shift_imu
@@ -63,20 +63,20 @@ def test_static_sequence_keeps_velocity_zero():
     assert np.abs(vel).max() < 5e-3
     err = gauge_errors(res.states, gt)
     assert np.abs(err[:, 3:]).max() < 5e-3
-    zupt = [e for e in res.events if e["type"] == "zupt"]
-    assert len(zupt) == 1 and zupt[0]["t_s"] == pytest.approx(gt.stamps_s[0]) and zupt[0]["t_end_s"] == pytest.approx(gt.stamps_s[-1])
+    zupt = [e for e in res.events if e.type == "zupt"]
+    assert len(zupt) == 1 and zupt[0].t_s == pytest.approx(gt.stamps_s[0]) and zupt[0].t_end_s == pytest.approx(gt.stamps_s[-1])
 
 
 def test_standstill_does_not_stick_at_motion_start():
     imu, sensor, gt, spl, rng = scenario(1, duration_s=8.0, hold_s=4.0)  # long pause, then motion
     cfg = GraphConfig()
     res = fuse(imu, sensor, [], cfg)  # IMU only: nothing but the detector can release the standstill
-    zupt = [e for e in res.events if e["type"] == "zupt"]
+    zupt = [e for e in res.events if e.type == "zupt"]
     t_move = BASE_S + 4.0 - 0.6  # the spline leaves the held samples about half its support early
     speed = np.linalg.norm(spl.kinematics(np.array([s.t_ns / 1e9 - BASE_S for s in res.states])).v, axis=1)
     first_moving = BASE_S + np.array([s.t_ns / 1e9 - BASE_S for s in res.states])[np.argmax(speed > 0.02)]
-    assert zupt[0]["t_end_s"] <= first_moving + 0.21
-    assert zupt[0]["t_end_s"] >= t_move - 0.5
+    assert zupt[0].t_end_s <= first_moving + 0.21
+    assert zupt[0].t_end_s >= t_move - 0.5
     # after motion starts the velocity follows the truth for the next second of IMU-only fusion
     t = np.array([s.t_ns / 1e9 for s in res.states])
     sel = (t > first_moving) & (t < first_moving + 1.0)
@@ -93,18 +93,18 @@ def test_short_gap_bridged_long_gap_cut_with_events():
     keep[800:940] = False  # 0.7 s
     gapped = ImuData(imu.stamps_ns[keep], imu.gyro[keep], imu.accel[keep])
     res = fuse(gapped, sensor, oracle(gt, rng), GraphConfig())
-    kinds = [e["type"] for e in res.events]
+    kinds = [e.type for e in res.events]
     assert kinds.count("imu_gap_bridged") == 1 and kinds.count("imu_gap_cut") == 1
-    cut = next(e for e in res.events if e["type"] == "imu_gap_cut")
-    assert cut["t_end_s"] - cut["t_s"] == pytest.approx(0.705, abs=1e-6)
+    cut = next(e for e in res.events if e.type == "imu_gap_cut")
+    assert cut.t_end_s - cut.t_s == pytest.approx(0.705, abs=1e-6)
     t = np.array([st.t_ns for st in res.states])
-    inside = (s_to_ns(gt.stamps_s) > s_to_ns(cut["t_s"])) & (s_to_ns(gt.stamps_s) < s_to_ns(cut["t_end_s"]))
+    inside = (s_to_ns(gt.stamps_s) > s_to_ns(cut.t_s)) & (s_to_ns(gt.stamps_s) < s_to_ns(cut.t_end_s))
     assert len(res.states) == len(gt) - inside.sum() and inside.sum() == 7  # keyframes without IMU are skipped
     assert t[-1] == s_to_ns(gt.stamps_s[-1])  # the run goes on after the cut
     assert np.all(np.isfinite([s.pose_cov for s in res.states]))
     assert "recovery" not in kinds and "relpose_gated" not in kinds  # the restart is well posed, its factors used
     # after the cut the absolute pose is only as good as the re-initialisation prior says, the motion is good
-    is_post = np.array([st.t_ns > s_to_ns(cut["t_end_s"]) for st in res.states])
+    is_post = np.array([st.t_ns > s_to_ns(cut.t_end_s) for st in res.states])
     post = [st for st, p in zip(res.states, is_post) if p]
     err = gauge_errors(res.states, gt)[is_post]
     for e, st in zip(err, post):
@@ -128,8 +128,8 @@ def test_forced_smoother_exception_recovers_and_run_continues(monkeypatch):
 
     monkeypatch.setattr(KeyframeSmoother, "_isam_update", flaky)
     res = fuse(imu, sensor, oracle(gt, rng), GraphConfig())
-    rec = [e for e in res.events if e["type"] == "recovery"]
-    assert len(rec) == 1 and "Indeterminant" in rec[0]["message"]
+    rec = [e for e in res.events if e.type == "recovery"]
+    assert len(rec) == 1 and "Indeterminant" in rec[0].message
     assert len(res.states) == len(gt)
     err = gauge_errors(res.states, gt)
     assert np.abs(err[:, 3:]).max() < 0.2  # re-initialised from the last good estimate, not from scratch
@@ -168,8 +168,8 @@ def test_fused_nees_consistent_over_oracle_runs():
 def test_moving_start_gets_a_wide_tilt_prior_and_converges():
     imu, sensor, gt, _, rng = scenario(6, duration_s=6.0, hold_s=0.0, motion=1.5)
     res = fuse(imu, sensor, oracle(gt, rng), GraphConfig())
-    init = next(e for e in res.events if e["type"] == "init")
-    assert init["stationary"] is False
+    init = next(e for e in res.events if e.type == "init")
+    assert init.details["stationary"] is False
     assert np.sqrt(res.states[0].pose_cov[0, 0]) > 0.005  # the wide prior, shrunk by the first second of data
     err = gauge_errors(res.states, gt)
     R = res.states[-1].pose[:3, :3]
@@ -194,6 +194,6 @@ def test_chi2_gate_reopens_instead_of_locking_out_every_measurement():
     for n in (3, 10**6):
         res = fuse(stepped, sensor, meas, with_overrides(GraphConfig(), {"relpose.gate_max_consecutive": n}))
         errors[n] = np.abs(gauge_errors(res.states, gt)[:, 3:]).max()
-        reopened = [e for e in res.events if e["type"] == "relpose_gate_reopened"]
+        reopened = [e for e in res.events if e.type == "relpose_gate_reopened"]
         assert (len(reopened) > 0) == (n == 3)
     assert errors[3] < 2.0 < 10.0 < errors[10**6]

@@ -131,4 +131,4 @@ def test_loss_monitor_state_machine():
     use = [m.step(int(i * 1e8), good, "few_features") for i, good in enumerate(seq)]
     assert use == [True, False, False, False, True, True, False]
     assert m.close(int(9e8)) == [(0.1, 0.4), (0.6, 0.9)]
-    assert [e["type"] for e in events] == ["lost", "recovered", "lost", "lost_until_end"]
+    assert [e.type for e in events] == ["lost", "recovered", "lost", "lost_until_end"]

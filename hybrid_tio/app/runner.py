@@ -67,7 +67,7 @@ def run(mode: str, sequence: str | Path, out: str | Path, options: RunOptions | 
     if result.keyframe_covariances is not None:
         write_covariance_csv(out / "covariance.csv", *result.keyframe_covariances)
     record.update(result.info)
-    record.update(status=result.status, wall_s=wall, fps=record["frames"] / wall if wall > 0 else None, events=result.events)
+    record.update(status=result.status, wall_s=wall, fps=record["frames"] / wall if wall > 0 else None, events=[e.to_dict() for e in result.events])
     if result.trajectory.lost:
         record["lost_intervals_s"] = [list(iv) for iv in result.trajectory.lost]
     atomic.write_text(out / "run.json", json.dumps(record, indent=2, default=_json_default))

@@ -1,10 +1,19 @@
-"""Errors that name the offending file and line or timestamp."""
+"""The project's errors. The CLI turns any :class:`HybridTioError` into a one-line message and exit code 2.
+
+- :class:`DataError`: bad input data (names the file, and the line or timestamp when known);
+- :class:`ConfigError`: an invalid configuration value or file (names the field);
+- :class:`EstimationError`: the input is valid but an estimator cannot produce a result from it.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 
-class DataError(ValueError):
+class HybridTioError(Exception):
+    """Base class of the errors the project raises on purpose (never a bare traceback to the user)."""
+
+
+class DataError(HybridTioError, ValueError):
     """Bad input data. The message always names the file, and the line or timestamp when known."""
 
     def __init__(self, path: str | Path, message: str, *, line: int | None = None, t_ns: int | None = None):
@@ -19,5 +28,9 @@ class DataError(ValueError):
         super().__init__(f"{where}: {message}")
 
 
-class ConfigError(ValueError):
+class ConfigError(HybridTioError, ValueError):
     """An invalid configuration value or file."""
+
+
+class EstimationError(HybridTioError, RuntimeError):
+    """An estimator cannot produce a result from valid input (too little data, a failed re-initialisation)."""

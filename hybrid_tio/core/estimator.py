@@ -11,10 +11,13 @@ from typing import Any, Literal
 
 import numpy as np
 
+from hybrid_tio.core.events import RunEvent
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.trajectory import Trajectory
 
 Status = Literal["ok", "lost", "failed"]
+"""``ok``: a result; ``lost``: tracking was lost and not recovered; ``failed``: no usable result (an
+exception, or not one measurement fused: the output is then IMU dead reckoning)."""
 
 
 @dataclass
@@ -43,11 +46,13 @@ class EstimatorOutput:
 
     trajectory: Trajectory
     status: Status = "ok"
-    events: list[dict] = field(default_factory=list)
-    """Each event: ``{"type": str, "t_s": float, ...}``, e.g. recoveries, NUC drops, ZUPT intervals."""
+    events: list[RunEvent] = field(default_factory=list)
+    """What happened during the run (recoveries, NUC drops, ZUPT intervals, ...), in time order."""
     measurements: list[RelativePose] | None = None
     """Relative poses the mode produced (end2end) or consumed (graph)."""
     keyframe_covariances: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     """(stamps_s (N,), pose covariance (N,6,6) GTSAM order, velocity covariance (N,3,3))."""
     info: dict[str, Any] = field(default_factory=dict)
     """Extra ``run.json`` fields, e.g. ``model``, ``frames``, ``keyframes``, ``time_offset_s``."""
+    config: Any | None = None
+    """The resolved config tree (a dataclass, defaults plus ``RunOptions.params``) the estimator ran with."""

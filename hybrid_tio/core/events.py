@@ -21,19 +21,28 @@ class EventType(str, Enum):
     INIT = "init"
     """The estimator's initial state was set (``details``: ``stationary``)."""
     STATIC_INIT = "static_init"
-    """Tilt and gyro bias initialised from a stationary window (interval)."""
+    """Tilt and gyro bias initialised from a stationary window (interval, ``details``: ``gyro_bias``)."""
     TIME_OFFSET = "time_offset"
     """The camera-IMU clock offset applied (``details``: ``offset_s``, ``observable``, ``source``)."""
     # input repairs: every sample the run did not use as read is recorded by one of these
     IMU_SAMPLES_DROPPED = "imu_samples_dropped"
     """IMU rows dropped as unusable: non-finite or outside the declared range (``details``: ``stream``,
     ``samples``, ``reason``); the samples either side are bridged."""
+    WHEEL_SAMPLES_DROPPED = "wheel_samples_dropped"
+    """Wheel rows dropped as unusable (``details``: ``stream``, ``samples``, ``reason``)."""
+    IMU_GAP = "imu_gap"
+    """A hole in an IMU stream longer than the sequence reader allows (interval, ``details``: ``stream``,
+    ``duration_s``); how an estimator crossed it is :attr:`IMU_GAP_BRIDGED` or :attr:`IMU_GAP_CUT`."""
+    INPUT_FINDING = "input_finding"
+    """A finding of the sequence reader about a stream the estimator used (``message``; ``details``:
+    ``level`` error/warning/repair, ``stream``)."""
     IMU_GAP_BRIDGED = "imu_gap_bridged"
     """A short IMU gap integrated across with inflated noise (interval)."""
     IMU_GAP_CUT = "imu_gap_cut"
-    """A long IMU gap: the chain was cut and restarted (interval)."""
+    """A long IMU gap: the chain was cut and restarted, or linked by a weak prior (interval, ``message``)."""
     IMU_SATURATED = "imu_saturated"
-    """Samples at the sensor's range limit, used but flagged (interval, ``details``: ``samples``)."""
+    """Samples at the sensor's range limit, used but flagged (interval, ``details``: ``samples``, and
+    ``stream`` where the estimator reads more than one IMU)."""
     NUC_FREEZE = "nuc_freeze"
     """A frozen thermal run (NUC/FFC shutter), detected from the images (interval)."""
     # measurements
@@ -48,7 +57,7 @@ class EventType(str, Enum):
     RELPOSE_GATE_REOPENED = "relpose_gate_reopened"
     """The gate accepted a measurement after repeated rejections (interval, ``details``: ``chi2``)."""
     VISION_REJECTED = "vision_rejected"
-    """A visual update rejected against the IMU prediction."""
+    """A visual update rejected against the IMU prediction (``details``: ``imu_error``)."""
     ZUPT = "zupt"
     """A zero-velocity interval that was fused (interval)."""
     ZUPT_LONG_STOP = "zupt_long_stop"
@@ -57,16 +66,15 @@ class EventType(str, Enum):
     """An interval with no measurement but the IMU (interval)."""
     # tracking state
     LOST = "lost"
-    """Tracking lost (``details``: ``reason``)."""
+    """Tracking lost (``details``: ``reason``, and ``tracked`` features when few were)."""
     RECOVERED = "recovered"
     """Tracking recovered after :attr:`LOST`."""
     LOST_UNTIL_END = "lost_until_end"
     """Tracking stayed lost until the end of the run."""
     # smoother health
     RECOVERY = "recovery"
-    """The smoother failed and was restarted from the last good state (``message``: the error)."""
-    RECOVERY_FAILED = "recovery_failed"
-    """A restart of the smoother failed too (``message``: the error)."""
+    """The smoother failed (or an update was rolled back) and was restarted from the last good state
+    (``message``: the error or the reason)."""
     MARGINALS_UNAVAILABLE = "marginals_unavailable"
     """Marginal covariances could not be computed (``details``: ``count``)."""
     # generic
