@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from hybrid_tio.core.conventions import R_from_euler
 from hybrid_tio.core.errors import ConfigError, DataError
@@ -19,56 +18,10 @@ from hybrid_tio.eval.studies.ablation import (CLAIMS_TABLE1, CLAIMS_TABLE3, PAPE
 from hybrid_tio.eval.studies.training import BudgetConfig, budget, budgeted, select_splits, transplant_hallucination
 from hybrid_tio.learned import checkpoint
 from hybrid_tio.learned.model import build, count_params
-from hybrid_tio.learned.presets import EncoderConfig, ModelConfig
-from hybrid_tio.learned.train import StageConfig, TrainConfig, train_preset
+from hybrid_tio.learned.train import train_preset
+from tests.support.studies import tiny_budget, tiny_model, tiny_train, write_mini_suite
 
-SIZE = (32, 72)
-"""Mini-suite image size (px): the conv6 map is 1 x 2, enough for the two-row pooling of one-encoder variants."""
-
-
-def tiny_model(variant: str = "all_sf") -> ModelConfig:
-    return ModelConfig(preset="test", variant=variant, width=SIZE[0], height=SIZE[1],
-                       encoder=EncoderConfig(channels=[4, 4, 8, 8, 8, 8, 8, 8, 8], pooled_rows=1, pooled_cols=1),
-                       imu_samples=5, imu_hidden=4, regressor_hidden=8, regressor_layers=1, head_dims=[8], dropout=0.0)
-
-
-def tiny_train() -> TrainConfig:
-    cfg = TrainConfig(model=tiny_model())
-    cfg.data.cut_length = 4
-    cfg.flow = dataclasses.replace(cfg.flow, epochs=0)
-    for s in ("teacher", "hallucination", "odometry", "finetune"):
-        setattr(cfg, s, StageConfig(epochs=1, optimizer="adam", lr=1e-3, batch_cuts=2, lr_step_epochs=1))
-    return cfg
-
-
-def tiny_budget(**kw) -> BudgetConfig:
-    args = dict(name="test", teacher_epochs=1, hallucination_epochs=1, odometry_epochs=1, finetune_epochs=0, nll_warmup_epochs=0,
-                max_cuts_per_epoch=4, max_val_sequences=0, max_test_sequences=1)
-    args.update(kw)
-    return BudgetConfig(**args)
-
-
-def write_mini_suite(root: Path) -> Path:
-    """Two 4 s hand-held sequences from the simulator (train: corridor; test: smoke with NUC-free frames)."""
-    from hybrid_tio.sim.config import CameraRigConfig
-    from hybrid_tio.sim.simulate import simulate_sequence
-    from hybrid_tio.sim.suite import plan_suite
-
-    entries = [e for e in plan_suite("smoke-mini", CameraRigConfig(width=SIZE[0], height=SIZE[1])) if e.config.platform == "handheld"]
-    for e in entries:
-        simulate_sequence(e.config, root / e.name, progress=False)
-    doc = {"train": [e.name for e in entries if e.split == "train"], "val": [], "test": [e.name for e in entries if e.split == "test"]}
-    (root / "manifest.yaml").write_text(yaml.safe_dump(doc))
-    return root
-
-
-@pytest.fixture(scope="module", autouse=True)
-def pinned_revisions():
-    """Other work edits the tree while these tests run; a rerun "with the same code" needs a fixed revision."""
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("hybrid_tio.eval.studies.cache.code_revision", lambda: "pinned-code")
-        mp.setattr("hybrid_tio.eval.studies.training.training_revision", lambda: "pinned-training")
-        yield
+pytestmark = pytest.mark.usefixtures("pinned_revisions")  # fixed revisions: reruns must hit the cache
 
 
 @pytest.fixture(scope="module")

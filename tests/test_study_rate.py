@@ -4,13 +4,9 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_study_ablation import pinned_revisions, tiny_budget, tiny_train, write_mini_suite  # noqa: E402,F401 (autouse fixture)
 
 from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.errors import ConfigError
@@ -19,8 +15,10 @@ from hybrid_tio.eval.studies.ablation import run_study as run_ablation
 from hybrid_tio.eval.studies.rate import RateStudyConfig, gap_bundle, rate_findings, run_study
 from hybrid_tio.learned.bundle import BundleConfig
 from hybrid_tio.learned.dataset import frame_stride
+from tests.support.studies import tiny_budget, tiny_train, write_mini_suite
 
 GAPS = [1, 3, 5]
+pytestmark = pytest.mark.usefixtures("pinned_revisions")  # fixed revisions: reruns must hit the cache
 
 
 @pytest.fixture(scope="module")
