@@ -25,6 +25,50 @@ CLEAN = ThermalCameraConfig(fpn_gain_std=0.0, fpn_offset_std_counts=0.0, column_
                             hot_pixel_fraction=0.0, nuc_interval_s=(1e4, 1e4), nuc_freeze_s=(0.5, 0.5))
 
 
+# Depth pins from the raycaster of commit db3cec2 (64x48, K above; scene = build_scene(name, default_rng(11))):
+# (scenario, t_s, roll-pitch-yaw of R_from_euler(rpy) @ R_LOOK_X, camera position (m), float64 sum of all depths (m),
+# [(row, col, depth m)] at 10 pixels drawn where that raycaster agrees with a float64 slab test of every box).
+DEPTH_PINS = [
+    ("office", 2.0, (-0.24414673826398559, 0.1799707382720902, 1.4360881438650939),
+     (6.839428245211245, 9.312567223508974, 1.5), 14547.161570310593,
+     [(1, 6, 6.037728786468506), (2, 38, 6.328607559204102), (13, 45, 6.6332573890686035),
+      (22, 29, 6.581297397613525), (24, 44, 6.883647441864014), (30, 13, 3.8147730827331543),
+      (32, 5, 2.058403253555298), (38, 34, 3.037231683731079), (38, 44, 4.164741516113281),
+      (47, 0, 1.8705568313598633)]),
+    ("corridor", 2.0, (-0.24414673826398559, 0.1799707382720902, 1.4360881438650939),
+     (16.438268408707035, 9.962781496361544, 1.5), 10841.23509478569,
+     [(8, 33, 3.395188331604004), (9, 8, 5.821004390716553), (11, 14, 7.588179111480713),
+      (12, 39, 3.4709391593933105), (13, 33, 3.452580690383911), (20, 54, 1.5908753871917725),
+      (31, 15, 4.123865127563477), (35, 59, 1.6946649551391602), (46, 47, 1.7334086894989014),
+      (47, 52, 1.7548454999923706)]),
+    ("storage", 4.0, (-0.055382283642405244, 0.09775674511260357, -2.1987236456275907),
+     (16.03626625130506, 19.153074196024626, 1.5), 5883.594042062759,
+     [(2, 58, 1.5256757736206055), (3, 5, 3.2138400077819824), (8, 61, 1.6377475261688232),
+      (13, 0, 4.6048808097839355), (17, 24, 1.529595971107483), (26, 41, 1.2664237022399902),
+      (31, 47, 1.3997734785079956), (42, 13, 2.2414393424987793), (43, 19, 1.8008493185043335),
+      (45, 59, 1.7996017932891846)]),
+    ("firefighter", 6.0, (-0.009919805171738795, 0.05452887139646817, 1.150230201797279),
+     (7.098207123149837, 4.8572717266785155, 1.5), 12129.953300714493,
+     [(0, 3, 1.8079986572265625), (0, 58, 2.557326555252075), (1, 53, 2.449625253677368),
+      (14, 42, 2.2674896717071533), (16, 4, 5.48825740814209), (24, 7, 5.628634452819824),
+      (33, 58, 2.6620054244995117), (36, 63, 2.8042585849761963), (37, 19, 5.226989269256592),
+      (41, 48, 2.455521821975708)]),
+]
+
+
+@pytest.mark.parametrize("name,t_s,rpy,position,depth_sum,pixels", DEPTH_PINS, ids=[p[0] for p in DEPTH_PINS])
+def test_rendered_depth_of_known_scenes_is_unchanged(name, t_s, rpy, position, depth_sum, pixels):
+    """Speed work on the raycaster must not move a single pixel: pinned depths to 1e-6 m, and the sum over all
+    3072 pixels to 1e-6 m per pixel."""
+    scene = build_scene(name, np.random.default_rng(11))
+    T = make_T(R_from_euler(np.array(rpy)) @ R_LOOK_X, np.array(position))
+    depth = cast(scene, T, K, W, H, t_s).depth
+    for v, u, z in pixels:
+        assert abs(float(depth[v, u]) - z) <= 1e-6, (v, u)
+    assert np.isfinite(depth).all()
+    assert abs(float(np.sum(depth, dtype=np.float64)) - depth_sum) <= 1e-6 * depth.size
+
+
 def _room_view(temperature_k=300.0, emissivity=1.0):
     room = uniform_room((6.0, 4.0, 3.0), temperature_k=temperature_k, emissivity=emissivity)
     T = make_T(R_LOOK_X, np.array([1.0, 2.0, 1.5]))
