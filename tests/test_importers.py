@@ -186,11 +186,55 @@ def test_truncated_bag(tmp_path, capsys, ros):
     data_file = bag if ros == 1 else next(bag.glob("*.db3"))
     raw = data_file.read_bytes()
     data_file.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(DataError, match=r"cannot read bag \(truncated or corrupt\?\)"):
+    with pytest.raises(DataError, match=r"cannot read bag \(truncated or corrupt\?\) before any message was read"):
         import_rosbag(bag, tmp_path / "seq")
-    assert not (tmp_path / "seq" / "sequence.yaml").exists()  # an unfinished sequence never looks finished
-    code, _, err = run_cli(["import", "rosbag", str(bag), "--out", str(tmp_path / "seq2")], capsys)
+    assert not (tmp_path / "seq").exists()  # a failed import writes nothing
+    code, _, err = run_cli(["import", "rosbag", str(bag), "--out", str(tmp_path / "new" / "seq2")], capsys)
     assert code == 2 and str(bag) in err and "truncated" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [bag.name]  # not even the parent folder
+
+
+def test_a_corrupt_bag_names_the_last_header_stamp_read(tmp_path):
+    bag = BagBuilder(1).write(tmp_path / "in.bag", n_frames=20)
+    raw = bytearray(bag.read_bytes())
+    raw[len(raw) // 2: len(raw) // 2 + 2000] = bytes(2000)  # the index is intact, a chunk is not
+    bag.write_bytes(bytes(raw))
+    with pytest.raises(DataError, match=r"cannot read bag \(truncated or corrupt\?\) after header stamp 1600000000\d{9} ns"):
+        import_rosbag(bag, tmp_path / "seq")
+
+
+def _tree(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_failed_import_leaves_the_existing_sequence_as_it_was(tmp_path, capsys):
+    good = BagBuilder(1).write(tmp_path / "good.bag")
+    seq = tmp_path / "seq"
+    import_rosbag(good, seq)
+    before = _tree(seq)
+    bad = BagBuilder(1).write(tmp_path / "bad.bag", n_frames=20)
+    bad.write_bytes(bad.read_bytes()[:5000])
+    for extra in ([], ["--force"]):
+        code, _, err = run_cli(["import", "rosbag", str(bad), "--out", str(seq), *extra], capsys)
+        assert code == 2 and str(bad if extra else seq) in err
+        assert _tree(seq) == before and len(Sequence.open(seq).thermal) == 5
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.bag", "good.bag", "seq"]  # no staging folder left
+
+
+def test_an_import_replaces_a_non_empty_folder_only_with_force(tmp_path, capsys):
+    bag = BagBuilder(2).write(tmp_path / "in2")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    code, _, err = run_cli(["import", "rosbag", str(bag), "--out", str(out)], capsys)
+    assert code == 2 and f"{out}: folder exists and is not empty; pass --force" in err
+    assert _tree(out) == {"notes.txt": b"mine"}
+    code, out_text, _ = run_cli(["import", "rosbag", str(bag), "--out", str(out), "--force"], capsys)
+    assert code == 0 and "wrote" in out_text and not (out / "notes.txt").exists()
+    assert len(Sequence.open(out).thermal) == 5
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert import_rosbag(bag, empty).counts["thermal"] == 5  # an empty folder holds nothing to lose
 
 
 def test_missing_topic_and_wrong_type(tmp_path, capsys):
@@ -326,3 +370,4 @@ def test_folder_cli_errors(tmp_path, capsys):
     (euroc / "mav0" / "imu0" / "data.csv").write_text("#t\n1,0,0,0,0,0,nan\n2,0,0,0,0,0,1\n")
     code, _, err = run_cli(["import", "folder", str(euroc), "--out", str(tmp_path / "o2")], capsys)
     assert code == 2 and "imu0/data.csv:2" in err and "NaN" in err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "o2").exists()  # failed imports write nothing

@@ -7,13 +7,16 @@ falls back to the defaults below, each of which is reported as a warning.
 """
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from hybrid_tio.core import atomic
 from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.sensors import Sensors, sensors_from_dict
 
@@ -39,6 +42,21 @@ class ImportReport:
     def format_text(self) -> str:
         streams = ", ".join(f"{k} {v}" for k, v in self.counts.items())
         return f"wrote {self.out}: {streams}" + "".join(f"\n  repaired: {r}" for r in self.repairs)
+
+
+@contextlib.contextmanager
+def import_target(out: Path, force: bool) -> Iterator[Path]:
+    """The folder an importer writes into: a staging folder beside ``out`` that replaces ``out`` only
+    when the import has succeeded, so a failed import leaves ``out`` as it was (and creates nothing).
+
+    Raises ``ConfigError`` before any work when ``out`` is a file, is a non-empty folder and ``force``
+    is not set (an import never deletes data it did not write without ``--force``), or cannot be written."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise ConfigError(f"{out}: folder exists and is not empty; pass --force to replace it")
+    with atomic.created_folders(out.parent), atomic.staged_folder(out) as stage:
+        yield stage
 
 
 def load_sensor_overrides(path: Path | None) -> dict:

@@ -26,8 +26,18 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Finding, Sequence, read_image_csv, read_numeric_csv
 from hybrid_tio.core.trajectory import Trajectory, read_tum
 from hybrid_tio.core.writer import SequenceWriter
-from hybrid_tio.importers.common import (ImportReport, build_sensors, default_camera, default_imu, gt_extrinsic,
-                                         load_sensor_overrides, measured_rate, sort_unique, thermal_counts)
+from hybrid_tio.importers.common import (
+    ImportReport,
+    build_sensors,
+    default_camera,
+    default_imu,
+    gt_extrinsic,
+    import_target,
+    load_sensor_overrides,
+    measured_rate,
+    sort_unique,
+    thermal_counts,
+)
 
 Layout = Literal["auto", "euroc", "png"]
 StampUnit = Literal["auto", "ns", "us", "s"]
@@ -170,8 +180,10 @@ def _euroc_root(src: Path) -> Path:
 def import_folder(src: str | Path, out: str | Path, *, layout: Layout = "auto", thermal_cam: str = "cam0",
                   rgb_cam: str | None = None, stamps: str | Path | None = None, stamp_unit: StampUnit = "auto",
                   imu_csv: str | Path | None = None, gt: str | Path | None = None,
-                  sensors_yaml: str | Path | None = None, name: str | None = None, platform: str = "handheld") -> ImportReport:
-    """Convert a EuRoC-style folder or a PNG folder with a timestamp file into the sequence ``out``.
+                  sensors_yaml: str | Path | None = None, name: str | None = None, platform: str = "handheld",
+                  force: bool = False) -> ImportReport:
+    """Convert a EuRoC-style folder or a PNG folder with a timestamp file into the sequence ``out``. The
+    sequence is built beside ``out`` and replaces it only on success; a non-empty ``out`` needs ``force``.
 
     ``layout="auto"`` picks ``euroc`` when ``src`` (or ``src/mav0``) has ``imu0/``, else ``png``.
     Raises ``DataError`` naming the file and line for missing or bad input.
@@ -183,89 +195,90 @@ def import_folder(src: str | Path, out: str | Path, *, layout: Layout = "auto", 
         layout = "euroc" if (_euroc_root(src) / "imu0").is_dir() else "png"
     overrides = load_sensor_overrides(Path(sensors_yaml) if sensors_yaml else None)
     report = ImportReport(out)
-    w = SequenceWriter(out, name=name or src.name, platform=platform, sensors=None)
-    frames = _Frames(w, report)
-    measured: dict[str, dict] = {}
-    gt_traj: Trajectory | None = None
-    T_B_imu = np.eye(4)  # EuRoC body B -> our body (the IMU)
+    with import_target(out, force) as stage:
+        w = SequenceWriter(stage, name=name or src.name, platform=platform, sensors=None)
+        frames = _Frames(w, report)
+        measured: dict[str, dict] = {}
+        gt_traj: Trajectory | None = None
+        T_B_imu = np.eye(4)  # EuRoC body B -> our body (the IMU)
 
-    if layout == "euroc":
-        root = _euroc_root(src)
-        imu_meta = read_euroc_yaml(root / "imu0" / "sensor.yaml")
-        T_B_imu = euroc_T_BS(imu_meta, root / "imu0" / "sensor.yaml")
-        imu_path = Path(imu_csv) if imu_csv else root / "imu0" / "data.csv"
-        cams = [("thermal", thermal_cam)] + ([("rgb", rgb_cam)] if rgb_cam else [])
-        for stream, cam in cams:
-            folder = root / cam
-            ystream = read_image_csv(folder, stream, [])
-            for t, f, ln in zip(ystream.stamps_ns, ystream.files, ystream.lines):
-                frames.add(stream, int(t), _read_image(f, folder / "data.csv", int(ln), int(t)), f, int(ln))
-            meta = read_euroc_yaml(folder / "sensor.yaml")
-            h, wd = frames.shapes[stream]
-            cam_d = default_camera(stream, wd, h, measured_rate(ystream.stamps_ns))
-            if "intrinsics" in meta:
-                cam_d["intrinsics"] = [float(x) for x in meta["intrinsics"]]
-                cam_d["_defaulted"].remove("intrinsics")
-            if "T_BS" in meta:
-                cam_d["T_body_sensor"] = (inv_T(T_B_imu) @ euroc_T_BS(meta, folder / "sensor.yaml")).tolist()
-                cam_d["_defaulted"].remove("T_body_sensor")
-            if meta.get("distortion_coefficients") and any(float(c) != 0 for c in meta["distortion_coefficients"]):
-                report.warnings.append(f"{cam}: lens distortion {meta['distortion_coefficients']} is not applied (frames copied as recorded)")
-            measured[stream] = cam_d
-            report.counts[stream] = len(ystream)
-        gt_dir = root / "state_groundtruth_estimate0"
-        if gt is None and (gt_dir / "data.csv").is_file():
-            T_B_S = euroc_T_BS(read_euroc_yaml(gt_dir / "sensor.yaml"), gt_dir / "sensor.yaml")
-            g = read_euroc_groundtruth(gt_dir / "data.csv")
-            gt_traj = Trajectory(g.stamps_s, g.poses @ inv_T(T_B_S) @ T_B_imu)  # T_R_S S_B B_imu
-    else:
-        if stamps is None or imu_csv is None:
-            raise DataError(src, "a PNG folder needs --stamps (timestamp file) and --imu (EuRoC-style IMU CSV)")
-        stamps = Path(stamps)
-        t_ns, names, lines = read_stamps(stamps, stamp_unit)
-        files = sorted(src.glob("*.png"))
-        if names is None:
-            if len(files) != len(t_ns):
-                raise DataError(stamps, f"{len(t_ns)} timestamps for {len(files)} PNG files in {src}")
+        if layout == "euroc":
+            root = _euroc_root(src)
+            imu_meta = read_euroc_yaml(root / "imu0" / "sensor.yaml")
+            T_B_imu = euroc_T_BS(imu_meta, root / "imu0" / "sensor.yaml")
+            imu_path = Path(imu_csv) if imu_csv else root / "imu0" / "data.csv"
+            cams = [("thermal", thermal_cam)] + ([("rgb", rgb_cam)] if rgb_cam else [])
+            for stream, cam in cams:
+                folder = root / cam
+                ystream = read_image_csv(folder, stream, [])
+                for t, f, ln in zip(ystream.stamps_ns, ystream.files, ystream.lines):
+                    frames.add(stream, int(t), _read_image(f, folder / "data.csv", int(ln), int(t)), f, int(ln))
+                meta = read_euroc_yaml(folder / "sensor.yaml")
+                h, wd = frames.shapes[stream]
+                cam_d = default_camera(stream, wd, h, measured_rate(ystream.stamps_ns))
+                if "intrinsics" in meta:
+                    cam_d["intrinsics"] = [float(x) for x in meta["intrinsics"]]
+                    cam_d["_defaulted"].remove("intrinsics")
+                if "T_BS" in meta:
+                    cam_d["T_body_sensor"] = (inv_T(T_B_imu) @ euroc_T_BS(meta, folder / "sensor.yaml")).tolist()
+                    cam_d["_defaulted"].remove("T_body_sensor")
+                if meta.get("distortion_coefficients") and any(float(c) != 0 for c in meta["distortion_coefficients"]):
+                    report.warnings.append(f"{cam}: lens distortion {meta['distortion_coefficients']} is not applied (frames copied as recorded)")
+                measured[stream] = cam_d
+                report.counts[stream] = len(ystream)
+            gt_dir = root / "state_groundtruth_estimate0"
+            if gt is None and (gt_dir / "data.csv").is_file():
+                T_B_S = euroc_T_BS(read_euroc_yaml(gt_dir / "sensor.yaml"), gt_dir / "sensor.yaml")
+                g = read_euroc_groundtruth(gt_dir / "data.csv")
+                gt_traj = Trajectory(g.stamps_s, g.poses @ inv_T(T_B_S) @ T_B_imu)  # T_R_S S_B B_imu
         else:
-            files = []
-            for n, ln in zip(names, lines):
-                f = (src / n).resolve()
-                if not f.is_relative_to(src.resolve()):
-                    raise DataError(stamps, f"filename {n!r} points outside {src}", line=int(ln))
-                files.append(f)
-        order = sort_unique(t_ns, "thermal", report)
-        for k in order:
-            frames.add("thermal", int(t_ns[k]), _read_image(files[k], stamps, int(lines[k]), int(t_ns[k])), files[k], int(lines[k]))
-        h, wd = frames.shapes["thermal"]
-        measured["thermal"] = default_camera("thermal", wd, h, measured_rate(t_ns[order]))
-        report.counts["thermal"] = len(order)
-        imu_meta = {}
-        imu_path = Path(imu_csv)
+            if stamps is None or imu_csv is None:
+                raise DataError(src, "a PNG folder needs --stamps (timestamp file) and --imu (EuRoC-style IMU CSV)")
+            stamps = Path(stamps)
+            t_ns, names, lines = read_stamps(stamps, stamp_unit)
+            files = sorted(src.glob("*.png"))
+            if names is None:
+                if len(files) != len(t_ns):
+                    raise DataError(stamps, f"{len(t_ns)} timestamps for {len(files)} PNG files in {src}")
+            else:
+                files = []
+                for n, ln in zip(names, lines):
+                    f = (src / n).resolve()
+                    if not f.is_relative_to(src.resolve()):
+                        raise DataError(stamps, f"filename {n!r} points outside {src}", line=int(ln))
+                    files.append(f)
+            order = sort_unique(t_ns, "thermal", report)
+            for k in order:
+                frames.add("thermal", int(t_ns[k]), _read_image(files[k], stamps, int(lines[k]), int(t_ns[k])), files[k], int(lines[k]))
+            h, wd = frames.shapes["thermal"]
+            measured["thermal"] = default_camera("thermal", wd, h, measured_rate(t_ns[order]))
+            report.counts["thermal"] = len(order)
+            imu_meta = {}
+            imu_path = Path(imu_csv)
 
-    findings: list[Finding] = []
-    st, val, _ = read_numeric_csv(imu_path, 7, findings)
-    for f in findings:
-        if f.level == "error":
-            raise DataError(f.path, f.message, line=f.line, t_ns=f.t_ns)
-        report.repairs.append(str(f))
-    w.write_imu("imu", st, val[:, 0:3], val[:, 3:6])
-    imu_d = default_imu(measured_rate(st))
-    for ours, theirs in (("gyro_noise_density", "gyroscope_noise_density"), ("gyro_random_walk", "gyroscope_random_walk"),
-                         ("accel_noise_density", "accelerometer_noise_density"), ("accel_random_walk", "accelerometer_random_walk")):
-        if theirs in imu_meta:
-            imu_d[ours] = float(imu_meta[theirs])
-            imu_d["_defaulted"].remove(ours)
-    measured["imu"] = imu_d
-    report.counts["imu"] = len(st)
+        findings: list[Finding] = []
+        st, val, _ = read_numeric_csv(imu_path, 7, findings)
+        for f in findings:
+            if f.level == "error":
+                raise DataError(f.path, f.message, line=f.line, t_ns=f.t_ns)
+            report.repairs.append(str(f))
+        w.write_imu("imu", st, val[:, 0:3], val[:, 3:6])
+        imu_d = default_imu(measured_rate(st))
+        for ours, theirs in (("gyro_noise_density", "gyroscope_noise_density"), ("gyro_random_walk", "gyroscope_random_walk"),
+                             ("accel_noise_density", "accelerometer_noise_density"), ("accel_random_walk", "accelerometer_random_walk")):
+            if theirs in imu_meta:
+                imu_d[ours] = float(imu_meta[theirs])
+                imu_d["_defaulted"].remove(ours)
+        measured["imu"] = imu_d
+        report.counts["imu"] = len(st)
 
-    if gt is not None:
-        gt_traj = read_groundtruth(Path(gt))
-    T_gt_body = gt_extrinsic(overrides, str(sensors_yaml), report, gt is not None)
-    if gt_traj is not None:
-        w.write_groundtruth(Trajectory(gt_traj.stamps_s, gt_traj.poses @ T_gt_body))
-        report.counts["groundtruth"] = len(gt_traj)
-    sensors = build_sensors(measured, overrides, str(sensors_yaml or src), report)
-    w.close(tags=["imported", layout], sensors=sensors, extra={"source": {"kind": layout, "path": str(src)}})
-    Sequence.open(out)  # the result must read back
+        if gt is not None:
+            gt_traj = read_groundtruth(Path(gt))
+        T_gt_body = gt_extrinsic(overrides, str(sensors_yaml), report, gt is not None)
+        if gt_traj is not None:
+            w.write_groundtruth(Trajectory(gt_traj.stamps_s, gt_traj.poses @ T_gt_body))
+            report.counts["groundtruth"] = len(gt_traj)
+        sensors = build_sensors(measured, overrides, str(sensors_yaml or src), report)
+        w.close(tags=["imported", layout], sensors=sensors, extra={"source": {"kind": layout, "path": str(src)}})
+        Sequence.open(stage)  # the result must read back
     return report

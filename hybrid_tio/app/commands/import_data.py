@@ -11,6 +11,10 @@ _SENSORS_HELP = ("YAML with sensor metadata the data lacks (layout of 'sensors:'
                  "Hz, px, rad s^-1 Hz^-1/2, m s^-2 Hz^-1/2, 4x4 T_body_sensor in m) and optional T_gt_body (4x4, m).")
 
 
+_FORCE_HELP = ("Replace --out when it is a non-empty folder (the new sequence is built beside it and swapped in only "
+               "when the import succeeds).")
+
+
 def _finish(report: ImportReport) -> None:
     for w in report.warnings:
         click.echo(f"warning: {w}", err=True)
@@ -33,13 +37,15 @@ def import_group() -> None:
 @click.option("--sensors", "sensors_yaml", type=click.Path(path_type=Path), default=None, help=_SENSORS_HELP)
 @click.option("--name", default=None, help="Sequence name; default the bag's name.")
 @click.option("--platform", type=click.Choice(["handheld", "robot"]), default="handheld", show_default=True, help="Carrier of the sensors.")
-def rosbag(bag: Path, out: Path, thermal_topic, imu_topic, rgb_topic, foot_imu_topic, gt_topic, sensors_yaml, name, platform) -> None:
+@click.option("--force", is_flag=True, help=_FORCE_HELP)
+def rosbag(bag: Path, out: Path, thermal_topic, imu_topic, rgb_topic, foot_imu_topic, gt_topic, sensors_yaml, name, platform,
+           force) -> None:
     """Convert a ROS1 .bag file or a ROS2 bag folder (no ROS install needed); header stamps are used."""
     from hybrid_tio.importers.rosbag import import_rosbag
 
     _finish(import_rosbag(bag, out, thermal_topic=thermal_topic, imu_topic=imu_topic, rgb_topic=rgb_topic,
                           foot_imu_topic=foot_imu_topic, gt_topic=gt_topic, sensors_yaml=sensors_yaml, name=name,
-                          platform=platform))
+                          platform=platform, force=force))
 
 
 @import_group.command("folder")
@@ -60,10 +66,12 @@ def rosbag(bag: Path, out: Path, thermal_topic, imu_topic, rgb_topic, foot_imu_t
 @click.option("--sensors", "sensors_yaml", type=click.Path(path_type=Path), default=None, help=_SENSORS_HELP)
 @click.option("--name", default=None, help="Sequence name; default the folder's name.")
 @click.option("--platform", type=click.Choice(["handheld", "robot"]), default="handheld", show_default=True, help="Carrier of the sensors.")
-def folder(src: Path, out: Path, layout, thermal_cam, rgb_cam, stamps, stamp_unit, imu_csv, gt, sensors_yaml, name, platform) -> None:
+@click.option("--force", is_flag=True, help=_FORCE_HELP)
+def folder(src: Path, out: Path, layout, thermal_cam, rgb_cam, stamps, stamp_unit, imu_csv, gt, sensors_yaml, name, platform,
+           force) -> None:
     """Convert a EuRoC-style folder or a folder of 16-bit thermal PNGs (MS2/ViViD style)."""
     from hybrid_tio.importers.folder import import_folder
 
     _finish(import_folder(src, out, layout=layout, thermal_cam=thermal_cam, rgb_cam=rgb_cam, stamps=stamps,
                           stamp_unit=stamp_unit, imu_csv=imu_csv, gt=gt, sensors_yaml=sensors_yaml, name=name,
-                          platform=platform))
+                          platform=platform, force=force))
