@@ -9,6 +9,9 @@ from hybrid_tio.core.conventions import GRAVITY, so3_exp
 from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.factors.preintegration import LongImuGap, bias_prior_noise, integrate_window, make_preintegration_params
+from tests.support.jacobians import assert_factor_jacobians
+
+X, V, B = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.V, gtsam.symbol_shorthand.B
 
 IMU = ImuSensor(rate_hz=200.0, gyro_noise_density=1.7e-4, gyro_random_walk=2.0e-5, accel_noise_density=2.0e-3, accel_random_walk=3.0e-3)
 
@@ -136,3 +139,24 @@ def test_clipped_samples_inflate_the_noise_and_are_counted():
     extra = np.diag(sat.preintMeasCov())[2] - np.diag(ref.preintMeasCov())[2]
     assert extra == pytest.approx(6 * 0.005 * (1e3 * 1.7e-4) ** 2, rel=0.05)
     np.testing.assert_allclose(p.getGyroscopeCovariance(), np.eye(3) * 1.7e-4**2, rtol=1e-12)
+
+
+def test_imu_factor_jacobians_match_numerical_with_bias_and_a_bridged_gap(rng):
+    """The CombinedImuFactor built from a gap-bridged window: all six blocks, at a generic biased state."""
+    p = make_preintegration_params(IMU)
+    imu = _stream(1.0, gyro=(0.3, -0.5, 1.0), accel=(2.0, -1.0, 0.5 + GRAVITY))
+    keep = np.ones(len(imu), bool)
+    keep[80:100] = False  # 0.1 s gap, bridged with inflated noise
+    gapped = ImuData(imu.stamps_ns[keep], imu.gyro[keep], imu.accel[keep])
+    pim = gtsam.PreintegratedCombinedMeasurements(p, gtsam.imuBias.ConstantBias())
+    integrate_window(pim, gapped, int(imu.stamps_ns[0]), int(imu.stamps_ns[-1]), params=p, rate_hz=200.0)
+    f = gtsam.CombinedImuFactor(X(0), V(0), X(1), V(1), B(0), B(1), pim)
+
+    def pose() -> gtsam.Pose3:
+        return gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3) * 0.3), rng.normal(size=3))
+
+    def bias() -> gtsam.imuBias.ConstantBias:
+        return gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.01)
+
+    assert_factor_jacobians(f, {X(0): pose(), V(0): rng.normal(size=3), X(1): pose(), V(1): rng.normal(size=3),
+                                B(0): bias(), B(1): bias()})

@@ -9,6 +9,7 @@ from hybrid_tio.core.conventions import adjoint, make_T, se3_exp, so3_exp
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.factors.graph_config import RelPoseConfig
 from hybrid_tio.factors.relpose_factor import condition_covariance, mahalanobis, make_relpose_factor, sensor_to_body
+from tests.support.jacobians import assert_factor_jacobians
 
 X = gtsam.symbol_shorthand.X
 # Forward-looking OpenCV camera on a body with x forward, z up: cam z -> body x, cam x -> -y, cam y -> -z.
@@ -98,3 +99,21 @@ def test_camera_measurement_to_factor_end_to_end_exact():
     A, b = f.linearize(v).jacobian()
     np.testing.assert_allclose(np.abs(A[:, 6:]), np.diag(1 / np.array([0.03, 0.01, 0.02, 0.3, 0.1, 0.2])), atol=1e-9)
     np.testing.assert_allclose(b, 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", ["rt", "tr"])
+def test_body_factor_jacobians_match_numerical_at_a_generic_state(order, rng):
+    """Correlated body covariance (lever arm) and a state far from the measurement: exact Jacobians."""
+    A = rng.normal(size=(6, 6)) * 0.05
+    rel = RelativePose(0, 100, make_T(so3_exp(rng.normal(size=3) * 0.2), rng.normal(size=3)), A @ A.T + 1e-4 * np.eye(6))
+    body = sensor_to_body(rel, T_BC, order=order)
+    f = make_relpose_factor(X(0), X(1), body, RelPoseConfig())
+    x0 = gtsam.Pose3(make_T(so3_exp(rng.normal(size=3)), rng.normal(size=3)))
+    x1 = x0.compose(gtsam.Pose3(body.T @ se3_exp(rng.normal(size=6) * 0.1)))
+    assert_factor_jacobians(f, {X(0): x0, X(1): x1})
+
+
+def test_jacobian_helper_refuses_a_robust_factor():
+    f = make_relpose_factor(X(0), X(1), RelativePose(0, 1, np.eye(4), np.eye(6)), RelPoseConfig(robust="huber"))
+    with pytest.raises(TypeError, match="robust"):
+        assert_factor_jacobians(f, {X(0): gtsam.Pose3(), X(1): gtsam.Pose3()})

@@ -10,6 +10,7 @@ from hybrid_tio.factors.graph_config import StandstillConfig
 from hybrid_tio.core.sensors import WheelSensor
 from hybrid_tio.factors.standstill import imu_still_mask, interval_fraction, runs_of, standstill_factors, still_intervals, wheel_still_intervals
 from hybrid_tio.sim.inertial import ImuConfig, imu_sensor
+from tests.support.jacobians import assert_factor_jacobians
 
 X, V = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.V
 
@@ -63,3 +64,11 @@ def test_standstill_factor_errors_exact():
     v.insert(V(1), np.array([0.0, 0.003, 0.0]))
     assert fv.error(v) == pytest.approx(0.5 * 3.0**2)
     assert fx.error(v) == pytest.approx(0.5 * 2.0**2)
+
+
+def test_standstill_factor_jacobians_match_numerical(rng):
+    fv, fx = standstill_factors(X(0), X(1), V(1), StandstillConfig())
+    x0 = gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3)), rng.normal(size=3))
+    x1 = x0.compose(gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(size=3) * 0.01), rng.normal(size=3) * 0.01))
+    assert_factor_jacobians(fv, {V(1): rng.normal(size=3) * 0.01})
+    assert_factor_jacobians(fx, {X(0): x0, X(1): x1})

@@ -62,8 +62,11 @@ def factor_jacobians(factor: gtsam.NoiseModelFactor, values: Mapping[int, Any],
     """(analytic, numerical) whitened Jacobians of ``factor`` with respect to each of its keys, in key order.
 
     The analytic ones come from ``factor.linearize``; the numerical ones from central differences of the
-    whitened error, perturbing one key's value on its manifold while the others stay put.
+    whitened error, perturbing one key's value on its manifold while the others stay put. Only Gaussian noise
+    models compare: a robust kernel reweights the linearised system by the residual's weight.
     """
+    if isinstance(factor.noiseModel(), gtsam.noiseModel.Robust):
+        raise TypeError("factor_jacobians needs a Gaussian noise model, not a robust one")
     A, _ = factor.linearize(_values(values)).jacobian()
     analytic, numerical, col = [], [], 0
     for key in factor.keys():
