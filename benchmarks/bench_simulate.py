@@ -1,51 +1,66 @@
 """Speed and disk use of ``simulate_sequence``; prints one JSON object.
 
-    python benchmarks/bench_simulate.py                       # 60 s hand-held corridor, compact rig
+    python benchmarks/bench_simulate.py --duration 40                  # 40 s hand-held corridor, compact rig
+    python benchmarks/bench_simulate.py --duration 40 --baseline db3cec2   # the same, then at an older commit
     python benchmarks/bench_simulate.py --paper-rig --duration 5
     python benchmarks/bench_simulate.py --platform robot --scenario lab
 
-Reports wall time, the real-time factor (sequence seconds per wall second), the process CPU time (all
-threads; the honest figure on a shared, loaded machine, whose load average is printed too), disk bytes
-per minute of sequence and, per stage (ray casting, thermal render, RGB render, PNG writing, the rest), the CPU time,
-measured with ``time.thread_time`` wrappers around the stage functions.
+Reports wall time, the real-time factor (sequence seconds per wall second), the CPU time of this process and of its
+camera-chain children (the honest figure on a shared, loaded machine), ``uptime``'s load averages before and after
+the run, disk bytes per minute of sequence and, per stage (ray casting, thermal render, RGB render, PNG writing, the
+rest), the CPU time, measured with ``time.thread_time`` wrappers around the stage functions that add into shared
+memory (so the forked camera chains report theirs). ``--baseline REV`` then runs the bench script of commit ``REV``
+on that commit's code (``git archive`` into a temporary folder) with the same arguments, and prints both.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import os
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import ClassVar
 
 from hybrid_tio.sim import simulate as sim_mod
 from hybrid_tio.sim.config import CameraRigConfig, SimConfig, paper_rig
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 class _StageTimer:
     """Accumulates the CPU time spent in stage functions, patched in for the duration of a ``with`` block."""
 
-    STAGES = {"raycast": (sim_mod, "cast"), "thermal_render": (sim_mod.ThermalCamera, "render"),
+    STAGES: ClassVar[dict[str, tuple[object, str]]] = {"raycast": (sim_mod, "cast"), "thermal_render": (sim_mod.ThermalCamera, "render"),
               "rgb_render": (sim_mod.RgbCamera, "render"), "png_write": (sim_mod.SequenceWriter, "add_frame")}
 
     def __init__(self) -> None:
-        self.totals = {name: 0.0 for name in self.STAGES}
+        self._shared = mp.get_context("fork").Array("d", len(self.STAGES))  # forked chains add into it
         self._saved: list[tuple[object, str, object]] = []
 
-    def _wrap(self, name: str, fn):
+    @property
+    def totals(self) -> dict[str, float]:
+        return dict(zip(self.STAGES, self._shared[:]))
+
+    def _wrap(self, index: int, fn):
         def timed(*a, **k):
-            t0 = time.thread_time()  # CPU time of the calling thread: stages run in parallel threads
+            t0 = time.thread_time()  # CPU time of the calling thread: stages run in parallel
             try:
                 return fn(*a, **k)
             finally:
-                self.totals[name] += time.thread_time() - t0
+                with self._shared.get_lock():
+                    self._shared[index] += time.thread_time() - t0
         return timed
 
-    def __enter__(self) -> "_StageTimer":
-        for name, (owner, attr) in self.STAGES.items():
+    def __enter__(self) -> _StageTimer:
+        for index, (owner, attr) in enumerate(self.STAGES.values()):
             fn = getattr(owner, attr)
             self._saved.append((owner, attr, fn))
-            setattr(owner, attr, self._wrap(name, fn))
+            setattr(owner, attr, self._wrap(index, fn))
         return self
 
     def __exit__(self, *exc) -> None:
@@ -57,6 +72,62 @@ def _folder_bytes(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
+def _uptime() -> str:
+    """``uptime``'s line (load averages over 1, 5 and 15 min), or the same figures from ``os.getloadavg``."""
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "load average: " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process plus its waited-for children (user + system)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _baseline(rev: str, argv: list[str]) -> dict:
+    """The bench script of commit ``rev`` run on that commit's code with ``argv``; its JSON output."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", rev, "hybrid_tio", "benchmarks/bench_simulate.py"],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        env = {**os.environ, "PYTHONPATH": tmp}
+        out = subprocess.run([sys.executable, str(Path(tmp) / "benchmarks" / "bench_simulate.py"), *argv],
+                             capture_output=True, text=True, check=True, env=env, cwd=tmp).stdout
+    return json.loads(out)
+
+
+def run(args: argparse.Namespace) -> dict:
+    """One timed simulation; the figures as a dict."""
+    rig = paper_rig(args.platform) if args.paper_rig else CameraRigConfig()
+    cfg = SimConfig(scenario=args.scenario, platform=args.platform, condition=args.condition, duration_s=args.duration,
+                    seed=args.seed, cameras=rig)
+    with tempfile.TemporaryDirectory() as tmp, _StageTimer() as timer:
+        out = args.out or Path(tmp) / "seq"
+        before = _uptime()
+        t0, c0 = time.perf_counter(), _cpu_s()
+        sim_mod.simulate_sequence(cfg, out, progress=False)
+        wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
+        after = _uptime()
+        size = _folder_bytes(out)
+    frames = int(args.duration * rig.thermal_rate_hz) + 1
+    stages = {k: round(v, 3) for k, v in timer.totals.items()}
+    stages["other"] = round(cpu - sum(timer.totals.values()), 3)  # scene, motion, IMU, CSV/TUM writing, IPC
+    return {
+        "platform": args.platform, "scenario": args.scenario, "condition": args.condition,
+        "thermal_size": f"{rig.width}x{rig.height}", "thermal_rate_hz": rig.thermal_rate_hz,
+        "rgb_size": f"{rig.rgb_width or rig.width}x{rig.rgb_height or rig.height}",
+        "rgb_rate_hz": rig.thermal_rate_hz / rig.rgb_every, "duration_s": args.duration, "thermal_frames": frames,
+        "camera_chains_in": "processes" if sim_mod.chains_in_processes() else "threads",
+        "wall_s": round(wall, 3), "realtime_factor": round(args.duration / wall, 2), "cpu_s": round(cpu, 3),
+        "realtime_factor_cpu": round(args.duration / cpu, 2), "uptime_before": before, "uptime_after": after,
+        "load_average_1min": round(os.getloadavg()[0], 2), "ms_per_thermal_frame": round(1000 * wall / frames, 2),
+        "disk_bytes": size, "disk_mb_per_min": round(size / 1e6 * 60.0 / args.duration, 2),
+        "stages_cpu_s": stages, "cpu_count": os.cpu_count(),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0, help="sequence length, s")
@@ -66,31 +137,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--paper-rig", action="store_true", help="paper sizes and rates instead of the compact default")
     ap.add_argument("--out", type=Path, default=None, help="keep the sequence here (default: temporary folder)")
+    ap.add_argument("--baseline", metavar="REV", default=None,
+                    help="also run the bench of this git commit (its own code and script) right after, and compare")
     args = ap.parse_args()
-
-    rig = paper_rig(args.platform) if args.paper_rig else CameraRigConfig()
-    cfg = SimConfig(scenario=args.scenario, platform=args.platform, condition=args.condition, duration_s=args.duration,
-                    seed=args.seed, cameras=rig)
-    with tempfile.TemporaryDirectory() as tmp, _StageTimer() as timer:
-        out = args.out or Path(tmp) / "seq"
-        load = os.getloadavg()[0]
-        t0, c0 = time.perf_counter(), time.process_time()
-        sim_mod.simulate_sequence(cfg, out, progress=False)
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        size = _folder_bytes(out)
-    frames = int(args.duration * rig.thermal_rate_hz) + 1
-    stages = {k: round(v, 3) for k, v in timer.totals.items()}
-    stages["other"] = round(cpu - sum(timer.totals.values()), 3)  # scene, motion, IMU, CSV/TUM writing
-    print(json.dumps({
-        "platform": args.platform, "scenario": args.scenario, "condition": args.condition,
-        "thermal_size": f"{rig.width}x{rig.height}", "thermal_rate_hz": rig.thermal_rate_hz,
-        "rgb_size": f"{rig.rgb_width or rig.width}x{rig.rgb_height or rig.height}", "rgb_rate_hz": rig.thermal_rate_hz / rig.rgb_every,
-        "duration_s": args.duration, "thermal_frames": frames, "wall_s": round(wall, 3),
-        "realtime_factor": round(args.duration / wall, 2), "cpu_s": round(cpu, 3),
-        "realtime_factor_cpu": round(args.duration / cpu, 2), "load_average_1min": round(load, 2), "ms_per_thermal_frame": round(1000 * wall / frames, 2),
-        "disk_bytes": size, "disk_mb_per_min": round(size / 1e6 * 60.0 / args.duration, 2),
-        "stages_cpu_s": stages, "cpu_count": os.cpu_count(),
-    }, indent=1))
+    result = run(args)
+    if args.baseline:
+        argv = [a for a in sys.argv[1:] if a not in ("--baseline", args.baseline) and not a.startswith("--baseline=")]
+        base = _baseline(args.baseline, argv)
+        result = {"current": result, f"baseline_{args.baseline}": base,
+                  "speedup_wall": round(base["wall_s"] / result["wall_s"], 2),
+                  "speedup_cpu": round(base["cpu_s"] / result["cpu_s"], 2)}
+    print(json.dumps(result, indent=1))
 
 
 if __name__ == "__main__":

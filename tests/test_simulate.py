@@ -210,3 +210,56 @@ def test_negative_time_offset_keeps_stamps_positive_and_covers_cameras(tmp_path)
     assert s.imu.stamps_ns[0] >= 0 and s.foot_imu.stamps_ns[0] >= 0
     assert s.imu.stamps_ns[0] <= s.thermal.stamps_ns[0] and s.imu.stamps_ns[-1] >= s.thermal.stamps_ns[-1]
     assert (s.imu.stamps_ns[0] - s_to_ns(-1.25)) % 5_000_000 == 0
+
+
+def test_camera_chains_in_threads_write_the_same_files_as_in_processes(tmp_path, monkeypatch):
+    from hybrid_tio.sim import simulate as sim_mod
+
+    cfg = _cfg(duration_s=1.0)
+    assert sim_mod.chains_in_processes()  # pytest's main process may fork
+    simulate_sequence(cfg, tmp_path / "procs")
+    monkeypatch.setattr(sim_mod, "chains_in_processes", lambda: False)
+    simulate_sequence(cfg, tmp_path / "threads")
+    files = sorted(p.relative_to(tmp_path / "procs") for p in (tmp_path / "procs").rglob("*") if p.is_file())
+    assert len(files) > 20
+    for rel in files:
+        assert (tmp_path / "procs" / rel).read_bytes() == (tmp_path / "threads" / rel).read_bytes(), rel
+
+
+def test_a_failing_camera_chain_is_an_error_naming_it_and_leaves_no_sequence_yaml(tmp_path, monkeypatch):
+    from hybrid_tio.sim import simulate as sim_mod
+
+    def broken(self, *a, **k):
+        raise ValueError("lens fell off")
+
+    monkeypatch.setattr(sim_mod.RgbCamera, "render", broken)
+    with pytest.raises(RuntimeError, match=r"rgb camera chain failed(.|\n)*lens fell off"):
+        simulate_sequence(_cfg(duration_s=1.0), tmp_path / "seq")
+    assert not (tmp_path / "seq" / "sequence.yaml").exists()
+
+
+def test_ctrl_c_stops_simulate_at_once_leaving_the_folder_unfinished(tmp_path):
+    """Ctrl-C reaches the whole foreground process group (the CLI and its camera-chain children)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "seq"
+    cmd = [sys.executable, "-m", "hybrid_tio.app.cli", "simulate", "--duration", "60", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    frames = out / "thermal" / "data"
+    deadline = time.monotonic() + 120.0
+    while not (frames.is_dir() and len(list(frames.glob("*.png"))) >= 3):
+        assert proc.poll() is None and time.monotonic() < deadline, "simulate did not start rendering"
+        time.sleep(0.05)
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    stopped_after_s = time.monotonic() - t0
+    assert stopped_after_s < 3.0  # about 0.3 s at load 17 on 2 cores; 60 s of frames would take 10-20 s more
+    assert proc.returncode == 130
+    assert f"interrupted: {out} is left unfinished (no sequence.yaml)" in err and "Traceback" not in err
+    assert not (out / "sequence.yaml").exists()
+    assert len(list(frames.glob("*.png"))) < 900  # 60 s at 15 Hz is 901 frames

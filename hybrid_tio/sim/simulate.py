@@ -22,10 +22,15 @@ Ground truth and truth files (every time below is in seconds or ns of the *camer
 """
 from __future__ import annotations
 
+import contextlib
+import multiprocessing as mp
 import shutil
-from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
+import signal
+import sys
+import threading
+import traceback
 from dataclasses import dataclass, replace
+from multiprocessing.connection import Connection, wait
 from pathlib import Path
 
 import numpy as np
@@ -39,8 +44,19 @@ from hybrid_tio.core.trajectory import Trajectory, write_tum
 from hybrid_tio.core.writer import SequenceWriter
 from hybrid_tio.sim.config import R_BODY_CAM, SimConfig
 from hybrid_tio.sim.foot import simulate_gait
-from hybrid_tio.sim.inertial import ImuConfig, ImuSamples, imu_from_trajectory, imu_sensor
-from hybrid_tio.sim.motion import Motion, SmoothTrajectory, generate_robot, generate_walker, stationary_intervals
+from hybrid_tio.sim.inertial import (
+    ImuConfig,
+    ImuSamples,
+    imu_from_trajectory,
+    imu_sensor,
+)
+from hybrid_tio.sim.motion import (
+    Motion,
+    SmoothTrajectory,
+    generate_robot,
+    generate_walker,
+    stationary_intervals,
+)
 from hybrid_tio.sim.raycast import cast
 from hybrid_tio.sim.rgb_camera import RgbCamera
 from hybrid_tio.sim.scene import Scene, build_scene
@@ -51,8 +67,6 @@ STREAM_DIRS = ("thermal", "rgb", "imu", "foot_imu", "wheel", "truth")
 """Sub-folders a previous (possibly half-written) run may have left; removed before writing."""
 BIAS_RATE_HZ = 10.0
 """Rate of the bias truth files, Hz."""
-MAX_PENDING_FRAMES = 16
-"""Frames rendered but not yet written that may wait in memory."""
 
 # Independent random streams, so that e.g. changing the RGB model leaves the IMU noise unchanged.
 _STREAMS = {"scene": 0, "route": 1, "motion": 2, "thermal": 3, "rgb": 4, "imu": 5, "gait": 6, "foot_imu": 7, "wheel": 8}
@@ -131,7 +145,7 @@ class _Clock:
     """Thermal frame times, s."""
 
     @classmethod
-    def of(cls, cfg: SimConfig) -> "_Clock":
+    def of(cls, cfg: SimConfig) -> _Clock:
         t_cam0 = abs(cfg.time_offset_imu_s) + cfg.imu_margin_s
         n = int(np.floor(cfg.duration_s * cfg.cameras.thermal_rate_hz + 1e-9)) + 1
         return cls(s_to_ns(cfg.time_offset_imu_s), t_cam0, cfg.duration_s + 2 * t_cam0, t_cam0 + np.arange(n) / cfg.cameras.thermal_rate_hz)
@@ -148,34 +162,89 @@ class _Clock:
         return [[max(float(a), lo), min(float(b), hi)] for a, b in intervals if b > lo and a < hi]
 
 
-def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory, clock: _Clock, cameras: list, progress: bool | None, desc: str) -> None:
+def _chain(conn: Connection, stop, scene: Scene, T_world_body: np.ndarray, t_frames: np.ndarray, stamps: np.ndarray,
+           sensor: CameraSensor, render, every: int, in_process: bool) -> None:
+    """One camera chain, in time order (the cameras keep state): cast, render and send ``(stamp_ns, image)`` per frame,
+    then ``None``; on an error its traceback text. A chain thread stops between frames once ``stop`` is set."""
+    if in_process:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the parent stops us
+    try:
+        for i in range(0, len(stamps), every):
+            if stop.is_set():
+                return
+            t = float(t_frames[i])
+            hit = cast(scene, T_world_body[i] @ sensor.T_body_sensor, sensor.K, sensor.width, sensor.height, t)
+            conn.send((int(stamps[i]), render(t, hit)))
+        conn.send(None)
+    except (BrokenPipeError, EOFError):  # the parent stopped listening
+        pass
+    except Exception:  # relayed: the parent raises it with this traceback
+        with contextlib.suppress(OSError):
+            conn.send(traceback.format_exc())
+    finally:
+        conn.close()
+
+
+def chains_in_processes() -> bool:
+    """Camera chains in forked processes where possible; in threads inside daemonic pool workers (which may not
+    have children) or where ``fork`` does not exist."""
+    return "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
+
+
+def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory, clock: _Clock, cameras: list,
+                   progress: bool | None, desc: str) -> None:
     """Cast, render and write every camera's frames. ``cameras``: [(stream, sensor, render(t, hit), every)].
 
-    Each camera chain runs in its own thread, in time order (the cameras keep state); PNG encoding and
-    writes run in one more. OpenCV, file I/O and most numpy kernels release the GIL, so this uses both
-    cores. At most ``MAX_PENDING_FRAMES`` frames per chain wait to be written (bounded memory). Each
-    camera has its own random stream, so the output does not depend on thread timing.
+    Each camera chain runs in its own forked process (threads where ``chains_in_processes`` says no): the chains are
+    mostly short numpy calls, which in threads queue for the GIL. A chain sends its frames through a pipe, whose
+    buffer holds a few frames (bounded memory); this process encodes and writes them. Each camera has its own
+    random stream, so the output does not depend on timing. Ctrl-C or an error stops the chains at once (threads:
+    after their frame), and the folder stays unfinished (no ``sequence.yaml``).
     """
     stamps = s_to_ns(clock.t_frames)
     T_wb = body.poses(clock.t_frames)
-    bar = tqdm(total=len(stamps), desc=desc, unit="frame", disable=(None if progress is None else not progress), leave=False)
-    with ThreadPoolExecutor(max_workers=1) as io, ThreadPoolExecutor(max_workers=len(cameras)) as chains:
-        def chain(stream: str, sensor: CameraSensor, render, every: int) -> None:
-            pending: deque[Future] = deque()
-            for i in range(0, len(stamps), every):
-                t = float(clock.t_frames[i])
-                hit = cast(scene, T_wb[i] @ sensor.T_body_sensor, sensor.K, sensor.width, sensor.height, t)
-                pending.append(io.submit(writer.add_frame, stream, int(stamps[i]), render(t, hit)))
-                while len(pending) > MAX_PENDING_FRAMES or (pending and pending[0].done()):
-                    pending.popleft().result()
-                if stream == "thermal":
-                    bar.update()
-            while pending:
-                pending.popleft().result()
-
-        for job in [chains.submit(chain, *c) for c in cameras]:
-            job.result()
-    bar.close()
+    in_process = chains_in_processes()
+    ctx = mp.get_context("fork") if in_process else None
+    stop = threading.Event()  # stops chain threads; chain processes are terminated
+    streams: dict[Connection, str] = {}
+    workers: list = []
+    try:
+        for stream, sensor, render, every in cameras:
+            recv, send = mp.Pipe(duplex=False)
+            args = (send, stop, scene, T_wb, clock.t_frames, stamps, sensor, render, every, in_process)
+            worker = (ctx.Process(target=_chain, args=args, daemon=True) if in_process
+                      else threading.Thread(target=_chain, args=args, daemon=True))
+            worker.start()
+            if in_process:
+                send.close()  # the child holds its own copy: EOF here once it exits
+            workers.append(worker)
+            streams[recv] = stream
+        with tqdm(total=len(stamps), desc=desc, unit="frame", leave=False,
+                  disable=(None if progress is None else not progress)) as bar:
+            while streams:
+                for conn in wait(list(streams), timeout=0.5):
+                    stream = streams[conn]
+                    try:
+                        msg = conn.recv()
+                    except EOFError:
+                        raise RuntimeError(f"the {stream} camera chain ended without finishing") from None
+                    if msg is None:
+                        del streams[conn]
+                        conn.close()
+                    elif isinstance(msg, str):
+                        raise RuntimeError(f"the {stream} camera chain failed:\n{msg}")
+                    else:
+                        writer.add_frame(stream, *msg)
+                        if stream == "thermal":
+                            bar.update()
+    finally:  # done, interrupted or failed: stop every chain now (a process holds nothing this one needs)
+        stop.set()
+        for conn in streams:
+            conn.close()  # a chain thread blocked on a full pipe gets BrokenPipeError
+        for worker in workers:
+            if in_process:
+                worker.terminate()
+            worker.join()
 
 
 def _write_imu(writer: SequenceWriter, stream: str, traj: SmoothTrajectory, imu_cfg: ImuConfig, rate_hz: float, clock: _Clock,
@@ -221,7 +290,11 @@ def simulate_sequence(cfg: SimConfig, out: str | Path, *, progress: bool | None 
     sensors = Sensors(thermal=thermal_s, imu=imu_sensor(cfg.imu, cfg.imu_rate_hz), rgb=rgb_s if cfg.cameras.write_rgb else None,
                       foot_imu=imu_sensor(cfg.foot_imu, cfg.foot_imu_rate_hz) if handheld else None, wheel=wheel_s)
     writer = SequenceWriter(out, name=cfg.sequence_name(), platform=cfg.platform, sensors=sensors)
-    _render_frames(writer, scene, motion.body, clock, cameras, progress, cfg.sequence_name())
+    try:
+        _render_frames(writer, scene, motion.body, clock, cameras, progress, cfg.sequence_name())
+    except KeyboardInterrupt:
+        print(f"interrupted: {out} is left unfinished (no sequence.yaml)", file=sys.stderr)
+        raise
 
     t_gt = clock.span_grid(cfg.groundtruth_rate_hz)
     gt = Trajectory(t_gt, motion.body.poses(t_gt))
@@ -251,4 +324,4 @@ def simulate_sequence(cfg: SimConfig, out: str | Path, *, progress: bool | None 
     return writer.close(tags=tags, truth=truth, extra={"simulator": {"config": to_dict(cfg), "config_hash": config_hash(cfg)}})
 
 
-__all__ = ["simulate_sequence", "camera_sensors", "scene_for"]
+__all__ = ["camera_sensors", "chains_in_processes", "scene_for", "simulate_sequence"]
