@@ -1,5 +1,5 @@
 """How honest is a covariance? NEES, ANEES with chi-square bounds, coverage, reliability, per-axis z,
-sharpness, miscalibration area, and recalibration fits.
+sharpness, miscalibration area, and recalibration fits. NEES itself and coverage are ``hybrid_tio.core.nees``.
 
 Errors and covariances share one tangent space and order. For relative-pose measurements that is
 GTSAM's ``Pose3`` tangent at the measurement, order [rotation (rad), translation (m)]:
@@ -18,13 +18,12 @@ import numpy as np
 from scipy import optimize, stats
 
 from hybrid_tio.core.conventions import R_from_euler, euler_from_R, inv_T, make_T, ns_to_s, relative_pose, se3_log
+from hybrid_tio.core.nees import coverage, nees
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.trajectory import Trajectory, interpolate_poses
 
 AXES: tuple[str, ...] = ("rx", "ry", "rz", "tx", "ty", "tz")
 """Names of the GTSAM-ordered tangent axes: rotation (rad), then translation (m)."""
-COVERAGE_LEVELS: tuple[float, ...] = (0.68, 0.95, 0.99)
-"""Nominal probabilities whose chi-square regions ``coverage`` checks."""
 
 RecalKind = Literal["scale", "per_axis", "log_affine"]
 
@@ -98,41 +97,12 @@ def non_overlapping(intervals: np.ndarray) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------------------- NEES
-def nees(errors: np.ndarray, covs: np.ndarray) -> np.ndarray:
-    """Normalised estimation error squared ``e^T S^-1 e`` per sample: (N,d) errors, (N,d,d) covs -> (N,).
-    Covariances are symmetrised; one that is not positive definite raises ``ValueError`` naming it."""
-    errors = np.asarray(errors, dtype=np.float64)
-    covs = np.asarray(covs, dtype=np.float64)
-    covs = 0.5 * (covs + np.swapaxes(covs, -1, -2))
-    bad = np.flatnonzero(~positive_definite(covs))
-    if bad.size:
-        raise ValueError(f"covariance {int(bad[0])} (of {len(covs)}) is not positive definite")
-    L = np.linalg.cholesky(covs)
-    y = np.linalg.solve(L, errors[..., None])[..., 0]
-    return np.einsum("ni,ni->n", y, y)
-
-
-def positive_definite(covs: np.ndarray) -> np.ndarray:
-    """(N,) mask of finite covariances whose symmetric part has all eigenvalues > 0."""
-    covs = np.asarray(covs, dtype=np.float64)
-    ok = np.all(np.isfinite(covs), axis=(-2, -1))
-    lam = np.full(covs.shape[:-1], -1.0)
-    lam[ok] = np.linalg.eigvalsh(0.5 * (covs[ok] + np.swapaxes(covs[ok], -1, -2)))
-    return ok & np.all(lam > 0, axis=-1)
-
-
 def anees_bounds(n: int, d: int, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided bounds on ANEES (mean NEES) for ``n`` independent d-dof samples: N*ANEES ~ chi2(N d)."""
     if n < 1:
         raise ValueError("need at least one sample")
     a = (1.0 - confidence) / 2.0
     return float(stats.chi2.ppf(a, n * d) / n), float(stats.chi2.ppf(1.0 - a, n * d) / n)
-
-
-def coverage(eps: np.ndarray, d: int, levels: Sequence[float] = COVERAGE_LEVELS) -> dict[float, float]:
-    """Empirical fraction of samples inside each nominal chi-square region ``eps <= chi2_d(p)``."""
-    eps = np.asarray(eps)
-    return {float(p): float(np.mean(eps <= stats.chi2.ppf(p, d))) for p in levels}
 
 
 def reliability_curve(eps: np.ndarray, d: int, n_bins: int = 20) -> tuple[np.ndarray, np.ndarray]:

@@ -4,6 +4,7 @@ lost part of the time. ``HANDHELD`` and ``ROBOT`` are the column shapes of DeepT
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -11,6 +12,21 @@ CellStatus = Literal["ok", "lost", "failed", "missing", "n/a"]
 
 LOST_MARK = "†"
 """Appended to a value whose run was lost for part of the time."""
+NO_NUMBER = "–"
+"""Shown by ``number_text`` in place of a missing or non-finite number."""
+
+
+def is_number(x: object) -> bool:
+    """True for a finite real number (Python or NumPy, not a bool)."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(float(x))
+
+
+def number_text(x: object, spec: str = ".4f") -> str:
+    """``x`` formatted with ``spec`` (an integer keeps its type, so ``"d"`` works), or ``NO_NUMBER`` when it
+    is None, not a number or not finite (the one formatter of the studies' Markdown)."""
+    if not is_number(x):
+        return NO_NUMBER
+    return format(x if isinstance(x, numbers.Integral) else float(x), spec)
 
 
 @dataclass(frozen=True)

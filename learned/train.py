@@ -34,6 +34,7 @@ from tqdm import tqdm
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import load_yaml, save_yaml, to_dict
 from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.learned import checkpoint, normalisation
 from hybrid_tio.learned.bundle import BundleConfig, save_bundle
@@ -48,8 +49,6 @@ from hybrid_tio.learned.presets import ModelConfig, preset, variant
 
 STAGES: tuple[str, ...] = ("flow", "teacher", "hallucination", "odometry", "finetune")
 """Stage order of ``--stage all``."""
-CHI2_6_95 = 12.5916
-"""chi^2 quantile, 6 dof, 95 %."""
 
 
 @dataclass
@@ -221,11 +220,10 @@ def pose_errors(model: nn.Module, ds: PairDataset, norm: Normalisation, teacher:
     return np.concatenate(es).astype(np.float64), np.concatenate(covs)
 
 
-def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float]:
-    """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof)."""
-    nees = np.einsum("ni,ni->n", e, np.linalg.solve(cov, e[..., None])[..., 0])
+def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float | None]:
+    """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof, ``core.nees``)."""
     return {"t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())), "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
-            "anees_per_dof": float(nees.mean() / 6.0), "coverage95": float((nees <= CHI2_6_95).mean())}
+            **consistency(nees(e, cov), 6)}
 
 
 # ------------------------------------------------------------------------------------ the run
@@ -481,7 +479,7 @@ class Run:
         self._load_stage("finetune", model)
         e, cov = pose_errors(model, self.dataset("val", False), self.norm, False, self.device)
         before = calibration_metrics(e, cov)
-        scale = before["anees_per_dof"]
+        scale = before["anees_over_d"]
         after = calibration_metrics(e, cov * scale)
         teacher = None
         if (self.out / "teacher.safetensors").is_file():

@@ -4,6 +4,7 @@ import pytest
 from scipy import stats
 
 from hybrid_tio.core.conventions import make_T, se3_exp, so3_exp, so3_log
+from hybrid_tio.core.nees import consistency, positive_definite
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.eval import calibration as cal
@@ -32,7 +33,8 @@ def test_nees_known_answer():
 def test_nees_rejects_non_positive_definite_and_symmetrises():
     good = np.eye(6)
     bad = np.diag([1.0, 1, 1, 1, 1, -1e-9])
-    np.testing.assert_array_equal(cal.positive_definite(np.stack([good, bad, np.full((6, 6), np.nan)])), [True, False, False])
+    stack = np.stack([good, bad, np.full((6, 6), np.nan)])
+    np.testing.assert_array_equal(positive_definite(stack), [True, False, False])
     with pytest.raises(ValueError, match="covariance 1 \\(of 2\\) is not positive definite"):
         cal.nees(np.ones((2, 6)), np.stack([good, bad]))
     skew = np.eye(6)
@@ -58,6 +60,18 @@ def test_coverage_nominal_for_own_covariance_and_low_for_twice():
     assert cov_bad[0.95] < 0.80 and cov_bad[0.68] < 0.40
     # Single-sample gates from the field notes.
     assert stats.chi2.ppf(0.95, 6) == pytest.approx(12.59, abs=0.01)
+
+
+def test_consistency_known_answer_and_agreement_with_the_summary():
+    # d = 2: ANEES/d = mean(0.5, 3, 10) / 2 = 2.25; chi2_2(0.95) = 5.99 keeps 2 of 3.
+    assert consistency(np.array([0.5, 3.0, 10.0]), 2) == {"anees_over_d": pytest.approx(2.25),
+                                                          "coverage95": pytest.approx(2 / 3)}
+    assert consistency(np.zeros(0), 6) == {"anees_over_d": None, "coverage95": None}
+    rng = np.random.default_rng(3)
+    covs = _random_covs(rng, 200)
+    e = _draw(rng, covs, 1.5)
+    s, c = cal.summarize(e, covs), consistency(cal.nees(e, covs), 6)
+    assert c["anees_over_d"] == s["anees_over_d"] and c["coverage95"] == s["coverage"]["0.95"]
 
 
 def test_reliability_and_miscalibration_area():
@@ -114,7 +128,8 @@ def test_recalibration_log_affine_recovers_power_and_offset():
     r = cal.fit_recalibration(e, covs, "log_affine")
     assert r.params[0] == pytest.approx(0.8, abs=0.03) and r.params[1] == pytest.approx(0.5, abs=0.15)
     # apply() with alpha = 1 is the plain scale.
-    np.testing.assert_allclose(cal.Recalibration("log_affine", (1.0, np.log(2.0))).apply(covs), 2.0 * covs, rtol=1e-9, atol=1e-14)
+    doubled = cal.Recalibration("log_affine", (1.0, np.log(2.0))).apply(covs)
+    np.testing.assert_allclose(doubled, 2.0 * covs, rtol=1e-9, atol=1e-14)
 
 
 def test_fit_rejects_bad_kind_and_tiny_input():
@@ -143,7 +158,8 @@ def test_measurement_errors_are_exact_tangent_offsets():
         T_rel = np.linalg.inv(gt.poses[k]) @ gt.poses[k + 2]
         xi = rng.normal(scale=0.01, size=6)
         # T_gt_rel = T_meas Exp(xi)  =>  e = Log(T_meas^-1 T_gt_rel) = xi.
-        meas.append(RelativePose(int(gt.stamps_s[k] * 1e9), int(gt.stamps_s[k + 2] * 1e9), T_rel @ np.linalg.inv(se3_exp(xi)), np.eye(6) * 1e-4))
+        meas.append(RelativePose(int(gt.stamps_s[k] * 1e9), int(gt.stamps_s[k + 2] * 1e9),
+                                 T_rel @ np.linalg.inv(se3_exp(xi)), np.eye(6) * 1e-4))
         truth.append(xi)
     meas.append(RelativePose(int(1.9e9), int(3.0e9), np.eye(4), np.eye(6)))  # beyond ground truth: dropped
     e, c, iv = cal.measurement_errors(meas, gt)
@@ -159,7 +175,7 @@ def test_state_errors_first_alignment_removes_a_frame_change():
         est_poses = offset[None] @ gt.poses @ np.linalg.inv(se3_exp(xi))[None]
         est_poses[0] = offset @ gt.poses[0]
         est = Trajectory(gt.stamps_s, est_poses)
-        e, idx = cal.state_errors(est, gt, gt.stamps_s, align=kind)
+        e, _ = cal.state_errors(est, gt, gt.stamps_s, align=kind)
         np.testing.assert_allclose(e[0], 0, atol=1e-9)
         np.testing.assert_allclose(e[1:], np.tile(xi, (20, 1)), atol=1e-7)
         e_none, _ = cal.state_errors(est, gt, gt.stamps_s, align="none")

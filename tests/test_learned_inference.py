@@ -142,5 +142,5 @@ def test_evaluate_model_on_a_split(bundle, tmp_path):
     assert [r["name"] for r in res["sequences"]] == ["c"]
     row = res["sequences"][0]
     assert row["frames"] == 10 and res["pooled"]["pairs"] == 9
-    assert np.isfinite(row["ate_rmse_m"]) and 0.0 <= row["coverage95"] <= 1.0 and row["anees_per_dof"] > 0
+    assert np.isfinite(row["ate_rmse_m"]) and 0.0 <= row["coverage95"] <= 1.0 and row["anees_over_d"] > 0
     assert (tmp_path / "runs" / "c" / "trajectory.tum").is_file()

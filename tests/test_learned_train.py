@@ -133,7 +133,7 @@ def test_all_packages_a_calibrated_model(suite, tmp_path):
     cfg = tiny_train_config(epochs=1)
     cfg.flow.epochs = 1
     res = train("all", cfg, suite, tmp_path, progress=False)
-    assert res["cov_scale"] == pytest.approx(res["val_anees_per_dof"])
+    assert res["cov_scale"] == pytest.approx(res["val_anees_over_d"])
     for f in ("weights.safetensors", "teacher.safetensors", "config.yaml", "normalisation.json"):
         assert (tmp_path / "model" / f).is_file()
     from hybrid_tio.learned.bundle import load_bundle

@@ -13,8 +13,9 @@ from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.conventions import make_T, so3_exp
 from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.estimator import EstimatorOutput
-from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.events import EventType, event
 from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
+from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.writer import SequenceWriter
 from hybrid_tio.eval import metrics
@@ -38,7 +39,7 @@ def _scaled(seq, k):
 def fake_graph(seq, opts):
     CALLS.append("graph")
     enabled = opts.params.get("standstill.enabled", True)
-    events = [{"type": "zupt", "t_s": 1.0, "t_end_s": 1.5}, {"type": "zupt", "t_s": 3.0, "t_end_s": 4.0}] if enabled else []
+    events = [event(EventType.ZUPT, 1.0, 1.5), event(EventType.ZUPT, 3.0, 4.0)] if enabled else []
     return EstimatorOutput(_scaled(seq, K["graph"] if enabled else K["graph_nozv"]), events=events)
 
 

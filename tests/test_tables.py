@@ -1,4 +1,5 @@
 """Paper-shaped tables: bold best per row and in the mean row, failed/lost/missing cells, means."""
+import numpy as np
 import pytest
 
 from hybrid_tio.eval import tables as tb
@@ -81,4 +82,14 @@ def test_best_per_column_and_fixed_row_order():
     t = tb.build_table(shape, cells, mean_row=False, best_per="column", rows=["Thermal", "IMU"])
     rows = _rows(tb.to_markdown(t))
     assert list(rows) == ["Thermal", "IMU"]
-    assert rows["IMU"] == ["**0.1204**", "**5.0151**", "**1.7779**"] and rows["Thermal"] == ["0.1497", "6.5839", "6.8347"]
+    assert rows["IMU"] == ["**0.1204**", "**5.0151**", "**1.7779**"]
+    assert rows["Thermal"] == ["0.1497", "6.5839", "6.8347"]
+
+
+def test_number_text_formats_finite_numbers_and_marks_the_rest():
+    assert tb.number_text(0.123456) == "0.1235" and tb.number_text(3, ".1f") == "3.0"
+    assert tb.number_text(np.float32(2.5), ".2f") == "2.50" and tb.number_text(np.int64(7), ".0f") == "7"
+    assert tb.number_text(12, "d") == "12" and tb.number_text(np.int64(12), "d") == "12"
+    for missing in (None, float("nan"), float("inf"), "0.5", True):
+        assert tb.number_text(missing) == tb.NO_NUMBER
+    assert tb.is_number(np.float64(1.0)) and not tb.is_number(float("-inf")) and not tb.is_number(None)

@@ -35,6 +35,7 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.run_index import load_run
+from hybrid_tio.eval.tables import is_number, number_text
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
 from hybrid_tio.eval.studies.training import (BudgetConfig, Log, Platform, TrainLog, TrainUnit, budget, budget_text, ensure_trained,
                                             full_budget_estimate, l2_unit, no_log, prepare_training, shared_unit, training_revision,
@@ -113,10 +114,6 @@ PAPER_TABLE1: dict[str, dict[str, float]] = {
 """DeepTIO Table I as published."""
 
 
-def _finite(x: object) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(float(x))
-
-
 def check_claims(values: dict[str, dict[str, float | None]], claims: tuple[Claim, ...],
                  per_seq: dict[str, dict[str, dict[str, float | None]]] | None = None,
                  spread: dict[str, dict[str, float | None]] | None = None) -> list[dict]:
@@ -134,7 +131,7 @@ def check_claims(values: dict[str, dict[str, float | None]], claims: tuple[Claim
             r["holds"] = None if len(got) < len(c.parts) or any(g is None for g in got) else all(got)
             out[c.id] = r
             continue
-        col = {k: float(v[c.metric]) for k, v in values.items() if _finite(v.get(c.metric))}
+        col = {k: float(v[c.metric]) for k, v in values.items() if is_number(v.get(c.metric))}
         if c.a not in col or (c.kind in ("less", "close") and c.b not in col) or (c.kind in ("worst", "best") and len(col) < 2):
             r["missing"] = True
             out[c.id] = r
@@ -149,11 +146,11 @@ def check_claims(values: dict[str, dict[str, float | None]], claims: tuple[Claim
             r["relative_difference"] = (a - b) / abs(b) if b else None
             r["holds"] = a < b if c.kind == "less" else abs(a - b) <= c.tol * abs(b)
             ha, hb = ((spread or {}).get(x, {}).get(c.metric) for x in (c.a, c.b))
-            if _finite(ha) and _finite(hb):
+            if is_number(ha) and is_number(hb):
                 r["significant"] = bool(abs(a - b) > math.hypot(float(ha), float(hb)))
             if c.kind == "less" and per_seq and c.a in per_seq and c.b in per_seq:
-                seqs = [s for s in per_seq[c.a] if s in per_seq[c.b] and _finite(per_seq[c.a][s].get(c.metric))
-                        and _finite(per_seq[c.b][s].get(c.metric))]
+                seqs = [s for s in per_seq[c.a] if s in per_seq[c.b] and is_number(per_seq[c.a][s].get(c.metric))
+                        and is_number(per_seq[c.b][s].get(c.metric))]
                 r["per_sequence_wins"] = [sum(per_seq[c.a][s][c.metric] < per_seq[c.b][s][c.metric] for s in seqs), len(seqs)]
         out[c.id] = r
     return list(out.values())
@@ -215,7 +212,7 @@ def mean_rows(per_seq: dict[str, dict[str, dict]], keys: tuple[str, ...]) -> dic
     for row, seqs in per_seq.items():
         r: dict = {}
         for k in keys:
-            vals = [float(s[k]) for s in seqs.values() if _finite(s.get(k))]
+            vals = [float(s[k]) for s in seqs.values() if is_number(s.get(k))]
             r[k] = float(np.mean(vals)) if vals else None
             r[f"n_{k}"] = len(vals)
         out[row] = r
@@ -406,7 +403,7 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfi
             per_seq[v][name] = row
     means = mean_rows(per_seq, METRICS3)
     claims3 = check_claims(means, CLAIMS_TABLE3, per_seq)
-    graph_better = [v for v in cfg.variants if _finite(means[v]["graph_ate_m"]) and _finite(means[v]["ate_m"])
+    graph_better = [v for v in cfg.variants if is_number(means[v]["graph_ate_m"]) and is_number(means[v]["ate_m"])
                     and means[v]["graph_ate_m"] < means[v]["ate_m"]]
     table1 = None
     if cfg.table1 and shared_dir is not None and l2_dir is not None:
@@ -444,7 +441,7 @@ def variant_bar_figure(means: dict[str, dict], order: list[str]):
     fig = plots.figure(7.5, 3.6)
     ax = fig.add_subplot()
     x = np.arange(len(order))
-    val = lambda v, k: means[v][k] if _finite(means[v][k]) else np.nan  # noqa: E731
+    val = lambda v, k: means[v][k] if is_number(means[v][k]) else np.nan  # noqa: E731
     ax.bar(x - 0.2, [val(v, "ate_m") for v in order], 0.4, label="end2end ATE")
     ax.bar(x + 0.2, [val(v, "graph_ate_m") for v in order], 0.4, label="graph ATE")
     ax.set_xticks(x, [f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}" for v in order], rotation=30, ha="right", fontsize=7)
@@ -454,12 +451,8 @@ def variant_bar_figure(means: dict[str, dict], order: list[str]):
     return fig
 
 
-def _f(x: object, spec: str = ".4f") -> str:
-    return format(float(x), spec) if _finite(x) else "–"
-
-
 def _column_best(rows: dict[str, dict], key: str) -> float | None:
-    vals = [float(r[key]) for r in rows.values() if _finite(r.get(key))]
+    vals = [float(r[key]) for r in rows.values() if is_number(r.get(key))]
     return min(vals) if vals else None
 
 
@@ -469,7 +462,7 @@ def _claim_lines(claims: list[dict]) -> list[str]:
         mark = {True: "holds", False: "does NOT hold", None: "not testable (missing numbers)"}[c["holds"]]
         extra = ""
         if c.get("values"):
-            extra = " (" + ", ".join(f"{k} {_f(v)}" for k, v in c["values"].items()) + ")"
+            extra = " (" + ", ".join(f"{k} {number_text(v)}" for k, v in c["values"].items()) + ")"
         if c.get("per_sequence_wins"):
             k, n = c["per_sequence_wins"]
             extra += f"; per sequence {k}/{n}"
@@ -497,23 +490,24 @@ def _markdown(res: dict, cfg: AblationStudyConfig, per_seq: dict[str, dict[str, 
         label, sf = VARIANT_LABELS[v]
         cells = []
         for k in METRICS3:
-            s = _f(means[v][k])
-            if _finite(means[v][k]) and means[v][k] == best[k]:
+            s = number_text(means[v][k])
+            if is_number(means[v][k]) and means[v][k] == best[k]:
                 s = f"**{s}**"
-            if means[v][f"n_{k}"] < len(seqs["test"]) and _finite(means[v][k]):
+            if means[v][f"n_{k}"] < len(seqs["test"]) and is_number(means[v][k]):
                 s += f" ({means[v][f'n_{k}']}/{len(seqs['test'])})"
             cells.append(s)
         p = PAPER_TABLE3.get(v, {})
         lines.append(f"| {label} | {'✓' if sf else '-'} | {params[v]:,} | " + " | ".join(cells) + " | "
-                     + " | ".join(_f(p.get(k)) for k in ("rpe_t_m", "rpe_r_deg", "ate_m")) + " |")
+                     + " | ".join(number_text(p.get(k)) for k in ("rpe_t_m", "rpe_r_deg", "ate_m")) + " |")
     lines += ["", "Paper: hand-held data, 136 M weights with SF and 52 M without (our compact network is smaller; "
               "variants with one visual encoder pool it over twice the rows, so fused variants keep the fused size).", "",
               "### The paper's orderings on our numbers", ""] + _claim_lines(res["claims_table3"])
     gb = res["graph_lower_ate_than_end2end"]
-    n_both = sum(1 for v in cfg.variants if _finite(means[v]["graph_ate_m"]) and _finite(means[v]["ate_m"]))
+    n_both = sum(1 for v in cfg.variants if is_number(means[v]["graph_ate_m"]) and is_number(means[v]["ate_m"]))
     lines += [f"- graph fusion lowers ATE against end2end for {len(gb)} of {n_both} variants" + (f" ({', '.join(gb)})" if gb else ""), ""]
-    cells = {(s, f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}"): tables.Cell(r["ate_m"]) if _finite(r.get("ate_m"))
-             else tables.Cell(status="n/a") for v in cfg.variants for s, r in per_seq[v].items()}
+    cells = {(s, f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}"):
+             tables.Cell(r["ate_m"]) if is_number(r.get("ate_m")) else tables.Cell(status="n/a")
+             for v in cfg.variants for s, r in per_seq[v].items()}
     shape = tables.TableShape("end2end ATE (m) per test sequence and variant", tuple(dict.fromkeys(c for _, c in cells)))
     lines += ["## Per sequence", "", tables.to_markdown(tables.build_table(shape, cells))]
     if cfg.plots:
@@ -530,11 +524,13 @@ def _markdown(res: dict, cfg: AblationStudyConfig, per_seq: dict[str, dict[str, 
             if s is None:
                 continue
             a, nz = s["all"], s["nuc"]
-            pm = lambda m, c: f"{_f(a[m])} ± {_f(a.get(c))}"  # noqa: E731
-            lines.append(f"| {lab} | {pm('rpe_t_m', 'ci95_t_m')} | {pm('rpe_r_deg', 'ci95_r_deg')} | {_f(nz['rpe_t_m'])} | "
-                         f"{_f(nz['rpe_r_deg'])} | {_f(PAPER_TABLE1[k]['rpe_t_m'])} | {_f(PAPER_TABLE1[k]['rpe_r_deg'])} |")
+            pm = lambda m, c: f"{number_text(a[m])} ± {number_text(a.get(c))}"  # noqa: E731
+            paper = PAPER_TABLE1[k]
+            plain = [number_text(x) for x in (nz["rpe_t_m"], nz["rpe_r_deg"], paper["rpe_t_m"], paper["rpe_r_deg"])]
+            cells_k = [pm("rpe_t_m", "ci95_t_m"), pm("rpe_r_deg", "ci95_r_deg"), *plain]
+            lines.append(f"| {lab} | " + " | ".join(cells_k) + " |")
         vs = t1["visual_sensitivity"]
-        if _finite(vs):
+        if is_number(vs):
             lines += ["", f"Teacher's visual sensitivity (mean |t(RGB) - t(blank images)| / mean |t|): {vs:.2e}"
                       + (f" (below {BLIND_TEACHER}: the teacher ignores its images, so Table I cannot tell Ψ_V, Ψ_H (L2) and Ψ_H (Huber) apart)."
                          if vs < BLIND_TEACHER else ".")]

@@ -21,6 +21,7 @@ from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import save_yaml, to_dict
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.nees import positive_definite
 from hybrid_tio.core.relpose import RelativePose, read_measurements, write_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
@@ -150,7 +151,7 @@ def fused_nees(est, gt, stamps_s: np.ndarray, pose_covs: np.ndarray, align: str 
     the chi-square bound on ANEES is *not* valid here; the per-sample 95 % gate fraction is reported.
     """
     e, idx = cal.state_errors(est, gt, stamps_s, align)  # type: ignore[arg-type]
-    pd = cal.positive_definite(pose_covs[idx])
+    pd = positive_definite(pose_covs[idx])
     e, idx = e[pd], idx[pd]
     if len(idx) == 0:
         return {"n": 0, "not_positive_definite": int((~pd).sum())}

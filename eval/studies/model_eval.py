@@ -3,7 +3,7 @@
 For every sequence of the split: ``run --mode end2end`` through the runner (outputs kept under
 ``out/<sequence>``), ATE and RPE over 1 s against ground truth (``hybrid_tio.eval.metrics``, SE(3)
 alignment), and the calibration of the per-pair measurement covariances against ground-truth relative
-poses (``hybrid_tio.eval.calibration``: ANEES/d and the 95 % coverage of NEES, 6 dof; consecutive
+poses (``hybrid_tio.core.nees.consistency``: ANEES/d and the 95 % coverage of NEES, 6 dof; consecutive
 pairs do not overlap).
 """
 from __future__ import annotations
@@ -13,18 +13,19 @@ from pathlib import Path
 import numpy as np
 
 from hybrid_tio.app.runner import RunOptions, run
+from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.relpose import read_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
-from hybrid_tio.eval.calibration import measurement_errors, nees
+from hybrid_tio.eval.calibration import measurement_errors
 from hybrid_tio.eval.metrics import evaluate
-from hybrid_tio.core.manifest import read_manifest
-from hybrid_tio.learned.train import CHI2_6_95
 
 
 def evaluate_model(model: Path, suite: Path, split: str, out: Path, mode: str = "end2end") -> dict:
     """``{"sequences": [{name, frames, fps, ate_rmse_m, rpe_trans_m, rpe_rot_deg, path_length_m,
-    anees_per_dof, coverage95}], "pooled": {pairs, anees_per_dof, coverage95}}`` (m, deg)."""
+    anees_over_d, coverage95}], "pooled": {pairs, anees_over_d, coverage95}}`` (m, deg; the pooled
+    numbers are None without pairs)."""
     rows, all_nees = [], []
     for path in read_manifest(suite)[split]:
         seq = Sequence.open(path)
@@ -36,9 +37,7 @@ def evaluate_model(model: Path, suite: Path, split: str, out: Path, mode: str = 
         e, covs, _ = measurement_errors(meas, gt)
         eps = nees(e, covs)
         all_nees.append(eps)
-        rows.append({"name": seq.name, "frames": rec["frames"], "fps": rec["fps"], "ate_rmse_m": m["ate_rmse_m"], "rpe_trans_m": m["rpe_trans_m"], "rpe_rot_deg": m["rpe_rot_deg"],
-                     "path_length_m": m["path_length_m"],
-                     "anees_per_dof": float(eps.mean() / 6.0), "coverage95": float((eps <= CHI2_6_95).mean())})
+        accuracy = {k: m[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg", "path_length_m")}
+        rows.append({"name": seq.name, "frames": rec["frames"], "fps": rec["fps"], **accuracy, **consistency(eps, 6)})
     pooled = np.concatenate(all_nees) if all_nees else np.zeros(0)
-    return {"split": split, "sequences": rows, "pooled": {"pairs": int(len(pooled)), "anees_per_dof": float(pooled.mean() / 6.0) if len(pooled) else None,
-                                                          "coverage95": float((pooled <= CHI2_6_95).mean()) if len(pooled) else None}}
+    return {"split": split, "sequences": rows, "pooled": {"pairs": int(len(pooled)), **consistency(pooled, 6)}}

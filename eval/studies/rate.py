@@ -29,6 +29,7 @@ from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots
 from hybrid_tio.eval.run_index import load_run
+from hybrid_tio.eval.tables import number_text
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
 from hybrid_tio.eval.studies.training import (BudgetConfig, Log, Platform, TrainLog, budget_text, ensure_trained, no_log, prepare_training,
                                             shared_unit, training_revision, variant_unit)
@@ -204,10 +205,6 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | 
     return result
 
 
-def _f(x: object) -> str:
-    return f"{float(x):.4f}" if isinstance(x, (int, float)) and math.isfinite(float(x)) else "–"
-
-
 def _markdown(res: dict, cfg: RateStudyConfig) -> str:
     nominal, rate = res["nominal_gap"], res["camera_rates_hz"][0]
     lines = ["# Sampling-rate study: ATE against the frame gap (DeepTIO Fig. 6)", "",
@@ -220,13 +217,13 @@ def _markdown(res: dict, cfg: RateStudyConfig) -> str:
     for g in cfg.gaps:
         s, m = res["ate_vs_gap_m"]["single"].get(str(g)), res["ate_vs_gap_m"]["multi"].get(str(g))
         mark = " (training)" if g == nominal else ""
-        lines.append(f"| {g}{mark} | {rate / g:.2f} | {_f(s)} | {_f(m)} |")
+        lines.append(f"| {g}{mark} | {rate / g:.2f} | {number_text(s)} | {number_text(m)} |")
     lines += ["", "## The paper's statements on our numbers", ""]
     for f in res["findings"]:
         mark = {True: "holds", False: "does NOT hold", None: "not testable (missing numbers)"}[f["holds"]]
         extra = ""
         if f.get("values"):
-            extra = " (" + ", ".join(f"{k}: {_f(v)}" for k, v in f["values"].items()) + ")"
+            extra = " (" + ", ".join(f"{k}: {number_text(v)}" for k, v in f["values"].items()) + ")"
         if f.get("wins"):
             extra += f" ({f['wins'][0]}/{f['wins'][1]} gaps)"
         if f.get("best_gap") is not None:

@@ -34,6 +34,7 @@ from hybrid_tio.core.trajectory import Trajectory, read_tum
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.report import MISALIGNED_S, ReportConfig, _slug, evaluate_run, floor_plan
 from hybrid_tio.eval.run_index import find_sequence_dirs, load_run
+from hybrid_tio.eval.tables import number_text
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
 
 
@@ -370,13 +371,9 @@ def _cross_table(title: str, key: str, per_seq: list[dict], rows: list[str], nam
 # --- Markdown -------------------------------------------------------------------------------------
 
 
-def _f(x: Any, spec: str = ".4f") -> str:
-    return "–" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
-
-
 def _cell_text(e: dict, key: str, spec: str) -> str:
     if e.get("status") in ("ok", "lost") and e.get(key) is not None:
-        return _f(e[key], spec) + (tables.LOST_MARK if e["status"] == "lost" else "")
+        return number_text(e[key], spec) + (tables.LOST_MARK if e["status"] == "lost" else "")
     return str(e.get("status", "missing"))
 
 
@@ -391,7 +388,7 @@ def _sequence_table(e: dict, names: list[str]) -> list[str]:
         if key is None:
             vals = [ms[n].get("status", "missing") for n in names]
         elif key == "wall_s":
-            vals = [_f(ms[n].get("wall_s"), spec) for n in names]
+            vals = [number_text(ms[n].get("wall_s"), spec) for n in names]
         else:
             vals = [_cell_text(ms[n], key, spec) for n in names]
         lines.append(f"| {label} | " + " | ".join(vals) + " |")
@@ -430,7 +427,8 @@ def _markdown(per_seq: list[dict], tabs: dict[str, tables.Table], methods: list[
         lines += [tables.to_markdown(tabs[key], 2 if key == "ate_percent" else 4)]
     lines += ["## Per sequence", ""]
     for e in per_seq:
-        lines += [f"### {e['sequence']} ({e['condition']}), ground-truth path {_f(e['path_length_m'], '.1f')} m", ""]
+        path_m = number_text(e['path_length_m'], '.1f')
+        lines += [f"### {e['sequence']} ({e['condition']}), ground-truth path {path_m} m", ""]
         lines += _sequence_table(e, names)
         lines += _shape_table(e, cfg.shape_reference)
         foot = e.get("zupt_vs_foot_truth")
@@ -440,8 +438,8 @@ def _markdown(per_seq: list[dict], tabs: dict[str, tables.Table], methods: list[
         d = e.get("standstill_detection")
         if d and "precision" in d:
             lines += [f"Standstill detection of {d['method']} vs the true stationary intervals: true {d['truth_s']:.1f} s, "
-                      f"detected {d['detected_s']:.1f} s, precision {_f(d['precision'], '.2f')}, recall {_f(d['recall'], '.2f')}, "
-                      f"F1 {_f(d['f1'], '.2f')} (time overlap).", ""]
+                      f"detected {d['detected_s']:.1f} s, precision {number_text(d['precision'], '.2f')}, "
+                      f"recall {number_text(d['recall'], '.2f')}, F1 {number_text(d['f1'], '.2f')} (time overlap).", ""]
         if "plot" in e:
             lines += [f"![{e['sequence']}]({e['plot']})", ""]
     problems = [f"- {m} on {e['sequence']}: {r['status']}" + (f" — {r['error']}" if r.get("error") else "")
