@@ -18,7 +18,7 @@ from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.learned.labels import labels_between
-from hybrid_tio.learned.normalisation import Normalisation
+from hybrid_tio.learned.normalisation import Normalisation, ThermalMode
 
 
 @dataclass
@@ -31,6 +31,8 @@ class DataConfig:
     """Consecutive pairs per training cut (paper: n = 8)."""
     gap_factors: list[float] = field(default_factory=lambda: [1.0])
     """Frame gaps trained on, as multiples of the stride; ``--multi-rate`` uses [0.5, 1, 2]."""
+    thermal_norm: ThermalMode = "global"
+    """Thermal normalisation of the run (``hybrid_tio.learned.normalisation``): global statistics or per frame."""
 
 
 def frame_stride(rate_hz: float, target_fps: float) -> int:
@@ -173,14 +175,16 @@ class PairDataset:
                for c in cuts for a, b in zip(c.frames[:-1], c.frames[1:])]
         return np.stack(out)
 
-    def batch(self, cuts: list[Cut], norm: Normalisation, labels: bool = True) -> Batch:
-        """Assemble normalised inputs (and labels) for ``cuts``."""
+    def batch(self, cuts: list[Cut], norm: Normalisation, labels: bool = True,
+              imu_shift_ns: np.ndarray | None = None) -> Batch:
+        """Assemble normalised inputs (and labels) for ``cuts``; ``imu_shift_ns[j]`` (ns) moves the IMU
+        windows of cut j along the IMU clock (clock-offset augmentation; labels stay on the frames)."""
         th, imu, ys, rgb, ysr = [], [], [], [], []
-        for c in cuts:
+        for j, c in enumerate(cuts):
             d = self.data[c.seq]
             frames = norm.thermal(np.stack([d.thermal(int(i)) for i in c.frames]))
             th.append(np.stack([frames[:-1], frames[1:]], axis=1))
-            st = d.stamps_ns
+            st = d.stamps_ns + (0 if imu_shift_ns is None else int(imu_shift_ns[j]))
             w = np.stack([imu_window(d.seq.imu, int(st[a]), int(st[b]), self.imu_samples) for a, b in zip(c.frames[:-1], c.frames[1:])])
             imu.append(norm.imu(w))
             if labels:
