@@ -32,7 +32,8 @@ from hybrid_tio.eval.metrics import MetricsError, evaluate_result
 from hybrid_tio.factors import zv_detectors as zv
 from hybrid_tio.factors.baseline_config import ZuptConfig
 
-PLAN = [("corridor", "handheld", "benign", 1), ("corridor", "handheld", "smoke", 2), ("corridor", "handheld", "dark", 3),
+PLAN = [("corridor", "handheld", "benign", 1), ("corridor", "handheld", "smoke", 2),
+        ("corridor", "handheld", "dark", 3),
         ("office", "handheld", "benign", 4), ("office", "robot", "benign", 5), ("corridor", "robot", "smoke", 6)]
 """(scenario, platform, condition, seed) of the simulated sequences used when there is no suite."""
 
@@ -69,7 +70,8 @@ def stance_mask(seq: Sequence) -> np.ndarray | None:
     path = seq.root / "truth" / "stance.csv"
     if seq.foot_imu is None or not path.is_file():
         return None
-    return zv.mask_from_intervals(seq.foot_imu.stamps_ns, np.loadtxt(path, delimiter=",", comments="#", dtype=np.int64, ndmin=2))
+    intervals = np.loadtxt(path, delimiter=",", comments="#", dtype=np.int64, ndmin=2)
+    return zv.mask_from_intervals(seq.foot_imu.stamps_ns, intervals)
 
 
 def detector_table(seq: Sequence, truth: np.ndarray) -> dict:
@@ -110,11 +112,12 @@ def bench_sequence(path: Path, runs_dir: Path) -> list[dict]:
         t0 = time.perf_counter()
         try:
             rec = run(mode, path, out, opts)
-        except Exception as exc:  # noqa: BLE001 - a failing baseline is a result, recorded as such
+        except Exception as exc:
             rows.append({"sequence": seq.name, "mode": tag, "status": "failed", "error": str(exc)})
             continue
         est = read_tum(out / "trajectory.tum")
-        row = {"sequence": seq.name, "mode": tag, "tags": seq.tags, "status": rec["status"], "wall_s": time.perf_counter() - t0,
+        row = {"sequence": seq.name, "mode": tag, "tags": seq.tags, "status": rec["status"],
+               "wall_s": time.perf_counter() - t0,
                "lost_s": rec.get("lost_s", 0.0), **score(seq.groundtruth_or_raise(), est)}
         foot_gt = seq.root / "truth" / "foot_groundtruth.tum"
         if mode == "zupt" and foot_gt.is_file():

@@ -40,7 +40,8 @@ ORACLE = "0.002,0.005"
 def simulate(folder: Path, duration_s: float, seed: int, offset_s: float) -> Path:
     """A hand-held corridor sequence with 32x24 thermal frames (the graph does not look at pixels
     beyond NUC detection, so the frame size only changes the decode time)."""
-    cfg = SimConfig(duration_s=duration_s, time_offset_imu_s=offset_s, seed=seed, cameras=CameraRigConfig(width=32, height=24, write_rgb=False))
+    cfg = SimConfig(duration_s=duration_s, time_offset_imu_s=offset_s, seed=seed,
+                    cameras=CameraRigConfig(width=32, height=24, write_rgb=False))
     return simulate_sequence(cfg, folder, progress=False)
 
 
@@ -53,9 +54,11 @@ def timing(work: Path, duration_s: float) -> dict:
     freezes = [(e["t_s"], e["t_end_s"]) for e in rec["events"] if e["type"] == "nuc_freeze"]
     truth = [tuple(iv) for iv in seq.truth.get("nuc_freezes", [])]
     p, r = precision_recall(freezes, truth)
-    return {"duration_s": seq.duration_s, "keyframes": rec["keyframes"], "step_ms_median": rec["update_ms_median"], "step_ms_p95": rec["update_ms_p95"],
+    return {"duration_s": seq.duration_s, "keyframes": rec["keyframes"], "step_ms_median": rec["update_ms_median"],
+            "step_ms_p95": rec["update_ms_p95"],
             "step_cpu_ms_median": rec["update_cpu_ms_median"], "step_cpu_ms_p95": rec["update_cpu_ms_p95"],
-            "run_wall_s": wall, "run_cpu_s": cpu, "real_time_factor": seq.duration_s / wall, "real_time_factor_cpu": seq.duration_s / cpu,
+            "run_wall_s": wall, "run_cpu_s": cpu, "real_time_factor": seq.duration_s / wall,
+            "real_time_factor_cpu": seq.duration_s / cpu,
             "load_average_1min": os.getloadavg()[0], "time_offset_s": rec["time_offset_s"],
             "time_offset_error_ms": 1e3 * (rec["time_offset_s"] - seq.truth["time_offset_imu_s"]),
             "nuc_detected": freezes, "nuc_truth": truth, "nuc_precision": p, "nuc_recall": r}
@@ -79,7 +82,8 @@ def consistency(work: Path, runs: int, duration_s: float) -> dict:
     lo, hi = anees_bounds(runs, 3, 0.95)
     return {"runs": runs, "duration_s": duration_s, "oracle": ORACLE, "bounds_95": [lo, hi],
             "anees_final_rot": float(np.mean(final["rot"])), "anees_final_pos": float(np.mean(final["pos"])),
-            "anees_all_keyframes_rot": float(np.mean(everywhere["rot"])), "anees_all_keyframes_pos": float(np.mean(everywhere["pos"]))}
+            "anees_all_keyframes_rot": float(np.mean(everywhere["rot"])),
+            "anees_all_keyframes_pos": float(np.mean(everywhere["pos"]))}
 
 
 def main() -> None:

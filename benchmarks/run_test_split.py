@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 from hybrid_tio.app.runner import RunOptions, run
-from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.sequence import Sequence
 
 MODES = {
     "handheld": ("end2end", "graph", "vinet", "vio", "zupt", "imu"),
@@ -45,7 +45,8 @@ def main() -> None:
                 status = run(mode, seq_dir, out, RunOptions())["status"]
             except Exception as exc:  # recorded as failed in run.json by the runner
                 status = f"failed: {exc}"
-            print(json.dumps({"sequence": seq_dir.name, "mode": mode, "status": status, "wall_s": round(time.perf_counter() - t0, 2)}), flush=True)
+            wall_s = round(time.perf_counter() - t0, 2)
+            print(json.dumps({"sequence": seq_dir.name, "mode": mode, "status": status, "wall_s": wall_s}), flush=True)
 
 
 if __name__ == "__main__":

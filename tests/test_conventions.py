@@ -5,6 +5,7 @@ import pytest
 
 from hybrid_tio.core import conventions as cv
 
+
 def _rand_pose(rng: np.random.Generator) -> np.ndarray:
     return cv.make_T(cv.so3_exp(rng.normal(size=3)), rng.normal(size=3))
 
@@ -37,7 +38,7 @@ def test_quaternion_round_trip_w_last():
 def test_euler_convention_zyx():
     rpy = np.array([0.1, -0.2, 0.3])
     R = cv.R_from_euler(rpy)
-    Rx = cv.so3_exp([0.1, 0, 0]); Ry = cv.so3_exp([0, -0.2, 0]); Rz = cv.so3_exp([0, 0, 0.3])
+    Rx, Ry, Rz = cv.so3_exp([0.1, 0, 0]), cv.so3_exp([0, -0.2, 0]), cv.so3_exp([0, 0, 0.3])
     np.testing.assert_allclose(R, Rz @ Ry @ Rx, atol=1e-12)
     np.testing.assert_allclose(cv.euler_from_R(R), rpy, atol=1e-12)
 
@@ -48,7 +49,8 @@ def test_euler_rate_jacobian_matches_finite_difference():
     J = cv.euler_rate_jacobian(rpy)
     eps = 1e-7
     for i in range(3):
-        dw = np.zeros(3); dw[i] = eps
+        dw = np.zeros(3)
+        dw[i] = eps
         d = (cv.euler_from_R(R @ cv.so3_exp(dw)) - rpy) / eps
         np.testing.assert_allclose(d, J[:, i], atol=1e-5)
 

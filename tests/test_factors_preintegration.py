@@ -13,7 +13,8 @@ from tests.support.jacobians import assert_factor_jacobians
 
 X, V, B = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.V, gtsam.symbol_shorthand.B
 
-IMU = ImuSensor(rate_hz=200.0, gyro_noise_density=1.7e-4, gyro_random_walk=2.0e-5, accel_noise_density=2.0e-3, accel_random_walk=3.0e-3)
+IMU = ImuSensor(rate_hz=200.0, gyro_noise_density=1.7e-4, gyro_random_walk=2.0e-5, accel_noise_density=2.0e-3,
+                accel_random_walk=3.0e-3)
 
 
 def _stream(duration_s: float, gyro=(0, 0, 0), accel=(0, 0, GRAVITY), rate=200.0, t0_ns=1_000_000_000) -> ImuData:
@@ -104,11 +105,13 @@ def test_long_gap_and_uncovered_window_raise_before_integrating():
     gapped = ImuData(imu.stamps_ns[keep], imu.gyro[keep], imu.accel[keep])
     pim = gtsam.PreintegratedCombinedMeasurements(p, gtsam.imuBias.ConstantBias())
     with pytest.raises(LongImuGap) as ei:
-        integrate_window(pim, gapped, int(imu.stamps_ns[0]), int(imu.stamps_ns[-1]), params=p, rate_hz=200.0, max_gap_s=0.5)
+        integrate_window(pim, gapped, int(imu.stamps_ns[0]), int(imu.stamps_ns[-1]), params=p, rate_hz=200.0,
+                         max_gap_s=0.5)
     assert (ei.value.t_before_ns, ei.value.t_after_ns) == (int(imu.stamps_ns[99]), int(imu.stamps_ns[220]))
     assert pim.deltaTij() == 0.0
     with pytest.raises(LongImuGap):
-        integrate_window(pim, imu, int(imu.stamps_ns[-1]) - 1000, int(imu.stamps_ns[-1]) + 10_000_000, params=p, rate_hz=200.0)
+        t_end = int(imu.stamps_ns[-1])
+        integrate_window(pim, imu, t_end - 1000, t_end + 10_000_000, params=p, rate_hz=200.0)
 
 
 def test_rotating_specific_force_is_second_order_accurate():
@@ -133,7 +136,8 @@ def test_clipped_samples_inflate_the_noise_and_are_counted():
     ref = gtsam.PreintegratedCombinedMeasurements(p, gtsam.imuBias.ConstantBias())
     integrate_window(ref, clipped, t0, t1, params=p, rate_hz=200.0)
     sat = gtsam.PreintegratedCombinedMeasurements(p, gtsam.imuBias.ConstantBias())
-    rep = integrate_window(sat, clipped, t0, t1, params=p, rate_hz=200.0, saturation=(34.9, 156.9), saturation_noise_scale=1e3)
+    rep = integrate_window(sat, clipped, t0, t1, params=p, rate_hz=200.0, saturation=(34.9, 156.9),
+                           saturation_noise_scale=1e3)
     assert rep.saturated == 5
     # six steps touch the five clipped samples: rotation variance grows by about 6 dt (1e3 sigma)^2
     extra = np.diag(sat.preintMeasCov())[2] - np.diag(ref.preintMeasCov())[2]

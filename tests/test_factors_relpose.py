@@ -105,7 +105,8 @@ def test_camera_measurement_to_factor_end_to_end_exact():
 def test_body_factor_jacobians_match_numerical_at_a_generic_state(order, rng):
     """Correlated body covariance (lever arm) and a state far from the measurement: exact Jacobians."""
     A = rng.normal(size=(6, 6)) * 0.05
-    rel = RelativePose(0, 100, make_T(so3_exp(rng.normal(size=3) * 0.2), rng.normal(size=3)), A @ A.T + 1e-4 * np.eye(6))
+    T_meas = make_T(so3_exp(rng.normal(size=3) * 0.2), rng.normal(size=3))
+    rel = RelativePose(0, 100, T_meas, A @ A.T + 1e-4 * np.eye(6))
     body = sensor_to_body(rel, T_BC, order=order)
     f = make_relpose_factor(X(0), X(1), body, RelPoseConfig())
     x0 = gtsam.Pose3(make_T(so3_exp(rng.normal(size=3)), rng.normal(size=3)))

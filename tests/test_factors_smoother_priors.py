@@ -17,7 +17,8 @@ def test_priors_at_their_state_and_away_from_it(rng):
     T = np.eye(4)
     T[:3, :3] = gtsam.Rot3.Expmap(rng.normal(size=3)).matrix()
     T[:3, 3] = rng.normal(size=3)
-    state = KeyState(0, T, rng.normal(size=3), gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.01))
+    bias = gtsam.imuBias.ConstantBias(rng.normal(size=3) * 0.1, rng.normal(size=3) * 0.01)
+    state = KeyState(0, T, rng.normal(size=3), bias)
     covs = [_spd(rng, 6, 0.1), _spd(rng, 3, 0.2), _spd(rng, 6, 0.01)]
     graph = prior_factors(7, state, *covs)
     values = state_values(7, state)

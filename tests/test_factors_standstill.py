@@ -5,10 +5,17 @@ import gtsam
 import numpy as np
 import pytest
 
+from hybrid_tio.core.sensors import WheelSensor
 from hybrid_tio.core.sequence import ImuData, WheelData
 from hybrid_tio.factors.graph_config import StandstillConfig
-from hybrid_tio.core.sensors import WheelSensor
-from hybrid_tio.factors.standstill import imu_still_mask, interval_fraction, runs_of, standstill_factors, still_intervals, wheel_still_intervals
+from hybrid_tio.factors.standstill import (
+    imu_still_mask,
+    interval_fraction,
+    runs_of,
+    standstill_factors,
+    still_intervals,
+    wheel_still_intervals,
+)
 from hybrid_tio.sim.inertial import ImuConfig, imu_sensor
 from tests.support.jacobians import assert_factor_jacobians
 
@@ -18,7 +25,8 @@ X, V = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.V
 def test_interval_fraction_and_runs_exact():
     st = np.arange(0, 100, 10)
     mask = np.array([1, 1, 1, 0, 1, 1, 1, 1, 0, 0], bool)
-    np.testing.assert_allclose(interval_fraction(st, mask, np.array([0, 20, 40, 70, 95])), [1.0, 2 / 3, 1.0, 1 / 3])  # ends inclusive
+    edges = np.array([0, 20, 40, 70, 95])
+    np.testing.assert_allclose(interval_fraction(st, mask, edges), [1.0, 2 / 3, 1.0, 1 / 3])  # ends inclusive
     assert runs_of(np.array([True, True, False, True]), np.array([0.0, 1.0, 2.0, 3.0, 4.0])) == [(0.0, 2.0), (3.0, 4.0)]
 
 

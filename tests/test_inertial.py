@@ -48,13 +48,15 @@ def test_static_imu_measures_plus_g_up():
     # tilted by 90 deg roll: gravity reaction along body +y... (R^T [0,0,g])
     tilted = PoseSpline.from_samples(t, np.zeros((len(t), 3)), np.tile([np.pi / 2, 0, 0.3], (len(t), 1)))
     _, a = ideal_imu(tilted, t)
-    np.testing.assert_allclose(a, np.tile(R_from_euler([np.pi / 2, 0, 0.3]).T @ [0, 0, GRAVITY], (len(t), 1)), atol=1e-12)
+    f_b = R_from_euler([np.pi / 2, 0, 0.3]).T @ [0, 0, GRAVITY]
+    np.testing.assert_allclose(a, np.tile(f_b, (len(t), 1)), atol=1e-12)
     np.testing.assert_allclose(a[0], [0, GRAVITY, 0], atol=1e-12)
 
 
 @pytest.mark.parametrize("which,rate_hz", [("walker", 200.0), ("foot", 1000.0)])
 def test_integrating_ideal_imu_reproduces_the_trajectory(which, rate_hz):
-    walk = generate_walker(np.array([[0, 0], [15, 0], [15, 6], [0, 6]], float), 24.0, WalkerConfig(), np.random.default_rng(2))
+    corners = np.array([[0, 0], [15, 0], [15, 6], [0, 6]], float)
+    walk = generate_walker(corners, 24.0, WalkerConfig(), np.random.default_rng(2))
     traj = walk.body if which == "walker" else simulate_gait(walk.ground, GaitConfig(), np.random.default_rng(1))
     R, v, p, truth = _strapdown_rk4(traj, 1.0, 21.0, rate_hz)  # the foot's swing-to-stance kinks need finer steps
     assert np.linalg.norm(so3_log(truth.R[0].T @ R)) < np.deg2rad(0.01)
@@ -66,7 +68,8 @@ def test_noise_and_bias_statistics():
     spl = walk_straight(400.0, 1.0, hold_s=400.0)  # standing still the whole time
     t = np.arange(0, 400.0, 0.005)
     cfg = ImuConfig()
-    imu = imu_from_trajectory(spl, t, cfg, np.random.default_rng(0), initial_bias=([0.01, -0.02, 0.03], [0.1, 0.2, -0.3]))
+    imu = imu_from_trajectory(spl, t, cfg, np.random.default_rng(0),
+                              initial_bias=([0.01, -0.02, 0.03], [0.1, 0.2, -0.3]))
     np.testing.assert_allclose(imu.gyro_bias[0], [0.01, -0.02, 0.03])
     np.testing.assert_allclose(imu.accel_bias[0], [0.1, 0.2, -0.3])
     ideal_g, ideal_a = ideal_imu(spl, t)
@@ -74,8 +77,9 @@ def test_noise_and_bias_statistics():
     na = imu.accel - ideal_a - imu.accel_bias
     np.testing.assert_allclose(ng.std(axis=0), cfg.gyro_noise_density * np.sqrt(200.0), rtol=0.02)
     np.testing.assert_allclose(na.std(axis=0), cfg.accel_noise_density * np.sqrt(200.0), rtol=0.02)
-    np.testing.assert_allclose(np.diff(imu.gyro_bias, axis=0).std(axis=0), cfg.gyro_random_walk * np.sqrt(0.005), rtol=0.02)
-    np.testing.assert_allclose(np.diff(imu.accel_bias, axis=0).std(axis=0), cfg.accel_random_walk * np.sqrt(0.005), rtol=0.02)
+    step_std = np.sqrt(0.005)  # random-walk std per 5 ms sample
+    np.testing.assert_allclose(np.diff(imu.gyro_bias, axis=0).std(axis=0), cfg.gyro_random_walk * step_std, rtol=0.02)
+    np.testing.assert_allclose(np.diff(imu.accel_bias, axis=0).std(axis=0), cfg.accel_random_walk * step_std, rtol=0.02)
 
 
 def test_initial_biases_are_drawn_per_sequence_and_ideal_is_exact():

@@ -6,8 +6,16 @@ import pytest
 
 from hybrid_tio.core.conventions import make_T
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.eval.metrics import (Alignment, DegenerateAlignmentError, MetricsError, associate, evaluate,
-                                     evaluate_result, rpe_pairs, umeyama)
+from hybrid_tio.eval.metrics import (
+    Alignment,
+    DegenerateAlignmentError,
+    MetricsError,
+    associate,
+    evaluate,
+    evaluate_result,
+    rpe_pairs,
+    umeyama,
+)
 from tests.support.cli import run_cli
 from tests.support.trajectories import SIMILARITY, figure_eight
 
@@ -79,8 +87,10 @@ def test_association_nearest_within_max_dt_one_to_one():
 def test_rpe_pairs_by_frames_seconds_and_metres():
     gt = figure_eight(n=41, rate=10.0)
     assert rpe_pairs(gt.poses, gt.stamps_s, 10, "frames").tolist()[:2] == [[0, 10], [1, 11]]
-    assert rpe_pairs(gt.poses, gt.stamps_s, 10, "frames", all_pairs=False).tolist() == [[0, 10], [10, 20], [20, 30], [30, 40]]
-    np.testing.assert_array_equal(rpe_pairs(gt.poses, gt.stamps_s, 1.0, "s", rel_tol=0.05), rpe_pairs(gt.poses, gt.stamps_s, 10, "frames"))
+    disjoint = rpe_pairs(gt.poses, gt.stamps_s, 10, "frames", all_pairs=False)
+    assert disjoint.tolist() == [[0, 10], [10, 20], [20, 30], [30, 40]]
+    np.testing.assert_array_equal(rpe_pairs(gt.poses, gt.stamps_s, 1.0, "s", rel_tol=0.05),
+                                  rpe_pairs(gt.poses, gt.stamps_s, 10, "frames"))
     line = Trajectory(np.arange(11.0), np.array([make_T(np.eye(3), [0.5 * k, 0, 0]) for k in range(11)]))
     assert rpe_pairs(line.poses, line.stamps_s, 2.0, "m", all_pairs=False).tolist() == [[0, 4], [4, 8]]
     with pytest.raises(ValueError):
@@ -96,17 +106,18 @@ def test_eval_cli_json_and_errors(tmp_path, capsys):
     gt = figure_eight()
     write_tum(tmp_path / "gt.tum", gt)
     write_tum(tmp_path / "est.tum", Trajectory(gt.stamps_s, SIMILARITY.apply(gt.poses)))
-    code, out, _ = run_cli(["eval", "--gt", str(tmp_path / "gt.tum"), "--est", str(tmp_path / "est.tum"), "--align", "sim3", "--json"], capsys)
+    gt_est = ["--gt", str(tmp_path / "gt.tum"), "--est", str(tmp_path / "est.tum")]
+    code, out, _ = run_cli(["eval", *gt_est, "--align", "sim3", "--json"], capsys)
     d = json.loads(out)
     assert code == 0 and set(d) == {"ate_rmse_m", "rpe_trans_m", "rpe_rot_deg", "scale", "n_matched", "path_length_m"}
     assert d["ate_rmse_m"] < 1e-5 and d["scale"] == pytest.approx(1 / 1.7, rel=1e-6) and d["n_matched"] == len(gt)
-    code, out, _ = run_cli(["eval", "--gt", str(tmp_path / "gt.tum"), "--est", str(tmp_path / "est.tum"), "--align", "none"], capsys)
+    code, out, _ = run_cli(["eval", *gt_est, "--align", "none"], capsys)
     assert code == 0 and "ATE rmse" in out
     line = Trajectory(gt.stamps_s, np.array([make_T(np.eye(3), [0.1 * k, 0, 0]) for k in range(len(gt))]))
     write_tum(tmp_path / "line.tum", line)
     code, _, err = run_cli(["eval", "--gt", str(tmp_path / "line.tum"), "--est", str(tmp_path / "line.tum")], capsys)
     assert code == 2 and "line.tum" in err and "degenerate" in err
-    code, _, err = run_cli(["eval", "--gt", str(tmp_path / "gt.tum"), "--est", str(tmp_path / "est.tum"), "--delta", "1.5", "--delta-unit", "frames"], capsys)
+    code, _, err = run_cli(["eval", *gt_est, "--delta", "1.5", "--delta-unit", "frames"], capsys)
     assert code == 2 and "integer" in err
     (tmp_path / "bad.tum").write_text("0 0 0 0 0 0 0 1\n0.1 0 0 0 0 0 1\n")
     code, _, err = run_cli(["eval", "--gt", str(tmp_path / "gt.tum"), "--est", str(tmp_path / "bad.tum")], capsys)

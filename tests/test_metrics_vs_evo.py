@@ -74,4 +74,5 @@ def test_metre_pairs_match_evo_on_stop_and_go(rng):
         ref = filters.filter_pairs_by_path(list(poses), delta, 0.1 * delta, all_pairs=True)
         assert ours.tolist() == [list(x) for x in ref]
         ours = rpe_pairs(poses, np.arange(401.0), delta, "m", all_pairs=False)
-        assert ours.tolist() == [list(x) for x in filters.filter_pairs_by_path(list(poses), delta, 0.0, all_pairs=False)]
+        ref = filters.filter_pairs_by_path(list(poses), delta, 0.0, all_pairs=False)
+        assert ours.tolist() == [list(x) for x in ref]

@@ -15,12 +15,15 @@ from hybrid_tio.eval import run_index
 from hybrid_tio.eval.report import ReportConfig, build_report
 
 T = 1.0 + 0.1 * np.arange(21)
-CIRCLE = Trajectory(T, np.array([make_T(so3_exp([0, 0, a + np.pi / 2]), [2 * np.cos(a), 2 * np.sin(a), 0.0]) for a in np.linspace(0, 3, 21)]))
+CIRCLE = Trajectory(T, np.array([make_T(so3_exp([0, 0, a + np.pi / 2]), [2 * np.cos(a), 2 * np.sin(a), 0.0])
+                                 for a in np.linspace(0, 3, 21)]))
 
 
 def _sequence(root, name, platform, truth=None):
-    sensors = Sensors(thermal=CameraSensor(rate_hz=10.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0], radiometry=Radiometry()),
-                      imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5, accel_noise_density=1e-3, accel_random_walk=1e-4))
+    sensors = Sensors(thermal=CameraSensor(rate_hz=10.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0],
+                                           radiometry=Radiometry()),
+                      imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5,
+                                    accel_noise_density=1e-3, accel_random_walk=1e-4))
     w = SequenceWriter(root / name, name=name, platform=platform, sensors=sensors)
     for t in (T * 1e9).astype(np.int64)[:3]:
         w.add_frame("thermal", int(t), np.full((6, 8), 16000, np.uint16))
@@ -48,7 +51,8 @@ def runs(tmp_path):
     (r / "seqA" / "vio").mkdir(parents=True)
     (r / "seqA" / "vio" / "run.json").write_text(json.dumps({"mode": "vio", "sequence": str(a), "status": "failed"}))
     _run(r / "seqA" / "deeptio", "end2end", a, (0.1, 0, 0))
-    _run(r / "seqA" / "vanilla", "end2end", a, (0.2, 0, 0), label="Vanilla DeepTIO", status="lost", lost_intervals_s=[[1.5, 1.8]])
+    _run(r / "seqA" / "vanilla", "end2end", a, (0.2, 0, 0), label="Vanilla DeepTIO", status="lost",
+         lost_intervals_s=[[1.5, 1.8]])
     _run(r / "seqB" / "deeptio", "end2end", b, (0.3, 0, 0))
     _run(r / "seqB" / "graph", "graph", b, (0, 0.05, 0))
     _run(r / "robot" / "deep" / "er" / "wheel", "wheel", c, (0, 0, 0.01))
@@ -74,7 +78,8 @@ def test_report_tables_plots_and_json(runs, monkeypatch):
     assert j == rep and j["tables"]["handheld"]["cells"]["seqA"]["VIO"]["status"] == "failed"
     assert j["tables"]["robot"]["columns"] == ["VINet", "DeepTIO", "hybrid-tio graph", "Inertial+Wheel"]
     assert len(j["runs"]) == 7 and j["skipped"] == []
-    assert {r["method"] for r in j["runs"]} >= {"VIO", "DeepTIO", "Vanilla DeepTIO", "hybrid-tio graph", "Inertial+Wheel"}
+    methods = {r["method"] for r in j["runs"]}
+    assert methods >= {"VIO", "DeepTIO", "Vanilla DeepTIO", "hybrid-tio graph", "Inertial+Wheel"}
 
 
 def test_report_se3_alignment_absorbs_constant_offsets(runs, monkeypatch):
@@ -121,7 +126,7 @@ def test_method_names(record, method, tmp_path):
 
 
 def test_run_index_errors_name_the_file(tmp_path):
-    with pytest.raises(DataError, match="no run.json"):
+    with pytest.raises(DataError, match=r"no run\.json"):
         run_index.find_runs(tmp_path)
     bad = tmp_path / "x" / "run.json"
     bad.parent.mkdir()
@@ -159,7 +164,8 @@ def test_floor_plan_rebuilt_from_a_simulated_sequence(tmp_path):
     from hybrid_tio.core.sequence import Sequence
     from hybrid_tio.eval.report import floor_plan
 
-    res = CliRunner().invoke(cli, ["simulate", "--duration", "1", "--size", "32x24", "--thermal-rate", "5", "--seed", "2", "--out", str(tmp_path / "sim")])
+    args = ["--duration", "1", "--size", "32x24", "--thermal-rate", "5", "--seed", "2", "--out", str(tmp_path / "sim")]
+    res = CliRunner().invoke(cli, ["simulate", *args])
     assert res.exit_code == 0, res.output
     seq = Sequence.open(tmp_path / "sim")
     fp = floor_plan(seq)

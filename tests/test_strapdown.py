@@ -16,7 +16,8 @@ from hybrid_tio.factors import strapdown as sd
 from hybrid_tio.factors.baseline_config import StaticInitConfig
 
 RATE = 400.0
-SENSOR = ImuSensor(rate_hz=RATE, gyro_noise_density=1e-4, gyro_random_walk=1e-6, accel_noise_density=1e-3, accel_random_walk=1e-5)
+SENSOR = ImuSensor(rate_hz=RATE, gyro_noise_density=1e-4, gyro_random_walk=1e-6, accel_noise_density=1e-3,
+                   accel_random_walk=1e-5)
 TILT = np.array([0.1, -0.05, 0.0])
 W_Z = 0.3  # rad/s, yaw rate while moving
 
@@ -35,7 +36,7 @@ def analytic_motion(t: np.ndarray, t_move: float):
     return R, p, gyro, accel
 
 
-def make_imu(duration=6.0, t_move=1.0, bias_g=np.zeros(3)):
+def make_imu(duration=6.0, t_move=1.0, bias_g=(0.0, 0.0, 0.0)):
     t = np.arange(0, duration, 1 / RATE)
     R, p, gyro, accel = analytic_motion(t, t_move)
     return t, R, p, ImuData((t * 1e9).astype(np.int64) + 10**9, gyro + bias_g, accel)
@@ -62,13 +63,14 @@ def test_static_init_recovers_roll_pitch_and_gyro_bias():
 def test_static_init_without_still_window_raises():
     t = np.arange(0, 2, 1 / RATE)
     rng = np.random.default_rng(0)
-    imu = ImuData((t * 1e9).astype(np.int64), rng.normal(0, 1.0, (len(t), 3)), rng.normal(0, 5.0, (len(t), 3)) + [0, 0, 9.8])
-    with pytest.raises(DataError, match="imu.csv.*no still window"):
+    accel = rng.normal(0, 5.0, (len(t), 3)) + [0, 0, 9.8]
+    imu = ImuData((t * 1e9).astype(np.int64), rng.normal(0, 1.0, (len(t), 3)), accel)
+    with pytest.raises(DataError, match=r"imu\.csv.*no still window"):
         sd.static_init(imu, SENSOR, StaticInitConfig(), "imu.csv")
 
 
 def test_integrate_known_answer():
-    t, R, p, imu = make_imu(bias_g=np.array([0.0, 0.0, 0.002]))
+    _, R, p, imu = make_imu(bias_g=np.array([0.0, 0.0, 0.002]))
     init = sd.static_init(imu, SENSOR, StaticInitConfig(window_s=0.5), "imu.csv")
     out = sd.output_stamps(int(imu.stamps_ns[init.index]), int(imu.stamps_ns[-1]), 50.0)
     ts, Rs, ps = sd.integrate(imu, init, out)
@@ -82,7 +84,8 @@ def test_integrate_known_answer():
 
 
 def write_seq(root, imu: ImuData, t_gt, R_gt, p_gt, nan_row: bool = False):
-    sensors = Sensors(thermal=CameraSensor(rate_hz=5.0, width=8, height=6, intrinsics=[8.0, 8.0, 4.0, 3.0], radiometry=Radiometry()), imu=SENSOR)
+    sensors = Sensors(thermal=CameraSensor(rate_hz=5.0, width=8, height=6, intrinsics=[8.0, 8.0, 4.0, 3.0],
+                                           radiometry=Radiometry()), imu=SENSOR)
     w = SequenceWriter(root, name="analytic", platform="handheld", sensors=sensors)
     for tf in imu.stamps_ns[:: int(RATE / 5)]:
         w.add_frame("thermal", int(tf), np.full((6, 8), 20000, np.uint16))
@@ -129,14 +132,15 @@ def test_gyro_rotation_known_answer():
 
 
 def test_config_overrides_typed_and_checked():
-    from hybrid_tio.core.errors import ConfigError
     from hybrid_tio.core.config_tree import with_overrides
+    from hybrid_tio.core.errors import ConfigError
     from hybrid_tio.factors.baseline_config import ZuptConfig
 
-    cfg = with_overrides(ZuptConfig(), {"ekf.zupt_sigma": "0.02", "detector.shoe.window": 7, "detector.sigma_gyro": "null"})
+    cfg = with_overrides(ZuptConfig(), {"ekf.zupt_sigma": "0.02", "detector.shoe.window": 7,
+                                        "detector.sigma_gyro": "null"})
     assert cfg.ekf.zupt_sigma == 0.02 and cfg.detector.shoe.window == 7 and cfg.detector.sigma_gyro is None
     assert ZuptConfig().ekf.zupt_sigma == 0.01  # defaults untouched
-    with pytest.raises(ConfigError, match="ekf.bogus"):
+    with pytest.raises(ConfigError, match=r"ekf\.bogus"):
         with_overrides(ZuptConfig(), {"ekf.bogus": 1})
     with pytest.raises(ConfigError, match="window"):
         with_overrides(ZuptConfig(), {"detector.shoe.window": "abc"})

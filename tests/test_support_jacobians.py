@@ -21,7 +21,8 @@ def test_inverse_jacobian_is_minus_the_adjoint(rng):
 
 def test_retract_and_local_are_inverse_on_every_supported_value(rng):
     bias = gtsam.imuBias.ConstantBias(rng.normal(size=3), rng.normal(size=3))
-    for x, d in [(_pose(rng), rng.normal(size=6) * 0.1), (bias, rng.normal(size=6)), (rng.normal(size=3), rng.normal(size=3))]:
+    pose, vector = _pose(rng), rng.normal(size=3)
+    for x, d in [(pose, rng.normal(size=6) * 0.1), (bias, rng.normal(size=6)), (vector, rng.normal(size=3))]:
         np.testing.assert_allclose(local(x, retract(x, d)), d, atol=1e-12)
 
 

@@ -11,7 +11,8 @@ from hybrid_tio.core.trajectory import Trajectory, format_tum, interpolate_poses
 
 def _traj(n: int = 8) -> Trajectory:
     t = 1700000000.0 + 0.25 * np.arange(n)
-    poses = [make_T(R_from_euler(np.array([0.1 * k, -0.05 * k, 0.4 * k])), np.array([k, 2.0 * k, -0.5 * k])) for k in range(n)]
+    poses = [make_T(R_from_euler(np.array([0.1 * k, -0.05 * k, 0.4 * k])), np.array([k, 2.0 * k, -0.5 * k]))
+             for k in range(n)]
     return Trajectory(t, np.array(poses))
 
 

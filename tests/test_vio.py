@@ -98,7 +98,7 @@ def test_dark_interval_is_reported_lost(walk, tmp_path):
 
 
 def test_missing_rgb_is_a_clear_error(tiny_sequence):
-    with pytest.raises(DataError, match="rgb.*needs a rgb stream"):
+    with pytest.raises(DataError, match=r"rgb.*needs a rgb stream"):
         vio.estimate_vio(Sequence.open(tiny_sequence), RunOptions(camera="rgb"))
 
 

@@ -44,7 +44,8 @@ def write_robot(root, with_wheel=True, seed=4):
     kin = mot.ground.kinematics(t[::4])
     yaw_rate = kin.omega_b[:, 2]
     speed = np.einsum("ni,ni->n", kin.v, kin.R[:, :, 0])
-    sensors = Sensors(thermal=CameraSensor(rate_hz=2.0, width=8, height=6, intrinsics=[8.0, 8.0, 4.0, 3.0], radiometry=Radiometry()),
+    sensors = Sensors(thermal=CameraSensor(rate_hz=2.0, width=8, height=6, intrinsics=[8.0, 8.0, 4.0, 3.0],
+                                           radiometry=Radiometry()),
                       imu=imu_sensor(icfg, RATE), wheel=WHEEL if with_wheel else None)
     w = SequenceWriter(root, name="robot", platform="robot", sensors=sensors)
     t_ns = (t * 1e9).astype(np.int64)
@@ -52,7 +53,8 @@ def write_robot(root, with_wheel=True, seed=4):
         w.add_frame("thermal", int(tf), np.full((6, 8), 20000, np.uint16))
     w.write_imu("imu", t_ns, s.gyro, s.accel)
     if with_wheel:
-        w.write_wheel(t_ns[::4], speed * 1.002 + rng.normal(0, 0.01, len(speed)), yaw_rate + rng.normal(0, 0.02, len(speed)))
+        w.write_wheel(t_ns[::4], speed * 1.002 + rng.normal(0, 0.01, len(speed)),
+                      yaw_rate + rng.normal(0, 0.02, len(speed)))
     w.write_groundtruth(Trajectory(t[::10], mot.body.poses(t[::10])))
     return w.close(tags=["test"]), mot.route_length_m
 
@@ -73,5 +75,5 @@ def test_robot_drive_accuracy_and_frames(tmp_path):
 
 def test_missing_wheel_is_a_clear_error(tmp_path):
     root, _ = write_robot(tmp_path / "seq", with_wheel=False)
-    with pytest.raises(DataError, match="wheel.*needs wheel odometry"):
+    with pytest.raises(DataError, match=r"wheel.*needs wheel odometry"):
         wi.estimate_wheel(Sequence.open(root), RunOptions())

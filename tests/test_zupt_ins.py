@@ -90,7 +90,8 @@ def test_walk_with_long_stop_is_accurate(foot_walk):
     in_stop = (t > stop[0] + 0.2) & (t < stop[1] - 0.2)
     assert mask[in_stop].all()
     init = static_init(imu, SENSOR, cfg.init, "foot")
-    res = zi.run_filter(imu, SENSOR, mask, init, output_stamps(imu.stamps_ns[init.index], imu.stamps_ns[-1], 50.0), cfg.ekf)
+    out_ns = output_stamps(imu.stamps_ns[init.index], imu.stamps_ns[-1], 50.0)
+    res = zi.run_filter(imu, SENSOR, mask, init, out_ns, cfg.ekf)
     k = np.searchsorted(imu.stamps_ns, res["t_ns"])
     gt = poses[k]
     yaw0 = euler_from_R(gt[0, :3, :3])[2] - euler_from_R(res["R"][0])[2]
@@ -111,7 +112,8 @@ def test_walk_with_long_stop_is_accurate(foot_walk):
 
 
 def write_foot_sequence(root, imu: ImuData, poses: np.ndarray, with_foot: bool = True):
-    sensors = Sensors(thermal=CameraSensor(rate_hz=2.0, width=8, height=6, intrinsics=[8.0, 8.0, 4.0, 3.0], radiometry=Radiometry()),
+    sensors = Sensors(thermal=CameraSensor(rate_hz=2.0, width=8, height=6, intrinsics=[8.0, 8.0, 4.0, 3.0],
+                                           radiometry=Radiometry()),
                       imu=SENSOR, foot_imu=SENSOR if with_foot else None)
     w = SequenceWriter(root, name="foot", platform="handheld", sensors=sensors)
     for tf in imu.stamps_ns[::100]:
@@ -135,7 +137,7 @@ def test_runner_and_missing_foot_imu(tmp_path, foot_walk):
     n_rows = len((tmp_path / "out" / "trajectory.tum").read_text().splitlines())
     assert abs(n_rows - 25 * (short.stamps_ns[-1] - short.stamps_ns[0]) * 1e-9) < 60
     bare = write_foot_sequence(tmp_path / "bare", short, poses[:n], with_foot=False)
-    with pytest.raises(DataError, match="foot_imu.*needs a foot-mounted IMU"):
+    with pytest.raises(DataError, match=r"foot_imu.*needs a foot-mounted IMU"):
         zi.estimate_zupt(Sequence.open(bare), RunOptions())
 
 
@@ -149,10 +151,12 @@ def test_simulated_handheld_sequence(tmp_path):
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
-    cfg = SimConfig(duration_s=20.0, seed=7, cameras=replace(CameraRigConfig(), width=16, height=12, thermal_rate_hz=2.0))
+    cfg = SimConfig(duration_s=20.0, seed=7,
+                    cameras=replace(CameraRigConfig(), width=16, height=12, thermal_rate_hz=2.0))
     root = simulate_sequence(cfg, tmp_path / "seq", progress=False)
     seq = Sequence.open(root)
-    truth = zv.mask_from_intervals(seq.foot_imu.stamps_ns, np.loadtxt(root / "truth" / "stance.csv", delimiter=",", dtype=np.int64, ndmin=2))
+    stance = np.loadtxt(root / "truth" / "stance.csv", delimiter=",", dtype=np.int64, ndmin=2)
+    truth = zv.mask_from_intervals(seq.foot_imu.stamps_ns, stance)
     zc = ZuptConfig().detector
     sa, sg = zv.resolve_sigmas(zc, SENSOR.accel_noise_density, SENSOR.gyro_noise_density, RATE)
     _, mask = zv.detect(seq.foot_imu.accel, seq.foot_imu.gyro, RATE, sa, sg, zc)

@@ -69,7 +69,7 @@ def factor_jacobians(factor: gtsam.NoiseModelFactor, values: Mapping[int, Any],
         raise TypeError("factor_jacobians needs a Gaussian noise model, not a robust one")
     A, _ = factor.linearize(_values(values)).jacobian()
     analytic, numerical, col = [], [], 0
-    for key in factor.keys():
+    for key in factor.keys():  # noqa: SIM118 (a GTSAM KeyVector, not a dict)
         n = dim(values[key])
         analytic.append(A[:, col:col + n])
         col += n
