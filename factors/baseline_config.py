@@ -5,14 +5,10 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import TypeVar
-
-
+from dataclasses import dataclass, field, fields
+from hybrid_tio.core.config_tree import positive, require
 from hybrid_tio.factors.graph_config import StandstillConfig
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
-
-C = TypeVar("C")
 
 
 @dataclass
@@ -27,6 +23,11 @@ class StaticInitConfig:
     """Stillness test used to find the window (SHOE over 15 samples; lenient, because the unknown
     gyro bias itself raises the statistic: 0.01 rad/s is ~100 at MEMS noise levels)."""
 
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "window_s") + [
+            ("search_s", self.search_s >= self.window_s, "must be >= window_s s")])
+
 
 @dataclass
 class StrapdownConfig:
@@ -36,6 +37,10 @@ class StrapdownConfig:
     """Static initialisation (roll, pitch and gyro bias from the first still window; yaw = 0)."""
     output_rate_hz: float = 50.0
     """Rate of the output trajectory, Hz."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "output_rate_hz"))
 
 
 @dataclass
@@ -59,6 +64,10 @@ class EkfConfig:
     init_sigma_gyro_bias: float = 1.0e-3
     """Initial gyro-bias sigma after the static estimate, rad s^-1."""
 
+    def check(self, where: str) -> None:
+        """Every sigma and noise scale must be > 0."""
+        require(self, where, positive(self, *(f.name for f in fields(self))))
+
 
 @dataclass
 class ZuptConfig:
@@ -72,6 +81,10 @@ class ZuptConfig:
     """Static initialisation of the foot IMU (the foot stands still before the first step)."""
     output_rate_hz: float = 50.0
     """Rate of the output trajectory (the foot track, INS heading), Hz."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "output_rate_hz"))
 
 
 @dataclass
@@ -90,6 +103,11 @@ class WheelImuConfig:
     """Static initialisation (gyro bias and base tilt check)."""
     output_rate_hz: float = 50.0
     """Rate of the output trajectory, Hz."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "gyro_noise_scale", "speed_noise_scale", "yaw_rate_noise_scale",
+                                        "init_sigma_gyro_bias", "output_rate_hz"))
 
 
 @dataclass
@@ -125,6 +143,16 @@ class FrontendConfig:
     """Thermal CLAHE clip limit."""
     clahe_tiles: int = 4
     """Thermal CLAHE tile grid (tiles per side)."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "max_features", "grid_cols", "grid_rows", "block_size", "ransac_threshold_frac",
+                                        "ransac_iterations", "clahe_clip", "clahe_tiles") + [
+            ("quality_level", 0 < self.quality_level <= 1, "must be in (0, 1]"),
+            ("min_distance_frac", self.min_distance_frac >= 0, "must be >= 0"),
+            ("klt_window", self.klt_window >= 3, "must be >= 3 px"),
+            ("klt_levels", self.klt_levels >= 0, "must be >= 0"),
+            ("clip_percentile", 0 <= self.clip_percentile < 50, "must be in [0, 50) %")])
 
 
 @dataclass
@@ -177,5 +205,16 @@ class VioConfig:
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
     """Zero-velocity prior + no-motion factor on still keyframe intervals (as Kimera-VIO), shared
     with the graph mode."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "keyframe_s", "integration_sigma", "pixel_sigma", "landmark_distance_threshold",
+                                        "outlier_threshold_frac", "imu_consistency_max", "consistency_keyframes",
+                                        "recover_keyframes", "prior_sigma_pose", "prior_sigma_velocity",
+                                        "prior_sigma_accel_bias", "prior_sigma_gyro_bias", "restart_sigma_accel_bias",
+                                        "restart_sigma_gyro_bias") + [
+            ("min_track_keyframes", self.min_track_keyframes >= 2, "must be >= 2 keyframes"),
+            ("horizon_s", self.horizon_s > 2 * self.keyframe_s, "must be > 2 keyframe_s s"),
+            ("min_tracked", self.min_tracked >= 0, "must be >= 0")])
 
 

@@ -4,11 +4,12 @@ Override any field with ``RunOptions.params`` dotted keys, e.g. ``{"smoother.lag
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 
-from hybrid_tio.core.config_tree import with_overrides
+from hybrid_tio.core.config_tree import positive, require, with_overrides
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
 
 
@@ -29,6 +30,13 @@ class ImuConfig:
     saturation_noise_scale: float = 1e4
     """Sigma multiplier on the IMU white noise next to samples clipped at the sensor's range (the
     true rate is unknown there); the chi-square gate is also off for that keyframe."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "integration_sigma", "noise_scale", "max_gap_s") + [
+            ("gap_factor", self.gap_factor > 1, "must be > 1 nominal period"),
+            ("gap_noise_scale", self.gap_noise_scale >= 1, "must be >= 1"),
+            ("saturation_noise_scale", self.saturation_noise_scale >= 1, "must be >= 1")])
 
 
 @dataclass
@@ -67,6 +75,10 @@ class PriorConfig:
     """Velocity prior sigma after a long IMU gap cut the chain, m s^-1 (the pose prior also grows by
     this times the gap length)."""
 
+    def check(self, where: str) -> None:
+        """Every window, sigma and inflation must be > 0."""
+        require(self, where, positive(self, *(f.name for f in fields(self))))
+
 
 @dataclass
 class RelPoseConfig:
@@ -94,6 +106,13 @@ class RelPoseConfig:
     min_sigma_trans: float = 1e-4
     """Floor on translation sigmas (eigenvalue clamp), m."""
 
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "cov_scale", "robust_k", "max_span_s", "min_sigma_rot", "min_sigma_trans") + [
+            ("chi2_gate", self.chi2_gate is None or self.chi2_gate > 0, "must be > 0 or null (no gate)"),
+            ("gate_holdoff_s", self.gate_holdoff_s >= 0, "must be >= 0 s"),
+            ("gate_max_consecutive", self.gate_max_consecutive >= 0, "must be >= 0")])
+
 
 @dataclass
 class StandstillConfig:
@@ -115,6 +134,11 @@ class StandstillConfig:
     """Rotation sigma of the no-motion between-factor, rad (Kimera-VIO: 1e-4)."""
     pos_sigma_m: float = 1e-3
     """Translation sigma of the no-motion between-factor, m (Kimera-VIO: 1e-3)."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "wheel_sigmas", "vel_sigma_mps", "rot_sigma_rad", "pos_sigma_m") + [
+            ("min_fraction", 0 < self.min_fraction <= 1, "must be in (0, 1]")])
 
 
 @dataclass
@@ -143,6 +167,15 @@ class SmootherConfig:
     lag_margin_s: float = 0.2
     """A factor is only added when all its keys are younger than ``lag_s - lag_margin_s``."""
 
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "lag_s", "max_keyframe_gap_s", "imu_only_period_s") + [
+            ("output_delay_s", self.output_delay_s >= 0, "must be >= 0 s"),
+            ("relinearize_threshold", self.relinearize_threshold >= 0, "must be >= 0"),
+            ("relinearize_skip", self.relinearize_skip >= 1, "must be >= 1"),
+            ("keyframe_stride", self.keyframe_stride >= 1, "must be >= 1"),
+            ("lag_margin_s", 0 <= self.lag_margin_s < self.lag_s, "must be in [0, lag_s) s")])
+
 
 @dataclass
 class NucConfig:
@@ -163,6 +196,13 @@ class NucConfig:
     """What to do with learned factors spanning a freeze."""
     inflate: float = 100.0
     """Covariance multiplier when ``action`` is ``inflate``."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "freeze_ratio", "inflate") + [
+            ("stride", self.stride >= 1, "must be >= 1"),
+            ("abs_floor_counts", self.abs_floor_counts >= 0, "must be >= 0 counts"),
+            ("margin_s", self.margin_s >= 0, "must be >= 0 s")])
 
 
 @dataclass
@@ -197,6 +237,14 @@ class TimeOffsetConfig:
     """The same gap per window must also reach this: a long sequence of weak evidence (a slow planar
     robot, whose image shifts are dominated by parallax) must not pass on its length alone (on the
     test split: hand-held 3.1-7.6, robot 0.5-1.3)."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "search_s", "coarse_step_s") + [
+            ("value_s", math.isfinite(self.value_s), "must be finite"),
+            ("coarse_step_s", self.coarse_step_s < self.search_s, "must be < search_s"),
+            *((name, getattr(self, name) >= 0, "must be >= 0") for name in
+              ("min_separation", "min_turning_windows", "turning_rad", "min_separation_per_window"))])
 
 
 @dataclass

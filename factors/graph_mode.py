@@ -154,6 +154,9 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     wheel = (seq.wheel, seq.sensors.wheel) if has_wheel else None
     res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel)
     events += res.events
+    if not res.relposes_fused:
+        events.append(event(EventType.WARNING, None, message=f"not one relative pose was fused ({len(meas)} offered): "
+                            "status failed, the trajectory is IMU dead reckoning"))
     stamps = np.array([ns_to_s(s.t_ns) for s in res.states])
     info = {"model": source, "keyframes": len(res.states), "time_offset_s": offset, "measurements_offered": len(meas),
             "measurements_used": res.relposes_fused, **_timing_info(res)}

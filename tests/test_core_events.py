@@ -38,3 +38,19 @@ def test_events_are_frozen():
     e = event(EventType.WARNING, 0.0, message="m")
     with pytest.raises(AttributeError):
         e.t_s = 1.0  # type: ignore[misc]
+
+
+def test_one_name_per_kind_of_event():
+    values = {t.value for t in EventType}
+    assert all(t.value == t.name.lower() for t in EventType)
+    assert {"recovery", "imu_saturated", "imu_gap", "imu_gap_cut", "input_finding", "wheel_samples_dropped"} <= values
+    assert not {"smoother_restart", "imu_saturation", "recovery_failed", "imu_error"} & values  # the drifted names
+
+
+def test_every_event_type_is_documented_in_the_run_json_schema():
+    from pathlib import Path
+
+    doc = (Path(__file__).parents[1] / "docs" / "format.md").read_text(encoding="utf-8")
+    section = doc.split("## Run outputs: run.json", 1)[1]
+    missing = [t.value for t in EventType if f"`{t.value}`" not in section]
+    assert not missing

@@ -1,5 +1,10 @@
 """``hybrid-tio``: the one console script. Each subcommand lives in ``hybrid_tio/app/commands/`` and is
-a thin wrapper that parses options and calls a library function that tests can call directly."""
+a thin wrapper that parses options and calls a library function that tests can call directly.
+
+Error contract: the project's own errors (``HybridTioError``: bad data, bad config, an estimate that
+cannot be made) and OS errors on the user's files become one line on stderr and exit code 2, never a
+traceback. Anything else is a bug and keeps its traceback.
+"""
 from __future__ import annotations
 
 import importlib
@@ -13,7 +18,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import click
 
 from hybrid_tio import __version__
-from hybrid_tio.core.errors import ConfigError, DataError
+from hybrid_tio.core.errors import HybridTioError
 
 COMMANDS: dict[str, str] = {
     "simulate": "hybrid_tio.app.commands.simulate:simulate",
@@ -32,26 +37,31 @@ COMMANDS: dict[str, str] = {
 """Subcommand -> ``module:click object``; modules load lazily so ``--help`` is fast."""
 
 
+class CommandLoadError(click.ClickException):
+    """A registered subcommand whose module or click object cannot be loaded (a broken install or a bug)."""
+
+
 class LazyGroup(click.Group):
-    """A click group that imports each subcommand's module only when it is used."""
+    """A click group that imports each subcommand's module only when it is used. A registered command
+    that fails to load is an error (``CommandLoadError``), never silently missing."""
 
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return sorted(n for n in COMMANDS if self._load(n) is not None)
+    def list_commands(self, ctx: click.Context | None) -> list[str]:
+        return sorted(COMMANDS)
 
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
-        return self._load(name)
+    def get_command(self, ctx: click.Context | None, name: str) -> click.Command | None:
+        return self._load(name) if name in COMMANDS else None
 
     @staticmethod
-    def _load(name: str) -> click.Command | None:
-        if name not in COMMANDS:
-            return None
+    def _load(name: str) -> click.Command:
         module, attr = COMMANDS[name].split(":")
         try:
-            return getattr(importlib.import_module(module), attr)
-        except ModuleNotFoundError as exc:
-            if exc.name == module:  # that subcommand is not built yet
-                return None
-            raise
+            command = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise CommandLoadError(f"command {name!r} cannot be loaded from {COMMANDS[name]}: "
+                                   f"{type(exc).__name__}: {exc}") from exc
+        if not isinstance(command, click.Command):
+            raise CommandLoadError(f"command {name!r}: {COMMANDS[name]} is a {type(command).__name__}, not a click command")
+        return command
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -61,7 +71,7 @@ def cli() -> None:
 
 
 def main() -> None:
-    """Entry point: bad input becomes a one-line message and exit code 2, never a traceback."""
+    """Entry point: the project's errors and OS errors become a one-line message and exit code 2."""
     try:
         rc = cli.main(standalone_mode=False)
     except click.exceptions.Abort:
@@ -70,12 +80,17 @@ def main() -> None:
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
-    except (DataError, ConfigError, FileNotFoundError) as exc:
-        click.echo(f"error: {exc}", err=True)
+    except (HybridTioError, OSError) as exc:
+        click.echo(f"error: {_one_line(exc)}", err=True)
         sys.exit(2)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     sys.exit(rc if isinstance(rc, int) else 0)
+
+
+def _one_line(exc: BaseException) -> str:
+    """The exception's message on one line (GTSAM and OS messages may span several)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":

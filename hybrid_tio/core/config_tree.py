@@ -1,7 +1,9 @@
 """Nested-dataclass configs: one typed tree is the CLI defaults, the saved record and the cache key.
 
 Convention: every dataclass field carries an attribute docstring (a string literal right after it)
-stating units and, where there is one, the paper's value.
+stating units and, where there is one, the paper's value. A node may define ``check(where)`` that
+raises ``ConfigError`` naming the first field out of range (``require``); ``with_overrides`` runs
+every node's check (``check_tree``), so an override never reaches an estimator unchecked.
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import hashlib
 import json
 import types
 import typing
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -133,12 +136,57 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
+Rule = tuple[str, bool, str]
+"""(field name, holds, what the field must be), e.g. ``("lag_s", self.lag_s > 0, "must be > 0 s")``."""
+
+
+def require(node: Any, where: str, rules: Iterable[Rule]) -> None:
+    """Raise ``ConfigError`` for the first rule that does not hold, naming ``where.field`` and its value."""
+    for name, holds, why in rules:
+        if not holds:
+            raise ConfigError(f"{where}.{name} = {getattr(node, name)!r}: {why}")
+
+
+def positive(node: Any, *names: str) -> list[Rule]:
+    """Rules ``field > 0`` for each of ``names`` (NaN fails too)."""
+    return [(n, getattr(node, n) > 0, "must be > 0") for n in names]
+
+
+def check_tree(cfg: Any, where: str) -> None:
+    """Run ``check(where)`` of every dataclass node of ``cfg`` that has one, children first, each with its
+    dotted path (``where.child``)."""
+    if not dataclasses.is_dataclass(cfg):
+        return
+    for f in dataclasses.fields(cfg):
+        check_tree(getattr(cfg, f.name), f"{where}.{f.name}")
+    check = getattr(cfg, "check", None)
+    if callable(check):
+        check(where)
+
+
+def describe(cfg: Any, indent: str = "") -> str:
+    """The tree as YAML with each field's docstring (``field_docs``) as a trailing comment."""
+    docs = field_docs(type(cfg))
+    lines = []
+    for f in dataclasses.fields(cfg):
+        value, doc = getattr(cfg, f.name), docs.get(f.name)
+        comment = f"  # {doc}" if doc else ""
+        if dataclasses.is_dataclass(value):
+            lines.append(f"{indent}{f.name}:{comment}")
+            lines.append(describe(value, indent + "  "))
+        else:
+            scalar = yaml.safe_dump(to_dict(value), default_flow_style=True, width=10**6).strip()
+            scalar = scalar.removesuffix("...").strip()
+            lines.append(f"{indent}{f.name}: {scalar}{comment}")
+    return "\n".join(lines)
+
+
 def with_overrides(cfg: C, params: dict[str, Any] | None, where: str = "params") -> C:
     """A copy of ``cfg`` with dotted-key overrides applied, e.g. ``{"smoother.lag_s": 3.0}``.
 
     String values (from ``--set KEY=VALUE``) are read as YAML scalars (``3`` -> 3, ``true`` -> True,
-    ``null`` -> None); the result is typed through ``from_dict``, so a bad key or value raises
-    ``ConfigError`` naming the key.
+    ``null`` -> None); the result is typed through ``from_dict`` and range-checked (``check_tree``),
+    so a bad key or value raises ``ConfigError`` naming the key.
     """
     tree = to_dict(cfg)
     for key, value in (params or {}).items():
@@ -156,4 +204,6 @@ def with_overrides(cfg: C, params: dict[str, Any] | None, where: str = "params")
         if parts[-1] not in node:
             raise ConfigError(f"{where}: unknown key {key!r}; allowed here: {sorted(node)}")
         node[parts[-1]] = value
-    return from_dict(type(cfg), tree, where)
+    out = from_dict(type(cfg), tree, where)
+    check_tree(out, where)
+    return out

@@ -47,7 +47,7 @@ class EventType(str, Enum):
     """A frozen thermal run (NUC/FFC shutter), detected from the images (interval)."""
     # measurements
     MEASUREMENT_SKIPPED = "measurement_skipped"
-    """A measurement that could not be formed (e.g. a missing frame)."""
+    """A measurement that could not be read or formed (a bad row of ``measurements.csv``; ``message``)."""
     RELPOSE_TOO_LONG = "relpose_too_long"
     """A relative pose spanning more than the allowed time, not fused (interval)."""
     RELPOSE_OUTSIDE_WINDOW = "relpose_outside_window"
@@ -79,7 +79,7 @@ class EventType(str, Enum):
     """Marginal covariances could not be computed (``details``: ``count``)."""
     # generic
     WARNING = "warning"
-    """Something the user should know that changed nothing (``message``)."""
+    """Something the user should know (``message``), e.g. why a run without an error has status ``failed``."""
     ERROR = "error"
     """The run failed (``message``; ``details``: ``traceback``)."""
 
