@@ -85,11 +85,10 @@ def gyro_rotation(imu: ImuData, t0_ns: int, t1_ns: int, gyro_bias: np.ndarray) -
     return R
 
 
-def imu_events(seq: Sequence, imu: ImuData, sensor: ImuSensor, stream: str) -> list[RunEvent]:
-    """Events for the reader's findings on ``stream`` (repaired/dropped rows, gaps) and for saturated samples."""
-    csv = seq.root / stream / "data.csv"
-    events = [event(EventType.INPUT_FINDING, None if f.t_ns is None else ns_to_s(f.t_ns), message=str(f), level=f.level, stream=stream)
-              for f in seq.findings if f.path == csv]
+def saturation_events(imu: ImuData, sensor: ImuSensor, stream: str) -> list[RunEvent]:
+    """``imu_saturated`` events for runs of samples at the sensor's range (used, but flagged). The reader's
+    repairs of the input (dropped rows, long gaps) are the runner's to record, the same for every mode."""
+    events = []
     sat = (np.abs(imu.gyro) >= SATURATION_MARGIN * sensor.saturation_gyro).any(axis=1) | (np.abs(imu.accel) >= SATURATION_MARGIN * sensor.saturation_accel).any(axis=1)
     for s, e in zip(*runs(sat)):
         events.append(event(EventType.IMU_SATURATED, ns_to_s(int(imu.stamps_ns[s])), ns_to_s(int(imu.stamps_ns[e - 1])),
@@ -135,7 +134,7 @@ def estimate_imu(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     out_ns = output_stamps(int(seq.imu.stamps_ns[init.index]), int(seq.imu.stamps_ns[-1]), cfg.output_rate_hz)
     ts, Rs, ps = integrate(seq.imu, init, out_ns)
     poses = np.stack([make_T(R, p) for R, p in zip(Rs, ps)])
-    events = imu_events(seq, seq.imu, seq.sensors.imu, "imu")
+    events = saturation_events(seq.imu, seq.sensors.imu, "imu")
     events.append(static_init_event(init, seq.imu))
     traj = Trajectory(ns_to_s(ts), poses)
     return EstimatorOutput(traj, "ok", events, info={"estimator": "strapdown", "imu_samples": len(seq.imu)}, config=cfg)

@@ -44,7 +44,7 @@ from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import VioConfig
 from hybrid_tio.factors.preintegration import LongImuGap, bias_prior_noise, integrate_window, make_preintegration_params
 from hybrid_tio.factors.standstill import imu_still_mask, standstill_factors, still_intervals
-from hybrid_tio.factors.strapdown import gyro_rotation, imu_events, static_init, static_init_event
+from hybrid_tio.factors.strapdown import gyro_rotation, saturation_events, static_init, static_init_event
 from hybrid_tio.factors.vio_frontend import KltTracker, to_gray
 
 RELINEARIZE_THRESHOLD = 0.01
@@ -278,7 +278,7 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         raise DataError(stream.folder / "data.csv", "fewer than 2 frames inside the IMU's time span after initialisation")
     tracker = KltTracker(cam.K, cfg.frontend)
     backend = VioBackend(seq, cam, cfg)
-    events = imu_events(seq, seq.imu, seq.sensors.imu, "imu")
+    events = saturation_events(seq.imu, seq.sensors.imu, "imu")
     events.append(static_init_event(init, seq.imu))
     monitor = LossMonitor(cfg.recover_keyframes, events)
     R_bc = cam.T_body_sensor[:3, :3]

@@ -23,7 +23,7 @@ from hybrid_tio.core.sequence import ImuData, Sequence, WheelData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import WheelImuConfig
-from hybrid_tio.factors.strapdown import imu_events, output_stamps, static_init, static_init_event
+from hybrid_tio.factors.strapdown import output_stamps, saturation_events, static_init, static_init_event
 
 
 def base_yaw_rate(imu: ImuData, T_body_base: np.ndarray) -> np.ndarray:
@@ -87,7 +87,7 @@ def estimate_wheel(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     res = run_filter(t_ns, w_z, seq.wheel, sensor, imu_s.gyro_noise_density, imu_s.gyro_random_walk, b0, cfg, out_ns)
     T_base_body = inv_T(T_body_base)
     poses = np.stack([make_T(so3_exp(np.array([0.0, 0.0, x[2]])), np.array([x[0], x[1], 0.0])) @ T_base_body for x in res["x"]])
-    events = imu_events(seq, imu, imu_s, "imu")
+    events = saturation_events(imu, imu_s, "imu")
     events.append(static_init_event(init, imu))
     if seq.platform != "robot":
         events.append(event(EventType.WARNING, ns_to_s(int(t_ns[0])), message=f"wheel mode on a {seq.platform!r} sequence"))

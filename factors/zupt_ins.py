@@ -24,16 +24,20 @@ from hybrid_tio.core.conventions import make_T, ns_to_s, skew, so3_exp
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.events import EventType, event
 from hybrid_tio.core.sensors import ImuSensor
-from hybrid_tio.core.sequence import ImuData, Sequence
+from hybrid_tio.core.sequence import LONG_IMU_GAP_S, ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import EkfConfig, ZuptConfig
-from hybrid_tio.factors.strapdown import StaticInit, imu_events, mechanise_step, output_stamps, static_init, static_init_event
+from hybrid_tio.factors.strapdown import (StaticInit, mechanise_step, output_stamps, saturation_events, static_init,
+                                         static_init_event)
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
 
 P, V, TH, BA, BG = (slice(3 * i, 3 * i + 3) for i in range(5))
 LONG_STOP_S = 2.0
 """Stance runs at least this long (s) are also reported as ``zupt_long_stop`` events."""
+GAP_SPEED_SIGMA = 1.5
+"""Speed sigma over an IMU gap the chain is cut at, m s^-1 (about walking speed): the velocity restarts at 0
+with this sigma and the position sigma grows by it times the gap."""
 H_ZUPT = np.hstack([np.zeros((3, 3)), np.eye(3), np.zeros((3, 9))])
 
 
@@ -65,8 +69,13 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
                cfg: EkfConfig) -> dict[str, np.ndarray]:
     """Run the ES-EKF from the end of the still window. ``zv`` is the per-sample zero-velocity mask.
 
+    Across an IMU gap longer than ``LONG_IMU_GAP_S`` the chain is cut (docs/format.md): nothing is
+    integrated over the hole; the velocity restarts at 0 and the covariance grows by
+    ``GAP_SPEED_SIGMA`` (position and heading are held until the next ZUPT corrects them).
+
     Returns arrays at the IMU sample at or before each output stamp: ``t_ns``, ``R`` (M,3,3),
-    ``p`` (M,3), ``v`` (M,3), ``sigma`` (M,15) and the final biases ``b_a``, ``b_g``.
+    ``p`` (M,3), ``v`` (M,3), ``sigma`` (M,15), the final biases ``b_a``, ``b_g``, and ``cuts``:
+    the (t_before_ns, t_after_ns) of every gap cut.
     """
     R, v, p = init.R.copy(), np.zeros(3), np.zeros(3)
     ba, bg = np.zeros(3), init.gyro_bias.copy()
@@ -77,9 +86,16 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
     rec = {"t_ns": np.empty(m, np.int64), "R": np.empty((m, 3, 3)), "p": np.empty((m, 3)), "v": np.empty((m, 3)), "sigma": np.empty((m, 15))}
     j = 0
     dx0 = np.zeros(15)
+    cuts: list[tuple[int, int]] = []
     for k in range(init.index, len(t)):
-        if k > init.index:
-            dt = (t[k] - t[k - 1]) * 1e-9
+        dt = (t[k] - t[k - 1]) * 1e-9 if k > init.index else 0.0
+        if dt > LONG_IMU_GAP_S:  # a hole: cut the chain, integrate nothing across it
+            cuts.append((int(t[k - 1]), int(t[k])))
+            v = np.zeros(3)
+            Pk[V, :], Pk[:, V] = 0.0, 0.0
+            Pk[V, V] = np.eye(3) * GAP_SPEED_SIGMA**2
+            Pk[P, P] += np.eye(3) * (GAP_SPEED_SIGMA * dt) ** 2
+        elif dt > 0.0:
             R_prev = R
             R, v, p, f_w = mechanise_step(R, v, p, imu.gyro[k - 1] - bg, imu.accel[k - 1] - ba, dt)
             F, Q = transition(R_prev, f_w, dt, sensor, cfg)
@@ -96,7 +112,7 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
             j += 1
     keep = np.r_[True, np.diff(rec["t_ns"][:j]) > 0]
     out = {k_: a[:j][keep] for k_, a in rec.items()}
-    out["b_a"], out["b_g"] = ba, bg
+    out["b_a"], out["b_g"], out["cuts"] = ba, bg, cuts
     return out
 
 
@@ -119,7 +135,7 @@ def estimate_zupt(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     out_ns = output_stamps(int(imu.stamps_ns[init.index]), int(imu.stamps_ns[-1]), cfg.output_rate_hz)
     res = run_filter(imu, sensor, zv, init, out_ns, cfg.ekf)
     poses = np.stack([make_T(R, p) for R, p in zip(res["R"], res["p"])])
-    events = imu_events(seq, imu, sensor, "foot_imu")
+    events = saturation_events(imu, sensor, "foot_imu")
     events.append(static_init_event(init, imu))
     starts, ends = runs(zv)
     longest = 0.0
@@ -129,7 +145,10 @@ def estimate_zupt(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         events.append(event(EventType.ZUPT, t0, t1))  # foot-IMU clock
         if t1 - t0 >= LONG_STOP_S:
             events.append(event(EventType.ZUPT_LONG_STOP, t0, t1))
+    lost = [(ns_to_s(a), ns_to_s(b)) for a, b in res["cuts"]]
+    events += [event(EventType.IMU_GAP_CUT, a, b, "foot IMU gap: velocity restarted at 0, position and heading held")
+               for a, b in lost]
     info = {"estimator": "zupt_es_ekf", "detector": cfg.detector.detector, "stance_fraction": float(zv.mean()),
             "stance_phases": int(len(starts)), "longest_stance_s": longest, "final_yaw_sigma_rad": float(res["sigma"][-1, 8]),
             "accel_bias": res["b_a"].tolist(), "gyro_bias": res["b_g"].tolist(), "trajectory_frame": "foot IMU (not the body)"}
-    return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses), "ok", events, info=info, config=cfg)
+    return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses, lost=lost), "ok", events, info=info, config=cfg)

@@ -102,7 +102,8 @@ def test_runner_end_to_end_with_nan_row(tmp_path):
     root = write_seq(tmp_path / "seq", imu, t[::8] + 1.0, R[::8], p[::8], nan_row=True)
     rec = run("imu", root, tmp_path / "out", RunOptions(params={"output_rate_hz": 20.0}))
     assert rec["status"] == "ok"
-    assert any(e["type"] == "input_finding" and e["level"] == "error" and "NaN" in e["message"] for e in rec["events"])
+    dropped = [e for e in rec["events"] if e["type"] == "imu_samples_dropped"]
+    assert [(e["stream"], e["samples"], e["reason"]) for e in dropped] == [("imu", 1, "non-finite value")]
     stored = json.loads((tmp_path / "out" / "run.json").read_text())
     assert stored["status"] == "ok"
     traj = Sequence.open(root)  # the stream is still readable
@@ -116,7 +117,7 @@ def test_saturation_is_reported(tmp_path):
     imu.gyro[1000:1004, 2] = SENSOR.saturation_gyro
     root = write_seq(tmp_path / "seq", imu, t[::8] + 1.0, R[::8], p[::8])
     seq = Sequence.open(root)
-    ev = sd.imu_events(seq, seq.imu, seq.sensors.imu, "imu")
+    ev = sd.saturation_events(seq.imu, seq.sensors.imu, "imu")
     sat = [e for e in ev if e.type == "imu_saturated"]
     assert len(sat) == 1 and sat[0].details == {"stream": "imu", "samples": 4}
 

@@ -171,3 +171,27 @@ def test_simulated_handheld_sequence(tmp_path):
     body = evaluate_result(seq.groundtruth, est, max_dt=0.03)
     e_xy = np.linalg.norm(body.gt_poses[:, :2, 3] - body.est_poses[:, :2, 3], axis=1)
     assert 0.05 < np.sqrt(np.mean(e_xy**2)) < 0.35  # the foot-to-body offset, not INS drift
+
+
+def test_a_long_foot_imu_hole_cuts_the_chain(tmp_path, foot_walk):
+    """A 2 s hole (the last swing before the stop and the stop's start) is not integrated across: the
+    track holds its position over the hole instead of jumping metres, and the cut is an event and a lost interval."""
+    from hybrid_tio.core.trajectory import read_tum
+
+    imu, poses, _, stop = foot_walk
+    t = imu.stamps_ns * 1e-9
+    keep = ~((t > stop[0] - 0.3) & (t < stop[0] + 1.7))
+    gapped = ImuData(imu.stamps_ns[keep], imu.gyro[keep], imu.accel[keep])
+    rec = run("zupt", write_foot_sequence(tmp_path / "seq", gapped, poses[keep]), tmp_path / "out",
+              RunOptions(params={"output_rate_hz": 50.0}))
+    cuts = [e for e in rec["events"] if e["type"] == "imu_gap_cut"]
+    assert len(cuts) == 1 and cuts[0]["t_end_s"] - cuts[0]["t_s"] == pytest.approx(2.0, abs=0.01)
+    assert rec["lost_intervals_s"] == [[cuts[0]["t_s"], cuts[0]["t_end_s"]]]
+    assert [e["stream"] for e in rec["events"] if e["type"] == "imu_gap"] == ["imu", "foot_imu"]
+    est = read_tum(tmp_path / "out" / "trajectory.tum")
+    i0 = int(np.searchsorted(est.stamps_s, cuts[0]["t_s"], side="right")) - 1
+    i1 = int(np.searchsorted(est.stamps_s, cuts[0]["t_end_s"]))
+    jump = np.linalg.norm(est.poses[i1, :2, 3] - est.poses[i0, :2, 3])
+    k0, k1 = np.searchsorted(gapped.stamps_ns * 1e-9, [est.stamps_s[i0], est.stamps_s[i1]])
+    moved = np.linalg.norm(poses[keep][k1, :2, 3] - poses[keep][k0, :2, 3])
+    assert moved < 1.0 and jump < moved + 0.1, (jump, moved)
