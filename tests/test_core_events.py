@@ -43,8 +43,8 @@ def test_events_are_frozen():
 def test_one_name_per_kind_of_event():
     values = {t.value for t in EventType}
     assert all(t.value == t.name.lower() for t in EventType)
-    assert {"recovery", "imu_saturated", "imu_gap", "imu_gap_cut", "input_finding", "wheel_samples_dropped"} <= values
-    assert not {"smoother_restart", "imu_saturation", "recovery_failed", "imu_error"} & values  # the drifted names
+    assert {"recovery", "imu_saturated", "imu_gap", "imu_gap_cut", "wheel_samples_dropped"} <= values
+    assert not {"smoother_restart", "imu_saturation", "recovery_failed", "imu_error", "input_finding"} & values  # the drifted names
 
 
 def test_every_event_type_is_documented_in_the_run_json_schema():

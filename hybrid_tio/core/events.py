@@ -33,9 +33,6 @@ class EventType(str, Enum):
     IMU_GAP = "imu_gap"
     """A hole in an IMU stream longer than the sequence reader allows (interval, ``details``: ``stream``,
     ``duration_s``); how an estimator crossed it is :attr:`IMU_GAP_BRIDGED` or :attr:`IMU_GAP_CUT`."""
-    INPUT_FINDING = "input_finding"
-    """A finding of the sequence reader about a stream the estimator used (``message``; ``details``:
-    ``level`` error/warning/repair, ``stream``)."""
     IMU_GAP_BRIDGED = "imu_gap_bridged"
     """A short IMU gap integrated across with inflated noise (interval)."""
     IMU_GAP_CUT = "imu_gap_cut"
