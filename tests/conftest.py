@@ -1,6 +1,7 @@
 """Shared fixtures; the helpers behind them live in ``tests/support``."""
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,6 +18,23 @@ RNG_SEED = 20240607
 def rng() -> np.random.Generator:
     """A NumPy generator of the test's own, so no test's random draws depend on which tests ran before."""
     return np.random.default_rng(RNG_SEED)
+
+
+@pytest.fixture(autouse=True)
+def _own_global_rng_state() -> Iterator[None]:
+    """NumPy's legacy global generator and torch's CPU generator are restored after every test, so a test that
+    seeds or draws from them (``torch.manual_seed``, weight initialisation) leaves the next test's draws alone.
+    Torch is forked only once some module has imported it: the fixture never imports torch itself."""
+    np_state = np.random.get_state()
+    torch = sys.modules.get("torch")
+    try:
+        if torch is None:
+            yield
+        else:
+            with torch.random.fork_rng(devices=[]):
+                yield
+    finally:
+        np.random.set_state(np_state)
 
 
 @pytest.fixture
