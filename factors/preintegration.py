@@ -94,41 +94,21 @@ def integrate_window(
     """Integrate the IMU from ``t0_ns`` to ``t1_ns`` exactly into ``pim``.
 
     The window's ends are interpolated; each step uses the mean of the linearly interpolated samples
-    at its ends (trapezoidal), its specific force taken at the mid-step attitude. A step longer than ``gap_factor`` nominal periods is a gap: up to
-    ``max_gap_s`` it is bridged by linear interpolation at the nominal rate and its white-noise
-    variances are multiplied by ``gap_noise_scale``**2 (``params`` is the object ``pim`` was built
-    from; it is restored afterwards); a longer gap, or a window the IMU does not cover, raises
-    ``LongImuGap`` before anything is integrated. ``saturation=(gyro rad s^-1, accel m s^-2)`` marks
-    steps next to a clipped sample: their true rate is unknown, so their white-noise sigmas are
-    multiplied by ``saturation_noise_scale``. ``dt <= 0`` never reaches GTSAM.
+    at its ends (trapezoidal), its specific force taken at the mid-step attitude. A step longer than
+    ``gap_factor`` nominal periods is a gap: up to ``max_gap_s`` it is bridged by linear interpolation
+    at the nominal rate and its white-noise variances are multiplied by ``gap_noise_scale``**2
+    (``params`` is the object ``pim`` was built from; it is restored afterwards); a longer gap, or a
+    window the IMU does not cover, raises ``LongImuGap`` before anything is integrated.
+    ``saturation=(gyro rad s^-1, accel m s^-2)`` marks steps next to a clipped sample: their true rate
+    is unknown, so their white-noise sigmas are multiplied by ``saturation_noise_scale``. ``dt <= 0``
+    never reaches GTSAM.
     """
     t0_ns, t1_ns = int(t0_ns), int(t1_ns)
     if t1_ns <= t0_ns:
         raise ValueError(f"empty IMU window [{t0_ns}, {t1_ns}] ns")
-    st = imu.stamps_ns
     period_ns = NS_PER_S / rate_hz
-    max_gap_ns = max_gap_s * NS_PER_S
-    i0 = int(np.searchsorted(st, t0_ns, side="right"))  # first sample strictly after t0
-    i1 = int(np.searchsorted(st, t1_ns, side="left"))  # first sample at or after t1
-    before = int(st[i0 - 1]) if i0 > 0 else None
-    after = int(st[i1]) if i1 < len(st) else None
-    if before is None or after is None:
-        raise LongImuGap(before if before is not None else t0_ns, after if after is not None else t1_ns)
-    support = st[i0 - 1 : i1 + 1]
-    d = np.diff(support)
-    if len(d) and d.max() > max_gap_ns:
-        k = int(np.argmax(d))
-        raise LongImuGap(int(support[k]), int(support[k + 1]))
-    gap_idx = np.flatnonzero(d > gap_factor * period_ns)
-    bridged = [(int(support[k]), int(support[k + 1])) for k in gap_idx]
-
-    inner = st[i0:i1]
-    knots = [np.array([t0_ns], dtype=np.int64), inner, np.array([t1_ns], dtype=np.int64)]
-    bounds = np.unique(np.concatenate(knots))
-    if bridged:  # sub-step the bridged gaps at the nominal rate
-        extra = [np.linspace(a, b, int(np.ceil((b - a) / period_ns)) + 1)[1:-1].astype(np.int64) for a, b in bridged]
-        bounds = np.unique(np.concatenate([bounds, *extra]))
-        bounds = bounds[(bounds >= t0_ns) & (bounds <= t1_ns)]
+    i0, i1, bridged = _support(imu.stamps_ns, t0_ns, t1_ns, gap_factor * period_ns, max_gap_s * NS_PER_S)
+    bounds = _step_bounds(imu.stamps_ns[i0:i1], t0_ns, t1_ns, bridged, period_ns)
     gyro, acc = imu.resample(bounds)
     gm = 0.5 * (gyro[1:] + gyro[:-1])
     am = 0.5 * (acc[1:] + acc[:-1])
@@ -142,14 +122,61 @@ def integrate_window(
         scale[(mid > a) & (mid < b)] = gap_noise_scale
     saturated = 0
     if saturation is not None:
-        clip = (np.abs(imu.gyro[i0 - 1 : i1 + 1]) >= saturation[0] * (1 - 1e-9)).any(axis=1)
-        clip |= (np.abs(imu.accel[i0 - 1 : i1 + 1]) >= saturation[1] * (1 - 1e-9)).any(axis=1)
-        if clip.any():
-            near = np.searchsorted(support, mid)  # steps lie between support[near - 1] and support[near]
-            hit = clip[np.clip(near, 0, len(clip) - 1)] | clip[np.clip(near - 1, 0, len(clip) - 1)]
-            scale[hit] = np.maximum(scale[hit], saturation_noise_scale)
-            saturated = int(clip.sum())
+        saturated = _mark_saturated(scale, imu, i0, i1, mid, saturation, saturation_noise_scale)
+    _integrate_steps(pim, params, am, gm, dts, scale)
+    return WindowReport(steps=len(dts), bridged=bridged, saturated=saturated)
 
+
+def _support(st: np.ndarray, t0_ns: int, t1_ns: int, gap_ns: float,
+             max_gap_ns: float) -> tuple[int, int, list[tuple[int, int]]]:
+    """Samples strictly inside the window are ``st[i0:i1]``; ``st[i0-1]`` and ``st[i1]`` bracket it. Returns
+    (i0, i1, gaps to bridge); raises ``LongImuGap`` where the window is not covered or a gap is too long."""
+    i0 = int(np.searchsorted(st, t0_ns, side="right"))  # first sample strictly after t0
+    i1 = int(np.searchsorted(st, t1_ns, side="left"))  # first sample at or after t1
+    before = int(st[i0 - 1]) if i0 > 0 else None
+    after = int(st[i1]) if i1 < len(st) else None
+    if before is None or after is None:
+        raise LongImuGap(before if before is not None else t0_ns, after if after is not None else t1_ns)
+    support = st[i0 - 1 : i1 + 1]
+    d = np.diff(support)
+    if len(d) and d.max() > max_gap_ns:
+        k = int(np.argmax(d))
+        raise LongImuGap(int(support[k]), int(support[k + 1]))
+    return i0, i1, [(int(support[k]), int(support[k + 1])) for k in np.flatnonzero(d > gap_ns)]
+
+
+def _step_bounds(inner: np.ndarray, t0_ns: int, t1_ns: int, bridged: list[tuple[int, int]],
+                 period_ns: float) -> np.ndarray:
+    """Integration step boundaries (ns): the window's ends, the samples inside, and nominal-rate sub-steps
+    across bridged gaps."""
+    knots = [np.array([t0_ns], dtype=np.int64), inner, np.array([t1_ns], dtype=np.int64)]
+    bounds = np.unique(np.concatenate(knots))
+    if bridged:
+        extra = [np.linspace(a, b, int(np.ceil((b - a) / period_ns)) + 1)[1:-1].astype(np.int64) for a, b in bridged]
+        bounds = np.unique(np.concatenate([bounds, *extra]))
+        bounds = bounds[(bounds >= t0_ns) & (bounds <= t1_ns)]
+    return bounds
+
+
+def _mark_saturated(scale: np.ndarray, imu: ImuData, i0: int, i1: int, mid: np.ndarray,
+                    saturation: tuple[float, float], noise_scale: float) -> int:
+    """Raise ``scale`` to ``noise_scale`` on steps next to a clipped sample of ``imu[i0-1 : i1+1]``; returns
+    the number of clipped samples."""
+    clip = (np.abs(imu.gyro[i0 - 1 : i1 + 1]) >= saturation[0] * (1 - 1e-9)).any(axis=1)
+    clip |= (np.abs(imu.accel[i0 - 1 : i1 + 1]) >= saturation[1] * (1 - 1e-9)).any(axis=1)
+    if not clip.any():
+        return 0
+    support = imu.stamps_ns[i0 - 1 : i1 + 1]
+    near = np.searchsorted(support, mid)  # steps lie between support[near - 1] and support[near]
+    hit = clip[np.clip(near, 0, len(clip) - 1)] | clip[np.clip(near - 1, 0, len(clip) - 1)]
+    scale[hit] = np.maximum(scale[hit], noise_scale)
+    return int(clip.sum())
+
+
+def _integrate_steps(pim: gtsam.PreintegratedCombinedMeasurements, params: gtsam.PreintegrationCombinedParams,
+                     am: np.ndarray, gm: np.ndarray, dts: np.ndarray, scale: np.ndarray) -> None:
+    """``integrateMeasurement`` per step with the white-noise covariances of ``params`` scaled by ``scale**2``
+    (restored afterwards)."""
     acc_cov, gyro_cov = params.getAccelerometerCovariance().copy(), params.getGyroscopeCovariance().copy()
     current = 1.0
     try:
@@ -163,4 +190,3 @@ def integrate_window(
         if current != 1.0:
             params.setAccelerometerCovariance(acc_cov)
             params.setGyroscopeCovariance(gyro_cov)
-    return WindowReport(steps=len(dts), bridged=bridged, saturated=saturated)
