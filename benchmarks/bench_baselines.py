@@ -5,7 +5,8 @@ Usage::
 
     python benchmarks/bench_baselines.py --out /tmp/bench [--suite data/suite] [--duration 30]
 
-With ``--suite`` every sequence of the suite's ``test/`` split is run; otherwise a small plan of
+With ``--suite`` every sequence of one split of the suite's ``manifest.yaml`` is run (``--split``, default
+``test``); otherwise a small plan of
 short sequences (hand-held corridor benign/smoke/dark, hand-held office, robot benign/smoke) is
 simulated with ``hybrid_tio.sim.simulate``. Each applicable mode runs through the runner.
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from hybrid_tio.app.runner import RunOptions, run
 from hybrid_tio.core import atomic
+from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory, read_tum
 from hybrid_tio.eval.metrics import MetricsError, evaluate_result
@@ -133,14 +135,13 @@ def bench_sequence(path: Path, runs_dir: Path) -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="output folder (results.json, runs/, sequences/)")
-    ap.add_argument("--suite", type=Path, default=None, help="suite folder with a test/ split (default: simulate PLAN)")
+    ap.add_argument("--suite", type=Path, default=None,
+                    help="suite folder with a manifest.yaml (default: simulate PLAN)")
+    ap.add_argument("--split", choices=("train", "val", "test"), default="test",
+                    help="manifest split to run with --suite")
     ap.add_argument("--duration", type=float, default=30.0, help="length of each simulated sequence, s")
     a = ap.parse_args()
-    a.out.mkdir(parents=True, exist_ok=True)
-    if a.suite is not None:
-        paths = [p for p in sorted((a.suite / "test").iterdir()) if (p / "sequence.yaml").is_file()]
-    else:
-        paths = simulated(a.out / "sequences", a.duration)
+    paths = read_manifest(a.suite)[a.split] if a.suite is not None else simulated(a.out / "sequences", a.duration)
     results = [row for p in paths for row in bench_sequence(p, a.out / "runs")]
     atomic.write_text(a.out / "results.json", json.dumps(results, indent=2, default=float))
 

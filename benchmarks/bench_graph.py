@@ -1,16 +1,22 @@
-"""Benchmark of the hybrid estimator (``run --mode graph``) on simulated sequences, oracle source.
+"""Benchmark of the hybrid estimator (``run --mode graph``) on simulated sequences.
 
 Figures:
-  * time per keyframe step (preintegration + factor construction + smoother update + marginals),
-    median and 95th percentile, wall and process CPU, on a ``--duration`` s hand-held sequence
-    (target <= 5 ms median);
-  * the whole ``run --mode graph`` on it: wall and CPU time and real-time factors (target >= 4x);
-    the 1-minute load average is recorded because wall times on a shared machine depend on it;
-  * the time-offset estimate against ``truth.time_offset_imu_s`` and NUC detections against
-    ``truth.nuc_freezes``;
+  * on one ``--duration`` s hand-held sequence with the shipped model's frame size (128x96), the same
+    figures for two relative-pose sources: ``oracle`` (ground-truth relative poses plus noise: an upper
+    bound that needs no network) and ``network`` (the shipped ``models/compact``, as a user runs it):
+    time per keyframe step (preintegration + factor construction + smoother update + marginals),
+    median and 95th percentile, wall and process CPU (target <= 5 ms median); the whole run's wall
+    and CPU time and real-time factors (target >= 4x; the network's inference is included); the
+    time-offset estimate against ``truth.time_offset_imu_s`` (and which evidence gave it: the images'
+    shifts, or the relative poses); NUC detections against ``truth.nuc_freezes``. The 1-minute load
+    average is recorded because wall times on a shared machine depend on it;
   * fused-state NEES (rotation, position; 3 dof each) at the final keyframe of ``--runs`` independent
-    short sequences, with the two-sided 95 % chi-square bounds on its mean, plus the mean over all
-    keyframes (correlated samples: no bound).
+    short sequences (oracle source: its noise is known, so the covariance can be checked), with the
+    two-sided 95 % chi-square bounds on its mean, plus the mean over all keyframes (correlated
+    samples: no bound).
+
+The graph reads pixels: NUC detection, the time offset from image shifts, and the network's input,
+so frame size changes the figures.
 
 Usage: ``python benchmarks/bench_graph.py [--duration 60] [--runs 10] [--out bench_graph.json]``
 """
@@ -35,33 +41,45 @@ from hybrid_tio.sim.config import CameraRigConfig, SimConfig
 from hybrid_tio.sim.simulate import simulate_sequence
 
 ORACLE = "0.002,0.005"
+"""Oracle relative-pose noise: rotation sigma (rad), translation sigma (m)."""
+MODEL_FRAME = (128, 96)
+"""Width and height (px) of the shipped model's input: the timing sequence is simulated at this size."""
 
 
-def simulate(folder: Path, duration_s: float, seed: int, offset_s: float) -> Path:
-    """A hand-held corridor sequence with 32x24 thermal frames (the graph does not look at pixels
-    beyond NUC detection, so the frame size only changes the decode time)."""
+def simulate(folder: Path, duration_s: float, seed: int, offset_s: float, frame: tuple[int, int] = (32, 24)) -> Path:
+    """A hand-held corridor sequence with thermal frames of ``frame`` (width, height) px."""
     cfg = SimConfig(duration_s=duration_s, time_offset_imu_s=offset_s, seed=seed,
-                    cameras=CameraRigConfig(width=32, height=24, write_rgb=False))
+                    cameras=CameraRigConfig(width=frame[0], height=frame[1], write_rgb=False))
     return simulate_sequence(cfg, folder, progress=False)
 
 
-def timing(work: Path, duration_s: float) -> dict:
-    seq_dir = simulate(work / "long", duration_s, seed=3, offset_s=1.5)
-    seq = Sequence.open(seq_dir)
+def timed_run(seq: Sequence, out: Path, opts: RunOptions) -> dict:
+    """One graph run on ``seq``: step and whole-run timings, time offset and NUC figures."""
     tic, cpu = time.perf_counter(), time.process_time()
-    rec = run("graph", seq_dir, work / "long_out", RunOptions(oracle=ORACLE, seed=0))
+    rec = run("graph", seq.root, out, opts)
     wall, cpu = time.perf_counter() - tic, time.process_time() - cpu
     freezes = [(e["t_s"], e["t_end_s"]) for e in rec["events"] if e["type"] == "nuc_freeze"]
     truth = [tuple(iv) for iv in seq.truth.get("nuc_freezes", [])]
+    offset_event = next(e for e in rec["events"] if e["type"] == "time_offset")
     p, r = precision_recall(freezes, truth)
-    return {"duration_s": seq.duration_s, "keyframes": rec["keyframes"], "step_ms_median": rec["update_ms_median"],
-            "step_ms_p95": rec["update_ms_p95"],
+    return {"source": rec["model"], "status": rec["status"], "keyframes": rec["keyframes"],
+            "measurements_used": rec.get("measurements_used"),
+            "step_ms_median": rec["update_ms_median"], "step_ms_p95": rec["update_ms_p95"],
             "step_cpu_ms_median": rec["update_cpu_ms_median"], "step_cpu_ms_p95": rec["update_cpu_ms_p95"],
             "run_wall_s": wall, "run_cpu_s": cpu, "real_time_factor": seq.duration_s / wall,
-            "real_time_factor_cpu": seq.duration_s / cpu,
-            "load_average_1min": os.getloadavg()[0], "time_offset_s": rec["time_offset_s"],
+            "real_time_factor_cpu": seq.duration_s / cpu, "load_average_1min": os.getloadavg()[0],
+            "time_offset_s": rec["time_offset_s"],
+            "time_offset_from": offset_event.get("source", offset_event.get("mode")),
             "time_offset_error_ms": 1e3 * (rec["time_offset_s"] - seq.truth["time_offset_imu_s"]),
             "nuc_detected": freezes, "nuc_truth": truth, "nuc_precision": p, "nuc_recall": r}
+
+
+def timing(work: Path, duration_s: float) -> dict:
+    """The timing sequence run with the oracle source and with the shipped network."""
+    seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME))
+    return {"duration_s": seq.duration_s, "frame_px": list(MODEL_FRAME),
+            "oracle": timed_run(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0)),
+            "network": timed_run(seq, work / "long_network", RunOptions())}
 
 
 def consistency(work: Path, runs: int, duration_s: float) -> dict:
