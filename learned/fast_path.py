@@ -1,14 +1,27 @@
-"""Fast CPU inference: channels_last convolution weights and, where the CPU has native bf16 (AVX512-BF16
-or AMX-BF16), weights stored in bfloat16 and the forward pass under bf16 autocast; plain fp32 otherwise.
-Outputs t, r and L are always float32 (the covariance factor is assembled in fp32)."""
+"""Fast CPU inference: weights stored once in bfloat16 where the CPU has native bf16 (AVX512-BF16 or
+AMX-BF16, fp32 otherwise), channels_last convolutions, and oneDNN kernels with pre-packed weights.
+
+At one pair per call (online use) the eager model spends most of its time outside the convolutions:
+``nn.LSTM`` re-orders its weights into oneDNN's layout on every call (the paper model's 20 M-weight
+pose LSTM: about 70 ms of a 330 ms call), linear layers re-pack theirs, and every LeakyReLU is a
+separate pass over the activation. ``pack_for_inference`` swaps those leaf modules for ones that hold
+pre-packed weights and fuse the activation into the oneDNN primitive; the model's own ``forward``
+is unchanged, so the fast path computes exactly what the model defines. Outputs t, r and L are
+always float32 (the covariance factor is assembled in fp32).
+"""
 from __future__ import annotations
 
-import contextlib
 import functools
 from pathlib import Path
 
 import torch
 from torch import nn
+
+_mkldnn = torch.ops.mkldnn
+_LSTM_MODE = 2
+"""oneDNN's rnn_kind for LSTM (ideep ``rnn_kind::LSTM``)."""
+MAX_PACKED_SHAPES = 4
+"""Input shapes a convolution keeps packed weights for (the cache restarts beyond this)."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -29,18 +42,127 @@ def _cast(x, dtype: torch.dtype):
     return x
 
 
-class FastModel(nn.Module):
-    """Converts an eval-mode model **in place** (channels_last; bf16 weights where available) and runs
-    it under inference mode. Weights cast once: re-casting 136 M fp32 weights on every call under
-    autocast cost about 30 % of the paper model's time (21.9 vs 30.2 pairs/s measured)."""
+class PackedConv2d(nn.Module):
+    """``Conv2d`` (optionally followed by LeakyReLU, fused as a oneDNN post-op) with its weight packed
+    once per input shape (online and batched calls differ in batch size); channels_last in and out."""
 
-    def __init__(self, model: nn.Module, bf16: bool | None = None):
+    def __init__(self, conv: nn.Conv2d, leaky_slope: float | None):
+        super().__init__()
+        if conv.padding_mode != "zeros" or isinstance(conv.padding, str):
+            raise ValueError("PackedConv2d needs numeric zero padding")
+        self.weight, self.bias = conv.weight.detach(), None if conv.bias is None else conv.bias.detach()
+        self.geometry = (list(conv.padding), list(conv.stride), list(conv.dilation), conv.groups)
+        self.post = ("leaky_relu", [leaky_slope]) if leaky_slope is not None else ("none", [])
+        self._packed: dict[tuple[int, ...], torch.Tensor] = {}
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.to(self.weight.dtype).contiguous(memory_format=torch.channels_last)
+        w = self._packed.get(tuple(x.shape))
+        if w is None:
+            if len(self._packed) >= MAX_PACKED_SHAPES:
+                self._packed.clear()
+            w = _mkldnn._reorder_convolution_weight(self.weight, *self.geometry, list(x.shape))
+            self._packed[tuple(x.shape)] = w
+        return _mkldnn._convolution_pointwise(x, w, self.bias, *self.geometry, self.post[0], self.post[1], "")
+
+
+class PackedLinear(nn.Module):
+    """``Linear`` (optionally followed by ReLU, fused) with its weight packed once for oneDNN."""
+
+    def __init__(self, linear: nn.Linear, relu: bool):
+        super().__init__()
+        self.dtype = linear.weight.dtype
+        self.weight = _mkldnn._reorder_linear_weight(linear.weight.detach(), 1)
+        self.bias = None if linear.bias is None else linear.bias.detach()
+        self.post = "relu" if relu else "none"
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _mkldnn._linear_pointwise(x.to(self.dtype), self.weight, self.bias, self.post, [], "")
+
+
+class PackedLSTM(nn.Module):
+    """Unidirectional, batch-first ``nn.LSTM`` (any layers, no projection) on oneDNN with its weights
+    packed once; same call signature and outputs ``(out (N, T, H), (h, c) each (layers, N, H))``."""
+
+    def __init__(self, lstm: nn.LSTM):
+        super().__init__()
+        if lstm.bidirectional or lstm.proj_size or not lstm.batch_first or not lstm.bias:
+            raise ValueError("PackedLSTM supports unidirectional batch-first LSTMs with biases and no projection")
+        self.hidden, self.layers = lstm.hidden_size, lstm.num_layers
+        self.dtype = lstm.weight_ih_l0.dtype
+        self.params: list[tuple[torch.Tensor, ...]] = []
+        for k in range(self.layers):
+            w_ih, w_hh = getattr(lstm, f"weight_ih_l{k}").detach(), getattr(lstm, f"weight_hh_l{k}").detach()
+            packed = _mkldnn._reorder_mkldnn_rnn_layer_weight(w_ih, w_hh, self.hidden, False, True, False)
+            biases = (getattr(lstm, f"bias_ih_l{k}").detach(), getattr(lstm, f"bias_hh_l{k}").detach())
+            self.params.append((*packed, *biases))
+
+    def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):
+        y = x.to(self.dtype).transpose(0, 1).contiguous()  # (T, N, C)
+        if state is None:
+            zeros = y.new_zeros(self.layers, y.shape[1], self.hidden)
+            state = (zeros, zeros)
+        h0, c0 = (s.to(self.dtype) for s in state)
+        hs, cs = [], []
+        for k, (w0, w1, b_ih, b_hh) in enumerate(self.params):
+            y, h, c, _ = torch.ops.aten.mkldnn_rnn_layer(y, w0, w1, b_ih, b_hh, h0[k:k + 1].contiguous(),
+                                                         c0[k:k + 1].contiguous(), False, [], _LSTM_MODE, self.hidden,
+                                                         1, True, False, False, False)
+            hs.append(h)
+            cs.append(c)
+        return y.transpose(0, 1).contiguous(), (torch.cat(hs), torch.cat(cs))
+
+
+def _packed(mod: nn.Module, after: nn.Module | None) -> tuple[nn.Module, bool] | None:
+    """The packed replacement of ``mod`` and whether it absorbed the activation module ``after``."""
+    if isinstance(mod, nn.Conv2d) and mod.padding_mode == "zeros" and not isinstance(mod.padding, str):
+        slope = after.negative_slope if isinstance(after, nn.LeakyReLU) else None
+        return PackedConv2d(mod, slope), slope is not None
+    if isinstance(mod, nn.Linear):
+        relu = isinstance(after, nn.ReLU)
+        return PackedLinear(mod, relu), relu
+    if isinstance(mod, nn.LSTM) and not (mod.bidirectional or mod.proj_size) and mod.batch_first and mod.bias:
+        return PackedLSTM(mod), False
+    return None
+
+
+def pack_for_inference(model: nn.Module) -> int:
+    """Swap, **in place**, every Conv2d, Linear and LSTM of an eval-mode ``model`` (already in its
+    inference dtype) for its pre-packed oneDNN twin, fusing a directly following LeakyReLU or ReLU
+    inside ``nn.Sequential``; returns the number of modules swapped (0 without oneDNN)."""
+    if not torch.backends.mkldnn.is_available():
+        return 0
+    swapped = 0
+    for parent in list(model.modules()):
+        names = list(parent._modules)
+        for i, name in enumerate(names):
+            child = parent._modules[name]
+            after = parent._modules[names[i + 1]] if isinstance(parent, nn.Sequential) and i + 1 < len(names) else None
+            rep = _packed(child, after) if child is not None else None
+            if rep is None:
+                continue
+            parent._modules[name] = rep[0]
+            if rep[1]:
+                parent._modules[names[i + 1]] = nn.Identity()
+            swapped += 1
+    return swapped
+
+
+class FastModel(nn.Module):
+    """Converts an eval-mode model **in place** (bf16 weights where available, channels_last, packed
+    oneDNN kernels unless ``pack`` is False) and runs it under inference mode, on its arguments cast to
+    that dtype, including a carried LSTM state. Weights are cast once (re-casting 136 M fp32 weights on
+    every call under autocast cost about 30 % of the paper model's time), so no autocast is needed; the
+    converted model no longer trains."""
+
+    def __init__(self, model: nn.Module, bf16: bool | None = None, pack: bool = True):
         super().__init__()
         self.bf16 = cpu_has_bf16() if bf16 is None else bf16
         self.dtype = torch.bfloat16 if self.bf16 else torch.float32
         self.model = model.eval().to(dtype=self.dtype, memory_format=torch.channels_last)
+        with torch.no_grad():
+            self.packed_modules = pack_for_inference(self.model) if pack else 0
 
     def forward(self, *args, **kwargs):
-        ctx = torch.autocast("cpu", dtype=torch.bfloat16) if self.bf16 else contextlib.nullcontext()
-        with torch.inference_mode(), ctx:
+        with torch.inference_mode():
             return self.model(*_cast(args, self.dtype), **{k: _cast(v, self.dtype) for k, v in kwargs.items()})
