@@ -53,7 +53,8 @@ def thermal(seq: Path) -> Path:
 
 
 def yaml_line_of(seq: Path, text: str) -> int:
-    return next(i for i, line in enumerate((seq / "sequence.yaml").read_text().splitlines(), start=1) if line.strip() == text)
+    lines = (seq / "sequence.yaml").read_text().splitlines()
+    return next(i for i, line in enumerate(lines, start=1) if line.strip() == text)
 
 
 def set_imu_rate(seq: Path) -> None:
@@ -62,9 +63,10 @@ def set_imu_rate(seq: Path) -> None:
 
 # (case, edit, the place the message must name (with {seq}), and the text after it)
 FATAL: list[tuple[str, Edit, str, str]] = [
-    ("missing sequence.yaml", lambda s: (s / "sequence.yaml").unlink(), "{seq}/sequence.yaml", "not a sequence folder: sequence.yaml not found"),
-    ("invalid YAML", lambda s: (s / "sequence.yaml").write_text("name: tiny\nsensors: [unclosed\n"), "{seq}/sequence.yaml:3",
-     "invalid YAML"),
+    ("missing sequence.yaml", lambda s: (s / "sequence.yaml").unlink(), "{seq}/sequence.yaml",
+     "not a sequence folder: sequence.yaml not found"),
+    ("invalid YAML", lambda s: (s / "sequence.yaml").write_text("name: tiny\nsensors: [unclosed\n"),
+     "{seq}/sequence.yaml:3", "invalid YAML"),
     ("missing sensors.imu", lambda s: edit_yaml(s, lambda m: m["sensors"].pop("imu")), "{seq}/sequence.yaml",
      "sensors must contain at least 'thermal' and 'imu'"),
     ("a sensor field that is not a number", set_imu_rate, "{seq}/sequence.yaml:{rate_line}",
@@ -73,15 +75,18 @@ FATAL: list[tuple[str, Edit, str, str]] = [
      "expected 7 columns, got 3"),
     ("unparsable value", lambda s: set_cell(imu(s), 5, 3, "0.0x"), "{seq}/imu/data.csv:5 (t=930000000 ns)",
      "column 3: unparsable value '0.0x'"),
-    ("non-unit quaternion in the ground truth", lambda s: edit_lines(s / "groundtruth.tum", lambda L: L[:2] + [L[2].rsplit(" ", 1)[0] + " 2.0"] + L[3:]),
+    ("non-unit quaternion in the ground truth",
+     lambda s: edit_lines(s / "groundtruth.tum", lambda L: L[:2] + [L[2].rsplit(" ", 1)[0] + " 2.0"] + L[3:]),
      "{seq}/groundtruth.tum:3", "quaternion norm 2.0000 is not 1"),
     ("non-monotonic timestamp", lambda s: edit_lines(imu(s), lambda L: L[:10] + [L[11], L[10]] + L[12:]),
      "{seq}/imu/data.csv:12 (t=990000000 ns)", "non-monotonic timestamp 990000000 after 1000000000"),
-    ("repeated IMU timestamp with different values", lambda s: edit_lines(imu(s), lambda L: L[:6] + [L[5].replace(",0,", ",0.5,", 1)] + L[6:]),
+    ("repeated IMU timestamp with different values",
+     lambda s: edit_lines(imu(s), lambda L: L[:6] + [L[5].replace(",0,", ",0.5,", 1)] + L[6:]),
      "{seq}/imu/data.csv:7 (t=940000000 ns)", "duplicate timestamp with different values"),
     ("repeated image timestamp", lambda s: edit_lines(thermal(s), lambda L: L[:3] + [L[2]] + L[3:]),
      "{seq}/thermal/data.csv:4 (t=1100000000 ns)", "duplicate timestamp 1100000000 after 1100000000"),
-    ("filename outside the stream folder", lambda s: edit_lines(thermal(s), lambda L: L[:2] + ["1100000000,../../sequence.yaml"] + L[3:]),
+    ("filename outside the stream folder",
+     lambda s: edit_lines(thermal(s), lambda L: L[:2] + ["1100000000,../../sequence.yaml"] + L[3:]),
      "{seq}/thermal/data.csv:3 (t=1100000000 ns)", "filename '../../sequence.yaml' points outside thermal/data/"),
     ("empty stream", lambda s: edit_lines(imu(s), lambda L: L[:1]), "{seq}/imu/data.csv", "empty stream: no data rows"),
 ]
@@ -95,9 +100,22 @@ def test_a_fatal_fault_stops_validate_and_run_naming_the_place(tmp_path, capsys,
     where = place.format(seq=seq, rate_line=rate_line)
     code, out, err = run_cli(["validate", str(seq)], capsys)
     assert code == 2 and f"{where}: {text}" in err and out == ""
-    code, _, err = run_cli(["run", "--mode", "imu", "--sequence", str(seq), "--out", str(tmp_path / "runs" / "imu")], capsys)
+    code, _, err = run_cli(["run", "--mode", "imu", "--sequence", str(seq), "--out", str(tmp_path / "runs" / "imu")],
+                           capsys)
     assert code == 2 and f"{where}: {text}" in err
     assert not (tmp_path / "runs").exists()  # a run that cannot read its input writes nothing
+
+
+def test_a_rerun_on_an_unreadable_sequence_replaces_the_earlier_record(tmp_path, capsys):
+    good, bad = write_tiny_sequence(tmp_path / "good"), write_tiny_sequence(tmp_path / "bad")
+    set_cell(imu(bad), 5, 3, "0.0x")
+    out = tmp_path / "out"
+    run_imu(good, out, capsys)
+    code, _, err = run_cli(["run", "--mode", "imu", "--sequence", str(bad), "--out", str(out)], capsys)
+    assert code == 2 and f"{imu(bad)}:5 (t=930000000 ns): column 3: unparsable value" in err
+    rec = json.loads((out / "run.json").read_text())
+    assert (rec["sequence"], rec["status"], rec["frames"]) == (str(bad), "failed", None)
+    assert "unparsable value" in rec["events"][-1]["message"] and [p.name for p in out.iterdir()] == ["run.json"]
 
 
 def test_a_byte_order_mark_is_read_as_utf8(tmp_path, capsys):
@@ -119,24 +137,27 @@ def run_imu(seq: Path, out: Path, capsys) -> dict:
 DROPPED: list[tuple[str, Edit, int, int, str, str, int]] = [  # case, edit, line, t (ns), level, reason, samples
     ("NaN in the body IMU", lambda s: set_cell(imu(s), 9, 5, "nan"), 9, 970_000_000, "error", "non-finite value", 1),
     ("inf in the body IMU", lambda s: set_cell(imu(s), 9, 2, "-inf"), 9, 970_000_000, "error", "non-finite value", 1),
-    ("accelerometer sample beyond the range", lambda s: set_cell(imu(s), 9, 5, "1e6"), 9, 970_000_000, "error", "beyond the sensor range", 1),
-    ("two gyro samples beyond the range", lambda s: (set_cell(imu(s), 9, 2, "1e20"), set_cell(imu(s), 10, 4, "-40")), 9, 970_000_000, "error",
-     "beyond the sensor range", 2),
-    ("identical duplicated row", lambda s: edit_lines(imu(s), lambda L: L[:9] + [L[8]] + L[9:]), 10, 970_000_000, "repair", "duplicated row", 1),
+    ("accelerometer sample beyond the range", lambda s: set_cell(imu(s), 9, 5, "1e6"), 9, 970_000_000, "error",
+     "beyond the sensor range", 1),
+    ("two gyro samples beyond the range", lambda s: (set_cell(imu(s), 9, 2, "1e20"), set_cell(imu(s), 10, 4, "-40")),
+     9, 970_000_000, "error", "beyond the sensor range", 2),
+    ("identical duplicated row", lambda s: edit_lines(imu(s), lambda L: L[:9] + [L[8]] + L[9:]), 10, 970_000_000,
+     "repair", "duplicated row", 1),
 ]
 
 
 @pytest.mark.parametrize("case,edit,line,t_ns,level,reason,samples", DROPPED, ids=[c[0] for c in DROPPED])
-def test_unusable_imu_rows_are_dropped_reported_and_recorded_by_the_run(tmp_path, capsys, case, edit, line, t_ns, level, reason,
-                                                                       samples):
+def test_unusable_imu_rows_are_dropped_reported_and_recorded_by_the_run(tmp_path, capsys, case, edit, line, t_ns, level,
+                                                                        reason, samples):
     seq = write_tiny_sequence(tmp_path / "seq")
     edit(seq)
-    code, out, err = run_cli(["validate", str(seq)], capsys)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
     assert code == (2 if level == "error" else 0) and f"[{level}] {imu(seq)}:{line} (t={t_ns} ns): " in err
     rec = run_imu(seq, tmp_path / "out", capsys)
     dropped = [e for e in rec["events"] if e["type"] == "imu_samples_dropped"]
     assert rec["status"] == "ok" and dropped == [
-        {"type": "imu_samples_dropped", "t_s": pytest.approx(t_ns / 1e9), **({"t_end_s": pytest.approx(t_ns / 1e9 + 0.01)} if samples > 1 else {}),
+        {"type": "imu_samples_dropped", "t_s": pytest.approx(t_ns / 1e9),
+         **({"t_end_s": pytest.approx(t_ns / 1e9 + 0.01)} if samples > 1 else {}),
          "message": f"{imu(seq)}:{line}", "stream": "imu", "samples": samples, "reason": reason}]
     assert rec["imu_samples"] == 70 - (samples if level == "error" else 0)
 
@@ -155,7 +176,8 @@ def add_wheel(seq: Path) -> Path:
     """A wheel stream at 50 Hz (and its sensors.wheel entry); returns its CSV."""
     csv = seq / "wheel" / "data.csv"
     csv.parent.mkdir()
-    csv.write_text("\n".join([WHEEL_HEADER] + [f"{t},0.3,0" for t in range(900_000_000, 1_600_000_000, 20_000_000)]) + "\n")
+    rows = [f"{t},0.3,0" for t in range(900_000_000, 1_600_000_000, 20_000_000)]
+    csv.write_text("\n".join([WHEEL_HEADER, *rows]) + "\n")
     edit_yaml(seq, lambda m: m["sensors"].update(wheel={"rate_hz": 50.0}))
     return csv
 
@@ -167,18 +189,22 @@ def test_a_nan_wheel_row_is_dropped_reported_and_recorded(tmp_path, capsys):
     assert code == 2 and f"[error] {seq}/wheel/data.csv:4 (t=940000000 ns): 1 row(s) with NaN/inf dropped" in err
     rec = run_imu(seq, tmp_path / "out", capsys)
     assert [e for e in rec["events"] if e["type"] == "wheel_samples_dropped"] == [
-        {"type": "wheel_samples_dropped", "t_s": 0.94, "message": f"{seq}/wheel/data.csv:4", "stream": "wheel", "samples": 1,
-         "reason": "non-finite value"}]
+        {"type": "wheel_samples_dropped", "t_s": 0.94, "message": f"{seq}/wheel/data.csv:4", "stream": "wheel",
+         "samples": 1, "reason": "non-finite value"}]
 
 
 WARNINGS: list[tuple[str, Edit, str]] = [
-    ("a thermal gap of 3 periods", lambda s: edit_lines(thermal(s), lambda L: L[:3] + L[5:]), "{seq}/thermal/data.csv:4 (t=1400000000 ns): gap of 0.300 s (3 periods)"),
-    ("IMU not spanning the thermal stream", lambda s: edit_lines(imu(s), lambda L: L[:60]), "{seq}/imu/data.csv: IMU spans 900000000..1480000000 ns but thermal spans"),
+    ("a thermal gap of 3 periods", lambda s: edit_lines(thermal(s), lambda L: L[:3] + L[5:]),
+     "{seq}/thermal/data.csv:4 (t=1400000000 ns): gap of 0.300 s (3 periods)"),
+    ("IMU not spanning the thermal stream", lambda s: edit_lines(imu(s), lambda L: L[:60]),
+     "{seq}/imu/data.csv: IMU spans 900000000..1480000000 ns but thermal spans"),
     ("ground truth not spanning the thermal stream", lambda s: edit_lines(s / "groundtruth.tum", lambda L: L[:-2]),
      "{seq}/groundtruth.tum: ground truth spans 1.000000..1.300000 s but thermal spans 1.000000..1.500000 s"),
-    ("a measured rate off rate_hz", lambda s: edit_lines(s / "sequence.yaml", lambda L: [x.replace("rate_hz: 10.0", "rate_hz: 12.0") for x in L]),
+    ("a measured rate off rate_hz",
+     lambda s: edit_lines(s / "sequence.yaml", lambda L: [x.replace("rate_hz: 10.0", "rate_hz: 12.0") for x in L]),
      "{seq}/thermal/data.csv: measured rate 10.000 Hz but sequence.yaml says 12 Hz"),
-    ("a gyro sample at the range", lambda s: set_cell(imu(s), 20, 3, "34.9"), "{seq}/imu/data.csv:20 (t=1080000000 ns): 1 gyro sample(s) at the sensor range 34.9 rad s^-1 (saturated)"),
+    ("a gyro sample at the range", lambda s: set_cell(imu(s), 20, 3, "34.9"),
+     "{seq}/imu/data.csv:20 (t=1080000000 ns): 1 gyro sample(s) at the sensor range 34.9 rad s^-1 (saturated)"),
 ]
 
 
@@ -201,13 +227,14 @@ def test_a_rerun_that_fails_leaves_only_its_own_failed_record(tmp_path, capsys):
     assert code == 2 and f"{second}/foot_imu/data.csv: zupt mode needs a foot-mounted IMU" in err
     rec = json.loads((out / "run.json").read_text())
     assert (rec["mode"], rec["sequence"], rec["status"]) == ("zupt", str(second), "failed")
-    assert "needs a foot-mounted IMU" in rec["events"][0]["message"]
+    assert "needs a foot-mounted IMU" in rec["events"][-1]["message"]
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "run.json"]  # the user's own file stays
 
 
 def test_a_run_records_its_resolved_config(tmp_path, capsys):
     seq = write_tiny_sequence(tmp_path / "seq")
-    code, _, _ = run_cli(["run", "--mode", "imu", "--sequence", str(seq), "--out", str(tmp_path / "o"), "--set", "output_rate_hz=20"], capsys)
+    code, _, _ = run_cli(["run", "--mode", "imu", "--sequence", str(seq), "--out", str(tmp_path / "o"),
+                          "--set", "output_rate_hz=20"], capsys)
     rec = json.loads((tmp_path / "o" / "run.json").read_text())
     assert code == 0 and rec["config"]["output_rate_hz"] == 20.0
     assert yaml.safe_load((tmp_path / "o" / "config.yaml").read_text()) == rec["config"]
@@ -224,7 +251,7 @@ def test_an_interrupted_run_leaves_a_failed_record_and_no_results(tmp_path, monk
     with pytest.raises(KeyboardInterrupt):
         runner.run("imu", seq, tmp_path / "out")
     rec = json.loads((tmp_path / "out" / "run.json").read_text())
-    assert rec["status"] == "failed" and rec["events"][0]["message"] == "interrupted (KeyboardInterrupt)"
+    assert rec["status"] == "failed" and rec["events"][-1]["message"] == "interrupted (KeyboardInterrupt)"
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["run.json"]
 
 

@@ -58,19 +58,27 @@ def resolve_mode(mode: str) -> Callable[[Sequence, RunOptions], EstimatorOutput]
 def run(mode: str, sequence: str | Path, out: str | Path, options: RunOptions | None = None) -> dict:
     """Run ``mode`` on ``sequence`` and write the outputs into ``out``. Returns the ``run.json`` dict.
 
-    A sequence that cannot be opened raises before ``out`` is created or changed; an ``out`` that
-    cannot be written raises ``ConfigError`` before the estimate. A failing (or interrupted)
-    estimator never loses the record: ``run.json`` is written with status ``failed`` and the error,
-    and the exception is re-raised for the caller (the CLI turns it into a message).
+    A sequence that cannot be opened raises before ``out`` is created (an earlier run's files there
+    are replaced by this run's failed record); an ``out`` that cannot be written raises
+    ``ConfigError`` before the estimate. A failing (or interrupted) estimator never loses the record:
+    ``run.json`` is written with status ``failed`` and the error, and the exception is re-raised for
+    the caller (the CLI turns it into a message).
     """
     options = options or RunOptions()
     out = Path(out)
     estimate = resolve_mode(mode)
-    seq = Sequence.open(sequence)
+    record: dict[str, Any] = {"mode": mode, "sequence": str(sequence), "model": None, "frames": None}
+    t_start = time.perf_counter()
+    try:
+        seq = Sequence.open(sequence)
+    except BaseException as exc:
+        if (out / "run.json").is_file():  # an earlier run's record must not pass for this one's
+            prepare_output(out)
+            _record_failure(out, record, [], exc, t_start)
+        raise
     prepare_output(out)
     inputs = seq.input_events()
-    record: dict[str, Any] = {"mode": mode, "sequence": str(sequence), "model": None, "frames": len(seq.thermal)}
-    t_start = time.perf_counter()
+    record["frames"] = len(seq.thermal)
     try:
         result = estimate(seq, options)
         wall = time.perf_counter() - t_start
@@ -91,13 +99,19 @@ def run(mode: str, sequence: str | Path, out: str | Path, options: RunOptions | 
         text = json.dumps(record, indent=2, default=_json_default)
     except BaseException as exc:  # KeyboardInterrupt too: the folder must not keep this run's partial files
         _clear(out)
-        message = str(exc) if isinstance(exc, Exception) else f"interrupted ({type(exc).__name__})"
-        failure = event(EventType.ERROR, None, message=message, traceback=traceback.format_exc(limit=5))
-        record.update(status="failed", wall_s=time.perf_counter() - t_start, events=_events([*inputs, failure]))
-        atomic.write_text(out / "run.json", json.dumps(record, indent=2, default=_json_default))
+        _record_failure(out, record, inputs, exc, t_start)
         raise
     atomic.write_text(out / "run.json", text)
     return record
+
+
+def _record_failure(out: Path, record: dict[str, Any], inputs: list[RunEvent], exc: BaseException,
+                    t_start: float) -> None:
+    """Write ``record`` as a failed run (status ``failed``, the ``error`` event last) to ``out/run.json``."""
+    message = str(exc) if isinstance(exc, Exception) else f"interrupted ({type(exc).__name__})"
+    failure = event(EventType.ERROR, None, message=message, traceback=traceback.format_exc(limit=5))
+    record.update(status="failed", wall_s=time.perf_counter() - t_start, events=[*_events(inputs), failure.to_dict()])
+    atomic.write_text(out / "run.json", json.dumps(record, indent=2, default=_json_default))
 
 
 def prepare_output(out: Path) -> None:
