@@ -36,15 +36,17 @@ from hybrid_tio.core.config_tree import load_yaml, save_yaml, to_dict
 from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.learned import checkpoint, normalisation
-from hybrid_tio.learned.bundle import BundleConfig, save_bundle
 from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.learned import augment, checkpoint, normalisation
+from hybrid_tio.learned.bundle import BundleConfig, save_bundle
+from hybrid_tio.learned.augment import ImuAugmentConfig
 from hybrid_tio.learned.dataset import Batch, DataConfig, PairDataset
 from hybrid_tio.learned.encoders import FlowNetSEncoder
 from hybrid_tio.learned.flow_pretrain import FlowHeads, FlowPretrainConfig, multiscale_epe, pretrain_encoder, render_flow_pairs
 from hybrid_tio.learned.losses import PoseLossConfig, gaussian_nll, hallucination_loss, pose_loss
 from hybrid_tio.learned.model import DeepTIO, build
 from hybrid_tio.learned.normalisation import Normalisation
+from hybrid_tio.learned.perturb import perturbed
 from hybrid_tio.learned.presets import ModelConfig, preset, variant
 
 STAGES: tuple[str, ...] = ("flow", "teacher", "hallucination", "odometry", "finetune")
@@ -103,6 +105,10 @@ class TrainConfig:
     """The rest with Ψ_H frozen (paper: RMSProp, 1e-3, -25 % every 25 epochs, 200 epochs)."""
     finetune: StageConfig = field(default_factory=lambda: StageConfig(epochs=20, optimizer="rmsprop", lr=1e-4))
     """Alternately freeze selective fusion (even epochs) and the regressor (odd epochs)."""
+    imu_augment: ImuAugmentConfig = field(default_factory=ImuAugmentConfig)
+    """IMU dropout and clock-offset corruption of training cuts (teacher, odometry, finetune; ``hybrid_tio.learned.augment``)."""
+    bf16_autocast: bool = False
+    """Run the training forward passes under bf16 autocast (weights, gradients and optimiser stay fp32)."""
     grad_clip: float = 10.0
     """Gradient-norm clip (TLIO clips gradients)."""
     max_cuts_per_epoch: int = 0
@@ -220,6 +226,20 @@ def pose_errors(model: nn.Module, ds: PairDataset, norm: Normalisation, teacher:
     return np.concatenate(es).astype(np.float64), np.concatenate(covs)
 
 
+def image_dependence(model: nn.Module, seqs: list[Sequence], cfg: TrainConfig, norm: Normalisation, device: torch.device,
+                     limit: int = 0) -> dict[str, float]:
+    """Per-pair label-space RMSE of DeepTIO on ``seqs`` with the real thermal frames and with them shuffled
+    in time (``hybrid_tio.learned.perturb``), and their ratios (shuffled / real; 1 = the images are ignored):
+    ``{t_rmse_m, r_rmse_deg, shuffled_t_rmse_m, shuffled_r_rmse_deg, t_ratio, r_ratio}``."""
+    m = cfg.model
+    real = calibration_metrics(*pose_errors(model, PairDataset(seqs, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit))
+    views = [perturbed(s, "thermal_shuffled", 1, cfg.seed) for s in seqs]
+    shuf = calibration_metrics(*pose_errors(model, PairDataset(views, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit))
+    return {"t_rmse_m": real["t_rmse_m"], "r_rmse_deg": real["r_rmse_deg"], "shuffled_t_rmse_m": shuf["t_rmse_m"],
+            "shuffled_r_rmse_deg": shuf["r_rmse_deg"], "t_ratio": shuf["t_rmse_m"] / real["t_rmse_m"],
+            "r_ratio": shuf["r_rmse_deg"] / real["r_rmse_deg"]}
+
+
 def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float | None]:
     """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof, ``core.nees``)."""
     return {"t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())), "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
@@ -275,7 +295,7 @@ class Run:
         frames = sorted({(c.seq, int(i)) for c in cuts for i in c.frames})
         th = [ds.data[s].thermal(i) for s, i in frames]
         rgb = [ds.data[s].rgb(i) for s, i in frames] if has_rgb else []
-        norm = normalisation.compute(th, rgb, ds.raw_imu_windows(cuts))
+        norm = normalisation.compute(th, rgb, ds.raw_imu_windows(cuts), self.cfg.data.thermal_norm)
         if self.d.main:
             normalisation.save(path, norm)
         return norm
@@ -283,7 +303,7 @@ class Run:
     # -- generic epoch loop
     def _epochs(self, stage: str, sc: StageConfig, models: dict[str, nn.Module], params: list[nn.Parameter],
                 step_loss: Callable[[Batch, int], torch.Tensor], validate: Callable[[], dict[str, float]],
-                ds: PairDataset, before_epoch: Callable[[int], None] | None = None) -> None:
+                ds: PairDataset, before_epoch: Callable[[int], None] | None = None, corrupt_imu: bool = False) -> None:
         state_path = self.out / f"state_{stage}.safetensors"
         opt, sched = _make_optimizer(params, sc)
         start = 0
@@ -307,24 +327,39 @@ class Run:
             if n_steps == 0:
                 raise ConfigError(f"stage {stage}: {len(cuts)} cuts are fewer than one batch of {sc.batch_cuts}")
             losses = []
+            t_steps = time.perf_counter()
             bar = tqdm(range(n_steps), desc=f"{stage} {epoch + 1}/{sc.epochs}", disable=not self.progress, mininterval=2.0, leave=False)
             for k in bar:
                 mine = cuts[k * sc.batch_cuts:(k + 1) * sc.batch_cuts][self.d.rank::self.d.world]
-                loss = step_loss(ds.batch(mine, self.norm), epoch)
+                loss = self._step_loss(step_loss, ds, mine, epoch, corrupt_imu, _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k))
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_([p for p in params if p.grad is not None], self.cfg.grad_clip)
                 opt.step()
                 losses.append(float(loss.detach()))
                 bar.set_postfix(loss=f"{losses[-1]:.4g}", refresh=False)
+            pairs_per_s = n_steps * sc.batch_cuts * self.cfg.data.cut_length / (time.perf_counter() - t_steps)
             lr = opt.param_groups[0]["lr"]
             sched.step()
             metrics = validate()
             if self.d.main:
-                self._append_metrics({"stage": stage, "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)), **metrics, "wall_s": time.perf_counter() - t0})
+                self._append_metrics({"stage": stage, "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)), **metrics, "pairs_per_s": pairs_per_s,
+                                     "wall_s": time.perf_counter() - t0})
                 checkpoint.save_train_state(state_path, models, opt, sched, {"stage": stage, "epoch": epoch})
             if self.d.world > 1:
                 dist.barrier()
+
+    def _step_loss(self, step_loss: Callable[[Batch, int], torch.Tensor], ds: PairDataset, cuts: list, epoch: int, corrupt_imu: bool,
+                   seed: int) -> torch.Tensor:
+        """One batch's loss: IMU corruption (``imu_augment``) where the stage reads the IMU, bf16 autocast if set."""
+        if corrupt_imu and self.cfg.imu_augment.active():
+            c = augment.draw(self.cfg.imu_augment, len(cuts), np.random.default_rng(seed))
+            b = ds.batch(cuts, self.norm, imu_shift_ns=c.shift_ns)
+            b.imu = augment.drop(b.imu, c.dropped)
+        else:
+            b = ds.batch(cuts, self.norm)
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16_autocast):
+            return step_loss(b, epoch)
 
     def _append_metrics(self, row: dict) -> None:
         path = self.out / "metrics.csv"
@@ -407,7 +442,8 @@ class Run:
             return odometry_loss(ddp(_tensor(b.rgb, self.device), _tensor(b.imu, self.device)), _tensor(b.y_rgb, self.device), epoch >= warm, cfg)
 
         model.train()
-        self._epochs("teacher", sc, {"teacher": model}, list(model.parameters()), loss, self._odo_validate(model, True), self.dataset("train", True))
+        self._epochs("teacher", sc, {"teacher": model}, list(model.parameters()), loss, self._odo_validate(model, True), self.dataset("train", True),
+                     corrupt_imu=True)
         self._save_stage("teacher", model)
 
     def hallucination(self) -> None:
@@ -463,7 +499,8 @@ class Run:
         model.train()
         if model.halluc is not None:
             model.halluc.eval()
-        self._epochs(stage, sc, {"model": model}, params, loss, self._odo_validate(model, False), self.dataset("train", False), before)
+        self._epochs(stage, sc, {"model": model}, params, loss, self._odo_validate(model, False), self.dataset("train", False), before,
+                     corrupt_imu=True)
         self._save_stage(stage, model)
 
     def odometry(self) -> None:
@@ -487,7 +524,9 @@ class Run:
             self._load_stage("teacher", teacher)
         if self.d.main:
             save_bundle(self.out / "model", BundleConfig(model=self.cfg.model, data=self.cfg.data, cov_scale=scale), model, self.norm, teacher)
-        return {**{f"val_{k}": v for k, v in before.items()}, "cov_scale": scale, "val_coverage95_calibrated": after["coverage95"]}
+        dep = image_dependence(model, self.val_seqs, self.cfg, self.norm, self.device, self.cfg.max_val_cuts)
+        return {**{f"val_{k}": v for k, v in before.items()}, "cov_scale": scale, "val_coverage95_calibrated": after["coverage95"],
+                "val_shuffled_thermal_t_ratio": dep["t_ratio"], "val_shuffled_thermal_r_ratio": dep["r_ratio"]}
 
 
 def _level_sizes(encoder: FlowNetSEncoder, m: ModelConfig) -> list[tuple[int, int]]:

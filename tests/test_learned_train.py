@@ -1,6 +1,7 @@
 """Training stages: hand-off (Ψ_H bit-identical after stage 3), finetune alternation, resume, records."""
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -10,9 +11,12 @@ from safetensors.torch import load_file
 
 from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.errors import ConfigError
-from hybrid_tio.learned import normalisation
+from hybrid_tio.learned import checkpoint, normalisation
+from hybrid_tio.learned.augment import ImuAugmentConfig
 from hybrid_tio.learned.flow_pretrain import FlowPretrainConfig
-from hybrid_tio.learned.train import StageConfig, TrainConfig, train
+from hybrid_tio.learned.losses import hallucination_loss
+from hybrid_tio.learned.model import build
+from hybrid_tio.learned.train import Run, StageConfig, TrainConfig, train
 from tests.support.models import tiny_model_config
 from tests.support.sequences import write_suite
 
@@ -66,11 +70,21 @@ def test_hallucination_weights_are_bit_identical_after_odometry(staged):
     assert any(k.startswith("thermal.") for k in changed) and any(k.startswith("regressor.") for k in changed) and any(k.startswith("fusion.") for k in changed)
 
 
-def test_hallucination_stage_moves_only_psi_h_towards_the_teacher(staged):
-    rows = (staged / "metrics.csv").read_text().splitlines()
-    head = rows[0].split(",")
-    h = [dict(zip(head, r.split(","))) for r in rows[1:] if r.startswith("hallucination")]
-    assert len(h) == 2 and all(float(r["val_halluc_loss"]) >= 0 for r in h)
+def test_hallucination_stage_moves_only_psi_h_towards_the_teacher(suite, staged, tmp_path):
+    cfg = tiny_train_config()
+    run = Run(cfg, suite, tmp_path, resume=False, progress=False)  # same config and seed: the stage's starting weights
+    start, teacher, trained = run._new(teacher=False), run._new(teacher=True), build(cfg.model)
+    checkpoint.load_weights(staged / "teacher.safetensors", teacher, cfg.model)
+    checkpoint.load_weights(staged / "hallucination.safetensors", trained, cfg.model)
+    ds = run.dataset("train", True)
+    b = ds.batch(ds.all_cuts(), run.norm)
+    with torch.no_grad():
+        a_v = teacher.eval().visual_features(torch.from_numpy(b.rgb))
+        before, after = (float(hallucination_loss(m.eval().hallucinate(torch.from_numpy(b.thermal)), a_v)) for m in (start, trained))
+    assert after < 0.95 * before  # the Huber distance to the teacher's features falls
+    w0, w1 = start.state_dict(), trained.state_dict()
+    moved = {k for k in w1 if not torch.equal(w0[k], w1[k])}
+    assert moved == {k for k, p in trained.named_parameters() if k.startswith("halluc.")}  # every Ψ_H weight, nothing else
 
 
 def test_finetune_epoch_zero_freezes_fusion_and_trains_regressor(staged):
@@ -134,6 +148,7 @@ def test_all_packages_a_calibrated_model(suite, tmp_path):
     cfg.flow.epochs = 1
     res = train("all", cfg, suite, tmp_path, progress=False)
     assert res["cov_scale"] == pytest.approx(res["val_anees_over_d"])
+    assert res["val_shuffled_thermal_r_ratio"] > 0 and res["val_shuffled_thermal_r_ratio"] != 1.0  # image dependence on validation
     for f in ("weights.safetensors", "teacher.safetensors", "config.yaml", "normalisation.json"):
         assert (tmp_path / "model" / f).is_file()
     from hybrid_tio.learned.bundle import load_bundle
@@ -157,3 +172,25 @@ def test_stage_without_its_input_is_a_clear_error(suite, tmp_path):
     cfg.model.variant = "imu_thermal"
     with pytest.raises(ConfigError, match="has no hallucination encoder"):
         train("hallucination", cfg, suite, tmp_path / "x", progress=False)
+
+
+def test_imu_dropout_everywhere_leaves_the_imu_input_weights_untouched(suite, staged, tmp_path):
+    cfg = tiny_train_config(epochs=1)
+    cfg.uncertainty.nll_warmup_epochs = 5
+    cfg.data.thermal_norm = "per_frame"
+    cfg.bf16_autocast = True
+    cfg.imu_augment = ImuAugmentConfig(dropout=1.0)
+    shifted = dataclasses.replace(cfg, imu_augment=ImuAugmentConfig(offset_fraction=1.0, offset_max_s=0.5))
+    for name, c in (("drop", cfg), ("shift", shifted)):
+        (tmp_path / name).mkdir()
+        shutil.copy(staged / "hallucination.safetensors", tmp_path / name)
+        train("odometry", c, suite, tmp_path / name, progress=False)
+    init = _w(staged / "hallucination.safetensors")  # the odometry stage's starting weights
+    drop, shift = _w(tmp_path / "drop" / "odometry.safetensors"), _w(tmp_path / "shift" / "odometry.safetensors")
+    k = "imu.lstm.weight_ih_l0"  # multiplies the IMU samples: no gradient when every window is zero
+    assert torch.equal(drop[k], init[k]) and not torch.equal(shift[k], init[k])
+    assert not torch.equal(drop["imu.lstm.weight_hh_l0"], init["imu.lstm.weight_hh_l0"])
+    assert all(v.dtype == torch.float32 for v in drop.values())  # bf16 autocast keeps fp32 weights
+    assert normalisation.load(tmp_path / "drop" / "normalisation.json").thermal_mode == "per_frame"
+    head, row = (tmp_path / "drop" / "metrics.csv").read_text().splitlines()[:2]
+    assert float(dict(zip(head.split(","), row.split(",")))["pairs_per_s"]) > 0
