@@ -1,6 +1,8 @@
 """Scenes, routes, people and ray casting of the simulator."""
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 
@@ -58,6 +60,47 @@ def test_every_scenario_builds_deterministically():
     fire = build_scene("firefighter", np.random.default_rng(3))
     assert len(fire.fire_materials) == 2 and fire.smoke_density_per_m > 0
     assert fire.materials.temperature_k[fire.fire_materials].min() >= 650.0
+
+
+SCENE_FINGERPRINTS = {
+    "corridor": "478d933168f56a1c",
+    "office": "cd3c616277ab6d5c",
+    "library": "c6cf8f186a9e7c96",
+    "apartment": "14100802f2250a18",
+    "storage": "47c35afa08781b02",
+    "firefighter": "455645329e9b34e3",
+    "lab": "6399ff87fc50951a",
+}
+"""sha256 prefixes of each scenario's scene (seed 2024) and a 30 m route (seed 11), taken from scene.py before it was
+split by job into layout, furnish, routes, builder and materials: every simulated sequence depends on these bytes."""
+SMALL_OFFICE_FINGERPRINT = "2c4de4d8a65a47cb"
+"""The same for a non-default config (seed 5; size_scale 0.8, 2 people, 1 fire)."""
+
+
+def _fingerprint(scene) -> str:
+    """Hash of everything a scene holds: boxes, materials, sources, lamps, regions, people, and one route."""
+    h = hashlib.sha256()
+    m = scene.materials
+    for a in (scene.box_min, scene.box_max, scene.box_material, scene.box_blocks, scene.heat_sources, scene.lamps,
+              scene.fire_materials, m.temperature_k, m.emissivity, m.albedo, m.texture, m.emission,
+              m.thermal_texture_k, m.flicker_k, m.passive):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr((scene.regions, scene.floor_material, scene.ceiling_material, scene.texture_seed,
+                   scene.ceiling_height_m, scene.smoke_density_per_m, scene.smoke_temperature_k,
+                   scene.lamp_temperature_k)).encode())
+    for w in scene.walkers:
+        h.update(w.path.tobytes())
+        h.update(w.cum.tobytes())
+        h.update(repr((w.speed, w.phase_m, w.body_material, w.head_material)).encode())
+    h.update(scene.route(np.random.default_rng(11), 30.0, clearance_m=0.5).tobytes())
+    return h.hexdigest()[:16]
+
+
+def test_scenes_and_routes_are_bit_identical_to_the_known_answer():
+    got = {name: _fingerprint(build_scene(name, np.random.default_rng(2024))) for name in SCENARIOS}
+    assert got == SCENE_FINGERPRINTS
+    cfg = SceneConfig(size_scale=0.8, n_people=2, n_fires=1)
+    assert _fingerprint(build_scene("office", np.random.default_rng(5), cfg)) == SMALL_OFFICE_FINGERPRINT
 
 
 def test_unknown_scenario_is_rejected():
@@ -162,7 +205,7 @@ def test_cast_sees_people_move():
 
 def test_impossible_scene_config_names_the_field():
     from hybrid_tio.core.errors import ConfigError
-    with pytest.raises(ConfigError, match="SceneConfig.emissivity_glass"):
+    with pytest.raises(ConfigError, match=r"SceneConfig\.emissivity_glass"):
         build_scene("office", np.random.default_rng(0), SceneConfig(emissivity_glass=1.5))
-    with pytest.raises(ConfigError, match="SceneConfig.radiator_k"):
+    with pytest.raises(ConfigError, match=r"SceneConfig\.radiator_k"):
         build_scene("office", np.random.default_rng(0), SceneConfig(radiator_k=(330.0, 310.0)))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid_tio.sim import materials as M
 from hybrid_tio.sim import scene as S
 from hybrid_tio.sim.raycast import SurfaceHit
 from hybrid_tio.sim.textures import SIZE, TextureBank
@@ -131,7 +132,7 @@ def surface_albedo(scene: S.Scene, hit: SurfaceHit) -> np.ndarray:
     b = c.bank
     tex = scene.materials.texture[c.mat]
     order = np.argsort(tex.astype(np.uint8), kind="stable")  # radix sort: group pixels by texture kind (slices)
-    counts = np.bincount(tex, minlength=S.TEX_METAL + 1)
+    counts = np.bincount(tex, minlength=M.TEX_METAL + 1)
     bounds = np.concatenate([[0], np.cumsum(counts)])
     u, v, ou, ov, ax = c.u[order], c.v[order], c.ou[order], c.ov[order], c.ax[order]
     base = scene.materials.albedo[c.mat[order]]
@@ -139,22 +140,22 @@ def surface_albedo(scene: S.Scene, hit: SurfaceHit) -> np.ndarray:
     for kind in np.flatnonzero(counts):
         sl = slice(bounds[kind], bounds[kind + 1])
         uu, vv, pu, pv, bb = u[sl], v[sl], ou[sl], ov[sl], base[sl]
-        if kind == S.TEX_WALL:
+        if kind == M.TEX_WALL:
             out[sl] = _wall(b, uu, vv, pu, pv, bb)
-        elif kind == S.TEX_FLOOR:
+        elif kind == M.TEX_FLOOR:
             out[sl] = _tiles(b, uu, vv, pu, pv, bb, 0.5, 0.03)
-        elif kind == S.TEX_CEILING:
+        elif kind == M.TEX_CEILING:
             out[sl] = _tiles(b, uu, vv, pu, pv, bb, 0.6, 0.02)
-        elif kind == S.TEX_BOOKS:
+        elif kind == M.TEX_BOOKS:
             out[sl] = _books(b, uu, vv, pu, ax[sl], bb)
-        elif kind == S.TEX_CARTONS:
+        elif kind == M.TEX_CARTONS:
             out[sl] = _cartons(b, uu, vv, pu, pv, bb)
-        elif kind == S.TEX_WOOD:
+        elif kind == M.TEX_WOOD:
             g = np.sin(uu * 40.0 + vv * 3.0 + 8.0 * b.fbm(uu * 1.5 + pu, vv * 0.7 + pv, 1, 2))
             out[sl] = bb * (0.85 + 0.12 * g)[:, None]
-        elif kind in (S.TEX_FABRIC, S.TEX_METAL):
+        elif kind in (M.TEX_FABRIC, M.TEX_METAL):
             out[sl] = bb * (0.85 + 0.3 * b.smooth(uu * 15 + pu, vv * 15 + pv, 2))[:, None]
-        elif kind == S.TEX_SCREEN:
+        elif kind == M.TEX_SCREEN:
             lit = b.cell(np.floor(uu * 30) + pu, np.floor(vv * 40), 3) < 0.4
             out[sl] = np.where(lit[:, None], np.float32(0.6), bb)
     res = np.empty_like(out)
