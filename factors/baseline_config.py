@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+
 from hybrid_tio.core.config_tree import positive, require
 from hybrid_tio.factors.graph_config import StandstillConfig
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
@@ -19,7 +20,8 @@ class StaticInitConfig:
     """Shortest still stretch accepted for initialisation, s."""
     search_s: float = 10.0
     """How far into the record the still stretch is searched for, s."""
-    detector: ZvDetectorConfig = field(default_factory=lambda: ZvDetectorConfig(detector="shoe", shoe=DetectorParams(15, 300.0)))
+    detector: ZvDetectorConfig = field(
+        default_factory=lambda: ZvDetectorConfig(detector="shoe", shoe=DetectorParams(15, 300.0)))
     """Stillness test used to find the window (SHOE over 15 samples; lenient, because the unknown
     gyro bias itself raises the statistic: 0.01 rad/s is ~100 at MEMS noise levels)."""
 
@@ -107,7 +109,7 @@ class WheelImuConfig:
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "gyro_noise_scale", "speed_noise_scale", "yaw_rate_noise_scale",
-                                        "init_sigma_gyro_bias", "output_rate_hz"))
+                                      "init_sigma_gyro_bias", "output_rate_hz"))
 
 
 @dataclass
@@ -146,8 +148,8 @@ class FrontendConfig:
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
-        require(self, where, positive(self, "max_features", "grid_cols", "grid_rows", "block_size", "ransac_threshold_frac",
-                                        "ransac_iterations", "clahe_clip", "clahe_tiles") + [
+        require(self, where, positive(self, "max_features", "grid_cols", "grid_rows", "block_size",
+                                      "ransac_threshold_frac", "ransac_iterations", "clahe_clip", "clahe_tiles") + [
             ("quality_level", 0 < self.quality_level <= 1, "must be in (0, 1]"),
             ("min_distance_frac", self.min_distance_frac >= 0, "must be >= 0"),
             ("klt_window", self.klt_window >= 3, "must be >= 3 px"),
@@ -208,11 +210,11 @@ class VioConfig:
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
-        require(self, where, positive(self, "keyframe_s", "integration_sigma", "pixel_sigma", "landmark_distance_threshold",
-                                        "outlier_threshold_frac", "imu_consistency_max", "consistency_keyframes",
-                                        "recover_keyframes", "prior_sigma_pose", "prior_sigma_velocity",
-                                        "prior_sigma_accel_bias", "prior_sigma_gyro_bias", "restart_sigma_accel_bias",
-                                        "restart_sigma_gyro_bias") + [
+        require(self, where, positive(self, "keyframe_s", "integration_sigma", "pixel_sigma",
+                                      "landmark_distance_threshold", "outlier_threshold_frac", "imu_consistency_max",
+                                      "consistency_keyframes", "recover_keyframes", "prior_sigma_pose",
+                                      "prior_sigma_velocity", "prior_sigma_accel_bias", "prior_sigma_gyro_bias",
+                                      "restart_sigma_accel_bias", "restart_sigma_gyro_bias") + [
             ("min_track_keyframes", self.min_track_keyframes >= 2, "must be >= 2 keyframes"),
             ("horizon_s", self.horizon_s > 2 * self.keyframe_s, "must be > 2 keyframe_s s"),
             ("min_tracked", self.min_tracked >= 0, "must be >= 0")])

@@ -8,7 +8,6 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
-
 from hybrid_tio.core.config_tree import positive, require, with_overrides
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
 
@@ -108,7 +107,8 @@ class RelPoseConfig:
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
-        require(self, where, positive(self, "cov_scale", "robust_k", "max_span_s", "min_sigma_rot", "min_sigma_trans") + [
+        require(self, where, positive(self, "cov_scale", "robust_k", "max_span_s", "min_sigma_rot",
+                                      "min_sigma_trans") + [
             ("chi2_gate", self.chi2_gate is None or self.chi2_gate > 0, "must be > 0 or null (no gate)"),
             ("gate_holdoff_s", self.gate_holdoff_s >= 0, "must be >= 0 s"),
             ("gate_max_consecutive", self.gate_max_consecutive >= 0, "must be >= 0")])
@@ -120,7 +120,8 @@ class StandstillConfig:
 
     enabled: bool = True
     """Add standstill factors while stationary."""
-    detector: ZvDetectorConfig = field(default_factory=lambda: ZvDetectorConfig(detector="shoe", shoe=DetectorParams(window=21, gamma=300.0), min_run_s=0.1))
+    detector: ZvDetectorConfig = field(default_factory=lambda: ZvDetectorConfig(
+        detector="shoe", shoe=DetectorParams(window=21, gamma=300.0), min_run_s=0.1))
     """SHOE on the body IMU with a 0.1 s window. Gamma is in noise-floor units: a still IMU with the
     simulator's turn-on gyro bias (0.2 deg/s) scores 20-60, walking or turning scores > 5000."""
     min_fraction: float = 1.0

@@ -27,7 +27,8 @@ def _cov(sigma: float) -> np.ndarray:
     return np.eye(3) * s * s
 
 
-def make_preintegration_params(imu: ImuSensor, *, integration_sigma: float = 1e-4, noise_scale: float = 1.0) -> gtsam.PreintegrationCombinedParams:
+def make_preintegration_params(imu: ImuSensor, *, integration_sigma: float = 1e-4,
+                               noise_scale: float = 1.0) -> gtsam.PreintegrationCombinedParams:
     """Combined-IMU preintegration parameters for a z-up world.
 
     Args:
@@ -62,7 +63,8 @@ class LongImuGap(Exception):
     def __init__(self, t_before_ns: int, t_after_ns: int):
         self.t_before_ns = int(t_before_ns)
         self.t_after_ns = int(t_after_ns)
-        super().__init__(f"IMU gap of {(t_after_ns - t_before_ns) / NS_PER_S:.3f} s between {t_before_ns} and {t_after_ns} ns")
+        length_s = (t_after_ns - t_before_ns) / NS_PER_S
+        super().__init__(f"IMU gap of {length_s:.3f} s between {t_before_ns} and {t_after_ns} ns")
 
 
 @dataclass

@@ -11,14 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
+from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.core.conventions import GRAVITY_W, gravity_aligned_rotation, make_T, ns_to_s, so3_exp
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import StaticInitConfig, StrapdownConfig
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
 
@@ -55,10 +55,12 @@ def static_init(imu: ImuData, sensor: ImuSensor, cfg: StaticInitConfig, where: s
         if e - s >= need:
             R = gravity_aligned_rotation(acc[s:e].mean(axis=0))
             return StaticInit(R, gyr[s:e].mean(axis=0), e - 1, int(t[s]))
-    raise DataError(where, f"no still window of {cfg.window_s} s in the first {cfg.search_s} s: cannot initialise roll/pitch", t_ns=int(t[0]))
+    raise DataError(where, f"no still window of {cfg.window_s} s in the first {cfg.search_s} s: "
+                           "cannot initialise roll/pitch", t_ns=int(t[0]))
 
 
-def mechanise_step(R: np.ndarray, v: np.ndarray, p: np.ndarray, gyro: np.ndarray, accel: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def mechanise_step(R: np.ndarray, v: np.ndarray, p: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                   dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One strapdown step with bias-corrected gyro (rad s^-1) and specific force (m s^-2) over ``dt`` s.
 
     Rotation by the exact exponential; specific force rotated at the mid-step attitude. Returns
@@ -89,7 +91,8 @@ def saturation_events(imu: ImuData, sensor: ImuSensor, stream: str) -> list[RunE
     """``imu_saturated`` events for runs of samples at the sensor's range (used, but flagged). The reader's
     repairs of the input (dropped rows, long gaps) are the runner's to record, the same for every mode."""
     events = []
-    sat = (np.abs(imu.gyro) >= SATURATION_MARGIN * sensor.saturation_gyro).any(axis=1) | (np.abs(imu.accel) >= SATURATION_MARGIN * sensor.saturation_accel).any(axis=1)
+    sat = ((np.abs(imu.gyro) >= SATURATION_MARGIN * sensor.saturation_gyro).any(axis=1)
+           | (np.abs(imu.accel) >= SATURATION_MARGIN * sensor.saturation_accel).any(axis=1))
     for s, e in zip(*runs(sat)):
         events.append(event(EventType.IMU_SATURATED, ns_to_s(int(imu.stamps_ns[s])), ns_to_s(int(imu.stamps_ns[e - 1])),
                             stream=stream, samples=int(e - s)))
@@ -98,7 +101,8 @@ def saturation_events(imu: ImuData, sensor: ImuSensor, stream: str) -> list[RunE
 
 def static_init_event(init: StaticInit, imu: ImuData) -> RunEvent:
     """The ``static_init`` event: the still window, up to its last sample (where integration starts)."""
-    return event(EventType.STATIC_INIT, ns_to_s(init.t0_ns), ns_to_s(int(imu.stamps_ns[init.index])), gyro_bias=init.gyro_bias.tolist())
+    t_end = ns_to_s(int(imu.stamps_ns[init.index]))
+    return event(EventType.STATIC_INIT, ns_to_s(init.t0_ns), t_end, gyro_bias=init.gyro_bias.tolist())
 
 
 def output_stamps(t0_ns: int, t1_ns: int, rate_hz: float) -> np.ndarray:

@@ -33,14 +33,14 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 
-from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
+from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.errors import ConfigError, DataError
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.core.sequence import ImageStream, Sequence
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import VioConfig
 from hybrid_tio.factors.preintegration import LongImuGap, bias_prior_noise, integrate_window, make_preintegration_params
 from hybrid_tio.factors.standstill import imu_still_mask, standstill_factors, still_intervals
@@ -61,7 +61,8 @@ def select_camera(seq: Sequence, camera: str) -> tuple[ImageStream, CameraSensor
         raise ConfigError(f"camera must be 'rgb' or 'thermal', got {camera!r}")
     stream, cam = getattr(seq, camera), getattr(seq.sensors, camera)
     if stream is None or cam is None:
-        raise DataError(seq.root / camera / "data.csv", f"vio --camera {camera} needs a {camera} stream and this sequence has none")
+        raise DataError(seq.root / camera / "data.csv",
+                        f"vio --camera {camera} needs a {camera} stream and this sequence has none")
     return stream, cam
 
 
@@ -120,9 +121,11 @@ class VioBackend:
         self.tracks = {}
         c = self.cfg
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        graph.add(gtsam.PriorFactorPose3(X(k), self.state.pose(), gtsam.noiseModel.Isotropic.Sigma(6, RESTART_POSE_SIGMA)))
-        graph.add(gtsam.PriorFactorVector(V(k), self.state.velocity(), gtsam.noiseModel.Isotropic.Sigma(3, c.prior_sigma_velocity)))
-        graph.add(gtsam.PriorFactorConstantBias(B(k), self.bias, bias_prior_noise(c.restart_sigma_accel_bias, c.restart_sigma_gyro_bias)))
+        iso = gtsam.noiseModel.Isotropic.Sigma
+        graph.add(gtsam.PriorFactorPose3(X(k), self.state.pose(), iso(6, RESTART_POSE_SIGMA)))
+        graph.add(gtsam.PriorFactorVector(V(k), self.state.velocity(), iso(3, c.prior_sigma_velocity)))
+        bias_noise = bias_prior_noise(c.restart_sigma_accel_bias, c.restart_sigma_gyro_bias)
+        graph.add(gtsam.PriorFactorConstantBias(B(k), self.bias, bias_noise))
         values.insert(X(k), self.state.pose())
         values.insert(V(k), self.state.velocity())
         values.insert(B(k), self.bias)
@@ -145,21 +148,27 @@ class VioBackend:
             self.bias = gtsam.imuBias.ConstantBias(np.zeros(3), bg0)
             self.state = gtsam.NavState(pose, np.zeros(3))
             graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Isotropic.Sigma(6, c.prior_sigma_pose)))
-            graph.add(gtsam.PriorFactorVector(V(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, c.prior_sigma_velocity)))
-            graph.add(gtsam.PriorFactorConstantBias(B(0), self.bias, bias_prior_noise(c.prior_sigma_accel_bias, c.prior_sigma_gyro_bias)))
+            v_noise = gtsam.noiseModel.Isotropic.Sigma(3, c.prior_sigma_velocity)
+            graph.add(gtsam.PriorFactorVector(V(0), np.zeros(3), v_noise))
+            bias_noise = bias_prior_noise(c.prior_sigma_accel_bias, c.prior_sigma_gyro_bias)
+            graph.add(gtsam.PriorFactorConstantBias(B(0), self.bias, bias_noise))
         else:
             pim = gtsam.PreintegratedCombinedMeasurements(self.params, self.bias)
             try:
-                integrate_window(pim, self.seq.imu, self.kf_ns[k - 1], t_ns, params=self.params, rate_hz=self.seq.sensors.imu.rate_hz)
+                integrate_window(pim, self.seq.imu, self.kf_ns[k - 1], t_ns, params=self.params,
+                                 rate_hz=self.seq.sensors.imu.rate_hz)
                 imu_factor = gtsam.CombinedImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(k - 1), B(k), pim)
                 graph.add(imu_factor)
                 self.imu_factors[k] = imu_factor
                 self.state = pim.predict(self.state, self.bias)
             except LongImuGap as gap:
-                self.events.append(event(EventType.IMU_GAP_CUT, ns_to_s(gap.t_before_ns), ns_to_s(gap.t_after_ns), str(gap)))
-                graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), gtsam.noiseModel.Isotropic.Sigma(6, LOST_GAP_POSE_SIGMA)))
+                self.events.append(event(EventType.IMU_GAP_CUT, ns_to_s(gap.t_before_ns), ns_to_s(gap.t_after_ns),
+                                         str(gap)))
+                weak = gtsam.noiseModel.Isotropic.Sigma(6, LOST_GAP_POSE_SIGMA)
+                graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), weak))
                 graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
-                graph.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), gtsam.imuBias.ConstantBias(), bias_prior_noise(0.1, 0.01)))
+                graph.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), gtsam.imuBias.ConstantBias(),
+                                                          bias_prior_noise(0.1, 0.01)))
             edges = np.array(self.kf_ns[-2:], np.int64)
             if c.standstill.enabled and still_intervals(edges, self.seq.imu, self.still_mask, c.standstill)[0]:
                 for f in standstill_factors(X(k - 1), X(k), V(k), c.standstill):
@@ -208,7 +217,8 @@ class VioBackend:
         for j in [j for j in self.imu_factors if not est.exists(X(j - 1))]:
             del self.imu_factors[j]
 
-    def _vision(self, graph: gtsam.NonlinearFactorGraph, k: int, ids: np.ndarray, pts: np.ndarray, now_ns: int) -> tuple[list[int], list[int]]:
+    def _vision(self, graph: gtsam.NonlinearFactorGraph, k: int, ids: np.ndarray, pts: np.ndarray,
+                now_ns: int) -> tuple[list[int], list[int]]:
         """Record observations and (re)build smart factors; returns (factor slots to remove, track ids in add order)."""
         remove, added = [], []
         for tid, pt in zip(ids.tolist(), pts):
@@ -229,7 +239,8 @@ class VioBackend:
             graph.add(f)
             added.append(tid)
         alive = set(ids.tolist())
-        self.tracks = {tid: tr for tid, tr in self.tracks.items() if tid in alive}  # ended tracks keep their last factor
+        # ended tracks keep their last factor
+        self.tracks = {tid: tr for tid, tr in self.tracks.items() if tid in alive}
         return remove, added
 
 
@@ -275,7 +286,8 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     t_end = int(seq.imu.stamps_ns[-1])
     frames = [i for i, t in enumerate(stream.stamps_ns) if t_start <= t <= t_end]
     if len(frames) < 2:
-        raise DataError(stream.folder / "data.csv", "fewer than 2 frames inside the IMU's time span after initialisation")
+        raise DataError(stream.folder / "data.csv",
+                        "fewer than 2 frames inside the IMU's time span after initialisation")
     tracker = KltTracker(cam.K, cfg.frontend)
     backend = VioBackend(seq, cam, cfg)
     events = saturation_events(seq.imu, seq.sensors.imu, "imu")
@@ -304,7 +316,8 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     lost = monitor.close(backend.kf_ns[-1])
     events.extend(backend.events)
     ks = sorted(backend.poses)
-    traj = Trajectory(ns_to_s(np.array([backend.kf_ns[k] for k in ks], np.int64)), np.stack([backend.poses[k] for k in ks]), lost=lost)
+    stamps = ns_to_s(np.array([backend.kf_ns[k] for k in ks], np.int64))
+    traj = Trajectory(stamps, np.stack([backend.poses[k] for k in ks]), lost=lost)
     info = {"estimator": "kimera_like_vio", "camera": opts.camera, "keyframes": len(ks),
             "median_tracked": float(np.median(tracked_counts)) if tracked_counts else 0.0,
             "lost_s": float(sum(b - a for a, b in lost))}

@@ -14,14 +14,14 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import predict, update
 
-from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
+from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.core.conventions import inv_T, make_T, ns_to_s, so3_exp
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, event
 from hybrid_tio.core.sensors import WheelSensor
 from hybrid_tio.core.sequence import ImuData, Sequence, WheelData
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import WheelImuConfig
 from hybrid_tio.factors.strapdown import output_stamps, saturation_events, static_init, static_init_event
 
@@ -73,7 +73,8 @@ def estimate_wheel(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     """Planar wheel + gyro odometry of the robot base, output as body poses."""
     cfg = with_overrides(WheelImuConfig(), opts.params)
     if seq.wheel is None:
-        raise DataError(seq.root / "wheel" / "data.csv", "wheel mode needs wheel odometry (wheel/ stream) and this sequence has none")
+        raise DataError(seq.root / "wheel" / "data.csv",
+                        "wheel mode needs wheel odometry (wheel/ stream) and this sequence has none")
     sensor = seq.sensors.wheel or WheelSensor(rate_hz=50.0)
     imu_s = seq.sensors.imu
     init = static_init(seq.imu, imu_s, cfg.init, str(seq.root / "imu" / "data.csv"))
@@ -86,10 +87,13 @@ def estimate_wheel(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     out_ns = output_stamps(int(t_ns[0]), int(t_ns[-1]), cfg.output_rate_hz)
     res = run_filter(t_ns, w_z, seq.wheel, sensor, imu_s.gyro_noise_density, imu_s.gyro_random_walk, b0, cfg, out_ns)
     T_base_body = inv_T(T_body_base)
-    poses = np.stack([make_T(so3_exp(np.array([0.0, 0.0, x[2]])), np.array([x[0], x[1], 0.0])) @ T_base_body for x in res["x"]])
+    poses = np.stack([make_T(so3_exp(np.array([0.0, 0.0, x[2]])), np.array([x[0], x[1], 0.0])) @ T_base_body
+                      for x in res["x"]])
     events = saturation_events(imu, imu_s, "imu")
     events.append(static_init_event(init, imu))
     if seq.platform != "robot":
-        events.append(event(EventType.WARNING, ns_to_s(int(t_ns[0])), message=f"wheel mode on a {seq.platform!r} sequence"))
-    info = {"estimator": "wheel_gyro_ekf", "final_gyro_bias_z": float(res["x"][-1, 3]), "final_yaw_sigma_rad": float(res["sigma"][-1, 2])}
+        events.append(event(EventType.WARNING, ns_to_s(int(t_ns[0])),
+                            message=f"wheel mode on a {seq.platform!r} sequence"))
+    info = {"estimator": "wheel_gyro_ekf", "final_gyro_bias_z": float(res["x"][-1, 3]),
+            "final_yaw_sigma_rad": float(res["sigma"][-1, 2])}
     return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses), "ok", events, info=info, config=cfg)

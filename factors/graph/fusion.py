@@ -23,7 +23,7 @@ from hybrid_tio.factors.graph.recovery import cut_priors, recover, restart
 from hybrid_tio.factors.graph.sources import RelPoseSource, StandstillSource
 from hybrid_tio.factors.graph.step import FactorSource, KeyframeStep
 from hybrid_tio.factors.graph_config import GraphConfig, PriorConfig
-from hybrid_tio.factors.smoother import B, V, X, KeyframeSmoother, KeyState, state_values
+from hybrid_tio.factors.smoother import B, KeyframeSmoother, KeyState, V, X, state_values
 from hybrid_tio.factors.standstill import imu_still_mask, runs_of, still_intervals
 
 

@@ -6,6 +6,7 @@ constant-velocity coast of the last state.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import gtsam
@@ -111,7 +112,7 @@ def imu_rate_poses(states: list[KeyState], imu: ImuData, sensor: ImuSensor,
     params = preintegration_params(sensor, cfg)
     kw = window_kwargs(params, sensor, cfg)
     stamps, poses = [states[0].t_ns], [states[0].pose]
-    for a, b in zip(states[:-1], states[1:]):
+    for a, b in itertools.pairwise(states):
         inner = imu.stamps_ns[(imu.stamps_ns > a.t_ns) & (imu.stamps_ns < b.t_ns)]
         pim = gtsam.PreintegratedCombinedMeasurements(params, a.bias)
         prev = a.t_ns

@@ -60,7 +60,8 @@ class LazyGroup(click.Group):
             raise CommandLoadError(f"command {name!r} cannot be loaded from {COMMANDS[name]}: "
                                    f"{type(exc).__name__}: {exc}") from exc
         if not isinstance(command, click.Command):
-            raise CommandLoadError(f"command {name!r}: {COMMANDS[name]} is a {type(command).__name__}, not a click command")
+            raise CommandLoadError(f"command {name!r}: {COMMANDS[name]} is a {type(command).__name__}, "
+                                   "not a click command")
         return command
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 import types
 import typing
@@ -74,7 +75,8 @@ def _coerce(tp: Any, val: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected a list")
         args = typing.get_args(tp)
         inner = args[0] if args else Any
-        seq = [_coerce(inner, v, f"{where}[{i}]") if inner is not Any and inner is not Ellipsis else v for i, v in enumerate(val)]
+        typed = inner is not Any and inner is not Ellipsis
+        seq = [_coerce(inner, v, f"{where}[{i}]") if typed else v for i, v in enumerate(val)]
         return tuple(seq) if origin is tuple else seq
     if tp is float:
         if isinstance(val, bool) or not isinstance(val, (int, float)):
@@ -130,8 +132,10 @@ def field_docs(cls: type) -> dict[str, str]:
         return {}
     body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
     docs: dict[str, str] = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant) and isinstance(b.value.value, str):
+    for a, b in itertools.pairwise(body):
+        is_field = isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
+        is_doc = isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant) and isinstance(b.value.value, str)
+        if is_field and is_doc:
             docs[a.target.id] = " ".join(b.value.value.split())
     return docs
 
