@@ -296,3 +296,15 @@ def test_image_faults_name_the_csv_line_and_the_png_and_clear_an_earlier_graph_r
     png.unlink()
     code, _, err = run_cli(["validate", "--no-frames", str(seq)], capsys)
     assert code == 2 and f"[error] {thermal(seq)}:6 (t={png.stem} ns): 1 image file(s) missing, first {png.name}" in err
+
+
+def test_end2end_records_the_input_repairs_as_every_mode_does(tmp_path, capsys):
+    seq = write_tiny_sequence(tmp_path / "seq", width=128, height=96, n_frames=12)  # the shipped model's input size
+    set_cell(imu(seq), 9, 5, "nan")
+    edit_lines(imu(seq), lambda L: [x for x in L if x.startswith("#") or not 1.2e9 < int(x.split(",")[0]) < 1.8e9])
+    out = tmp_path / "out"
+    code, _, err = run_cli(["run", "--mode", "end2end", "--sequence", str(seq), "--out", str(out)], capsys)
+    assert code == 0, err
+    events = json.loads((out / "run.json").read_text())["events"]
+    assert [(e["type"], e["t_s"], e.get("t_end_s")) for e in events if e["type"] in ("imu_samples_dropped", "imu_gap")] == [
+        ("imu_samples_dropped", 0.97, None), ("imu_gap", 1.2, 1.8)]
