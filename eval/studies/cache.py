@@ -16,18 +16,23 @@ CACHE_FILE = "cache_key.txt"
 _PACKAGE_ROOTS = ("hybrid_tio", "learned", "factors", "eval")
 
 
-def code_revision() -> str:
-    """Hash of the source of every installed package (``hybrid_tio``, ``learned``, ``factors``,
-    ``eval``): it changes with any code edit, committed or not."""
+def source_revision(roots: tuple[str, ...]) -> str:
+    """Hash of every ``*.py`` below the given folders of the repository (names and bytes), committed or not."""
     import hybrid_tio
 
     repo = Path(hybrid_tio.__file__).resolve().parent.parent
     h = hashlib.sha256()
-    for root in _PACKAGE_ROOTS:
+    for root in roots:
         for p in sorted((repo / root).rglob("*.py")):
             h.update(str(p.relative_to(repo)).encode())
             h.update(p.read_bytes())
     return h.hexdigest()[:16]
+
+
+def code_revision() -> str:
+    """Hash of the source of every installed package (``hybrid_tio``, ``learned``, ``factors``,
+    ``eval``): it changes with any code edit, committed or not."""
+    return source_revision(_PACKAGE_ROOTS)
 
 
 def content_hash(path: str | Path | None) -> str:

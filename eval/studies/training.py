@@ -15,7 +15,6 @@ measured epoch times of a run to the ``full`` budget.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import shutil
 import time
@@ -30,10 +29,10 @@ import yaml
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import config_hash
 from hybrid_tio.core.errors import ConfigError, DataError
-from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.eval.studies.cache import content_hash
-from hybrid_tio.learned import checkpoint
 from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.eval.studies.cache import content_hash, source_revision
+from hybrid_tio.learned import checkpoint
 from hybrid_tio.learned.dataset import PairDataset
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.presets import variant
@@ -174,15 +173,7 @@ TRAINING_SOURCES = ("learned", "hybrid_tio/core")
 def training_revision() -> str:
     """Hash of the training code (``TRAINING_SOURCES``). Unlike ``studies.cache.code_revision`` it does
     not change when estimators or studies are edited, so those edits never retrain a model."""
-    import hybrid_tio
-
-    repo = Path(hybrid_tio.__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for root in TRAINING_SOURCES:
-        for p in sorted((repo / root).rglob("*.py")):
-            h.update(str(p.relative_to(repo)).encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+    return source_revision(TRAINING_SOURCES)
 
 
 # ------------------------------------------------------------------------------- cached training
