@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_tio.core.conventions import NS_PER_S
+from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import ImageStream
 from hybrid_tio.factors.graph_config import NucConfig
@@ -42,7 +43,8 @@ def frame_changes(stream: ImageStream, stride: int) -> tuple[np.ndarray, np.ndar
         cur = stream.load(i)[::stride, ::stride].astype(np.float32)
         if prev is not None:
             if cur.shape != prev.shape:
-                raise ValueError(f"{stream.folder}: frame {i} has shape {cur.shape}, previous {prev.shape}")
+                raise DataError(stream.folder / "data.csv", f"frame {i} has shape {cur.shape}, previous {prev.shape}",
+                                t_ns=int(stream.stamps_ns[i]))
             mad[i] = float(np.mean(np.abs(cur - prev)))
         level[i] = float(np.median(cur))
         prev = cur

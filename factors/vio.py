@@ -35,7 +35,7 @@ from gtsam.symbol_shorthand import B, V, X
 
 from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.core.conventions import ns_to_s
-from hybrid_tio.core.errors import ConfigError, DataError
+from hybrid_tio.core.errors import ConfigError, DataError, EstimationError
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import CameraSensor
@@ -129,7 +129,14 @@ class VioBackend:
         values.insert(X(k), self.state.pose())
         values.insert(V(k), self.state.velocity())
         values.insert(B(k), self.bias)
-        self.smoother.update(graph, values, {X(k): ns_to_s(t_ns), V(k): ns_to_s(t_ns), B(k): ns_to_s(t_ns)}, [])
+        try:
+            self._update(graph, values, {X(k): ns_to_s(t_ns), V(k): ns_to_s(t_ns), B(k): ns_to_s(t_ns)}, [])
+        except RuntimeError as exc:  # a prior-only window does not fail; if it does, the run cannot go on
+            raise EstimationError(f"vio: the window could not be restarted at t={ns_to_s(t_ns):.3f} s: {exc}") from exc
+
+    def _update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float],
+                remove: list[int]) -> None:
+        self.smoother.update(graph, values, stamps, remove)
 
     def _in_window(self, k: int, now_ns: int, margin_kf: float = 2.0) -> bool:
         return (self.kf_ns[k] - now_ns) * 1e-9 > -(self.cfg.horizon_s - margin_kf * self.cfg.keyframe_s)
@@ -180,7 +187,7 @@ class VioBackend:
         stamps = {X(k): ns_to_s(t_ns), V(k): ns_to_s(t_ns), B(k): ns_to_s(t_ns)}
         predicted, bias_before = self.state, self.bias
         try:
-            self.smoother.update(graph, values, stamps, remove)
+            self._update(graph, values, stamps, remove)
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystem and kin: restart, never crash
             self._restart(k, t_ns, str(exc))
             slots_for = []

@@ -1,5 +1,6 @@
 """Classical VIO: thermal 16->8 bit conversion, KLT and RANSAC known answers, and the full pipeline on
 a short simulated walk (benign RGB: ATE <= 1 % of the path; a dark interval: honest ``lost``)."""
+import json
 import shutil
 from dataclasses import replace
 
@@ -9,7 +10,7 @@ import pytest
 
 from hybrid_tio.app.runner import RunOptions, run
 from hybrid_tio.core.conventions import so3_exp
-from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.errors import DataError, EstimationError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate
@@ -95,6 +96,16 @@ def test_dark_interval_is_reported_lost(walk, tmp_path):
     assert "lost" in types and "recovered" in types
     m = evaluate(Sequence.open(root).groundtruth, read_tum(tmp_path / "out" / "trajectory.tum"), max_dt=0.03)
     assert m["ate_rmse_m"] < 0.03 * m["path_length_m"], m  # carried on the IMU through 2 s of darkness
+
+
+def test_failed_restart_is_an_estimation_error_and_a_failed_run(walk, tmp_path, monkeypatch):
+    def indeterminant(self, graph, values, stamps, remove):
+        raise RuntimeError("Indeterminant linear system detected while working near variable 0")
+
+    monkeypatch.setattr(vio.VioBackend, "_update", indeterminant)
+    with pytest.raises(EstimationError, match=r"could not be restarted at t=.*Indeterminant"):
+        run("vio", walk, tmp_path / "out", RunOptions(camera="rgb"))
+    assert json.loads((tmp_path / "out" / "run.json").read_text())["status"] == "failed"
 
 
 def test_missing_rgb_is_a_clear_error(tiny_sequence):
