@@ -26,7 +26,8 @@ def _number(d: dict, key: str, where: str, keys: tuple[str, ...], cast: type = f
         raise SensorFieldError(where, (*keys, key), "missing")
     v = d[key]
     if not (_is_number(v) and (cast is float or float(v).is_integer())):
-        raise SensorFieldError(where, (*keys, key), f"expected {'a number' if cast is float else 'an integer'}, got {v!r}")
+        raise SensorFieldError(where, (*keys, key),
+                               f"expected {'a number' if cast is float else 'an integer'}, got {v!r}")
     return cast(v)
 
 
@@ -166,11 +167,13 @@ def _imu_from_dict(d: dict, where: str, name: str) -> ImuSensor:
     keys = (name,)
     if not isinstance(d, dict):
         raise SensorFieldError(where, keys, f"expected a mapping, got {d!r}")
-    kw = {k: _number(d, k, where, keys) for k in ("rate_hz", "gyro_noise_density", "gyro_random_walk", "accel_noise_density", "accel_random_walk")}
+    kw = {k: _number(d, k, where, keys) for k in ("rate_hz", "gyro_noise_density", "gyro_random_walk",
+                                                  "accel_noise_density", "accel_random_walk")}
     for k in ("saturation_gyro", "saturation_accel"):
         if k in d:
             kw[k] = _number(d, k, where, keys)
-    return ImuSensor(T_body_sensor=_matrix4(d.get("T_body_sensor", np.eye(4).tolist()), f"{where}: sensors.{name}"), **kw)
+    return ImuSensor(T_body_sensor=_matrix4(d.get("T_body_sensor", np.eye(4).tolist()), f"{where}: sensors.{name}"),
+                     **kw)
 
 
 def sensors_from_dict(d: dict, where: str = "sequence.yaml") -> Sensors:

@@ -97,12 +97,14 @@ def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_c
             try:
                 t = int(parts[0])
             except ValueError:
-                raise DataError(path, f"column 1 (timestamp, integer ns): unparsable value {parts[0][:40]!r}", line=lineno) from None
+                raise DataError(path, f"column 1 (timestamp, integer ns): unparsable value {parts[0][:40]!r}",
+                                line=lineno) from None
             try:
                 vals = [float(p) for p in parts[1:]]
             except ValueError:
                 col = next(k for k, p in enumerate(parts[1:], start=2) if not _is_float(p))
-                raise DataError(path, f"column {col}: unparsable value {parts[col - 1][:40]!r}", line=lineno, t_ns=t) from None
+                raise DataError(path, f"column {col}: unparsable value {parts[col - 1][:40]!r}", line=lineno,
+                                t_ns=t) from None
             stamps.append(t)
             rows.append(vals)
             lines.append(lineno)
@@ -113,7 +115,8 @@ def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_c
     ln = np.array(lines)
     bad = ~np.all(np.isfinite(val), axis=1)
     if bad.any():
-        _drop_note(path, "non-finite value", st, ln, bad, "error", f"{int(bad.sum())} row(s) with NaN/inf dropped (first shown)",
+        _drop_note(path, "non-finite value", st, ln, bad, "error",
+                   f"{int(bad.sum())} row(s) with NaN/inf dropped (first shown)",
                    findings, dropped)
         st, val, ln = st[~bad], val[~bad], ln[~bad]
         if len(st) == 0:
@@ -130,7 +133,8 @@ def read_numeric_csv(path: Path, ncols: int, findings: list[Finding], *, extra_c
             raise DataError(path, "duplicate timestamp with different values", line=int(ln[i]), t_ns=int(st[i]))
         drop = np.zeros(len(st), bool)
         drop[dup] = True
-        _drop_note(path, "duplicated row", st, ln, drop, "repair", f"dropped {len(dup)} duplicated row(s)", findings, dropped)
+        _drop_note(path, "duplicated row", st, ln, drop, "repair", f"dropped {len(dup)} duplicated row(s)", findings,
+                   dropped)
         st, val, ln = st[~drop], val[~drop], ln[~drop]
     return st, val, ln
 
@@ -143,8 +147,9 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def _drop_note(path: Path, reason: str, stamps: np.ndarray, lines: np.ndarray, mask: np.ndarray, level: Literal["error", "repair"],
-               message: str, findings: list[Finding], dropped: list[DroppedRows] | None) -> None:
+def _drop_note(path: Path, reason: str, stamps: np.ndarray, lines: np.ndarray, mask: np.ndarray,
+               level: Literal["error", "repair"], message: str, findings: list[Finding],
+               dropped: list[DroppedRows] | None) -> None:
     """Record the rows under ``mask`` as dropped: one finding at the first, and a ``DroppedRows`` entry."""
     idx = np.flatnonzero(mask)
     findings.append(Finding(level, path, message, int(lines[idx[0]]), int(stamps[idx[0]])))
@@ -152,23 +157,25 @@ def _drop_note(path: Path, reason: str, stamps: np.ndarray, lines: np.ndarray, m
         dropped.append(DroppedRows(path.parent.name, reason, stamps[idx].copy(), lines[idx].copy()))
 
 
-def imu_range_check(path: Path, stamps: np.ndarray, lines: np.ndarray, gyro: np.ndarray, accel: np.ndarray, sensor: ImuSensor,
-                    findings: list[Finding]) -> np.ndarray:
+def imu_range_check(path: Path, stamps: np.ndarray, lines: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                    sensor: ImuSensor, findings: list[Finding]) -> np.ndarray:
     """Mask of samples beyond the declared range (``RANGE_TOLERANCE``): each axis group gives one error
     finding at its first such row. Samples at the range (saturated, still used) give one warning per group."""
     out = np.zeros(len(stamps), bool)
-    for what, values, limit, unit in (("gyro", gyro, sensor.saturation_gyro, "rad s^-1"), ("accel", accel, sensor.saturation_accel, "m s^-2")):
+    groups = (("gyro", gyro, sensor.saturation_gyro, "rad s^-1"), ("accel", accel, sensor.saturation_accel, "m s^-2"))
+    for what, values, limit, unit in groups:
         peak = np.max(np.abs(values), axis=1)
         beyond = peak > limit * (1.0 + RANGE_TOLERANCE)
         at = (peak >= SATURATION_FRACTION * limit) & ~beyond
         if beyond.any():
             i = int(np.flatnonzero(beyond)[0])
-            findings.append(Finding("error", path, f"{int(beyond.sum())} {what} sample(s) beyond the sensor range {limit:g} {unit} "
-                                    f"(first |value| {peak[i]:.6g}): impossible, dropped and bridged", int(lines[i]), int(stamps[i])))
+            message = (f"{int(beyond.sum())} {what} sample(s) beyond the sensor range {limit:g} {unit} "
+                       f"(first |value| {peak[i]:.6g}): impossible, dropped and bridged")
+            findings.append(Finding("error", path, message, int(lines[i]), int(stamps[i])))
         if at.any():
             i = int(np.flatnonzero(at)[0])
-            findings.append(Finding("warning", path, f"{int(at.sum())} {what} sample(s) at the sensor range {limit:g} {unit} (saturated)",
-                                    int(lines[i]), int(stamps[i])))
+            message = f"{int(at.sum())} {what} sample(s) at the sensor range {limit:g} {unit} (saturated)"
+            findings.append(Finding("warning", path, message, int(lines[i]), int(stamps[i])))
         out |= beyond
     return out
 
@@ -189,7 +196,8 @@ def yaml_line(text: str, keys: tuple[str, ...]) -> int | None:
     return line
 
 
-def _check_gaps(path: Path, stamps: np.ndarray, lines: np.ndarray, rate_hz: float, findings: list[Finding], long_s: float | None) -> list[tuple[int, int]]:
+def _check_gaps(path: Path, stamps: np.ndarray, lines: np.ndarray, rate_hz: float, findings: list[Finding],
+                long_s: float | None) -> list[tuple[int, int]]:
     """Record gaps longer than ``GAP_FACTOR`` periods; returns [(t_before_ns, t_after_ns)]."""
     if len(stamps) < 2:
         return []
@@ -199,7 +207,8 @@ def _check_gaps(path: Path, stamps: np.ndarray, lines: np.ndarray, rate_hz: floa
     for i in np.flatnonzero(d > GAP_FACTOR * period):
         g = int(d[i])
         level = "error" if long_s is not None and g > long_s * 1e9 else "warning"
-        findings.append(Finding(level, path, f"gap of {g / 1e9:.3f} s ({g / period:.0f} periods)", int(lines[i + 1]), int(stamps[i + 1])))
+        findings.append(Finding(level, path, f"gap of {g / 1e9:.3f} s ({g / period:.0f} periods)", int(lines[i + 1]),
+                                int(stamps[i + 1])))
         gaps.append((int(stamps[i]), int(stamps[i + 1])))
     return gaps
 
@@ -243,8 +252,8 @@ class WheelData:
 class ImageStream:
     """Time-indexed, lazily decoded frames of one camera."""
 
-    def __init__(self, folder: Path, stamps_ns: np.ndarray, files: list[Path], lines: np.ndarray, kind: Literal["thermal", "rgb"],
-                 shape: tuple[int, int] | None = None):
+    def __init__(self, folder: Path, stamps_ns: np.ndarray, files: list[Path], lines: np.ndarray,
+                 kind: Literal["thermal", "rgb"], shape: tuple[int, int] | None = None):
         self.folder = folder
         self.stamps_ns = stamps_ns
         self.files = files
@@ -276,7 +285,8 @@ class ImageStream:
             raise DataError(csv, f"image {path}: corrupt or unreadable", **where)
         if self.kind == "thermal":
             if img.dtype != np.uint16:
-                raise DataError(csv, f"image {path}: thermal frames must be 16-bit raw counts, got {img.dtype}", **where)
+                raise DataError(csv, f"image {path}: thermal frames must be 16-bit raw counts, got {img.dtype}",
+                                **where)
             if img.ndim != 2:
                 raise DataError(csv, f"image {path}: thermal frames must have 1 channel, got {img.shape[2]}", **where)
         else:
@@ -324,7 +334,8 @@ def read_image_csv(folder: Path, kind: Literal["thermal", "rgb"], findings: list
     missing = [k for k, f in enumerate(files) if not f.is_file()]
     if missing:
         k = missing[0]
-        findings.append(Finding("error", csv, f"{len(missing)} image file(s) missing, first {files[k].name}", lines[k], stamps[k]))
+        findings.append(Finding("error", csv, f"{len(missing)} image file(s) missing, first {files[k].name}", lines[k],
+                                stamps[k]))
     return ImageStream(folder, np.array(stamps, dtype=np.int64), files, np.array(lines), kind)
 
 
@@ -425,7 +436,8 @@ class Sequence:
             kind = EventType.WHEEL_SAMPLES_DROPPED if d.stream == "wheel" else EventType.IMU_SAMPLES_DROPPED
             for a, b, n in d.runs():
                 t0, t1 = ns_to_s(int(d.stamps_ns[a])), ns_to_s(int(d.stamps_ns[b]))
-                out.append(event(kind, t0, t1 if n > 1 else None, f"{self.root / d.stream / 'data.csv'}:{int(d.lines[a])}",
+                out.append(event(kind, t0, t1 if n > 1 else None,
+                                 f"{self.root / d.stream / 'data.csv'}:{int(d.lines[a])}",
                                  stream=d.stream, samples=n, reason=d.reason))
         for stream in ("imu", "foot_imu"):
             data = getattr(self, stream)
@@ -433,7 +445,8 @@ class Sequence:
                 continue
             for a, b in data.gaps:
                 if b - a > LONG_IMU_GAP_S * 1e9:
-                    out.append(event(EventType.IMU_GAP, ns_to_s(a), ns_to_s(b), stream=stream, duration_s=ns_to_s(b - a)))
+                    out.append(event(EventType.IMU_GAP, ns_to_s(a), ns_to_s(b), stream=stream,
+                                     duration_s=ns_to_s(b - a)))
         return sorted(out, key=lambda e: e.t_s)
 
     # --------------------------------------------------------------------------- access

@@ -98,24 +98,30 @@ class ValidationReport:
 
     def format_text(self) -> str:
         """Human-readable summary (findings are listed by the caller on stderr)."""
-        lines = [f"sequence {self.name} ({self.platform}) at {self.path}" + (f"  tags: {', '.join(self.tags)}" if self.tags else "")]
-        lines.append(f"  {'stream':<12}{'count':>8}{'duration s':>12}{'rate Hz':>10}{'nominal':>9}{'gaps':>6}{'max gap s':>11}")
+        tags = f"  tags: {', '.join(self.tags)}" if self.tags else ""
+        lines = [f"sequence {self.name} ({self.platform}) at {self.path}{tags}",
+                 f"  {'stream':<12}{'count':>8}{'duration s':>12}{'rate Hz':>10}{'nominal':>9}{'gaps':>6}"
+                 f"{'max gap s':>11}"]
         for s in self.streams:
             rate = "-" if s.rate_measured_hz is None else f"{s.rate_measured_hz:.2f}"
             nominal = "-" if s.rate_nominal_hz is None else f"{s.rate_nominal_hz:g}"
-            lines.append(f"  {s.name:<12}{s.count:>8}{s.duration_s:>12.3f}{rate:>10}{nominal:>9}{s.n_gaps:>6}{s.max_gap_s:>11.3f}")
+            lines.append(f"  {s.name:<12}{s.count:>8}{s.duration_s:>12.3f}{rate:>10}{nominal:>9}{s.n_gaps:>6}"
+                         f"{s.max_gap_s:>11.3f}")
         if not self.frames_checked:
             lines.append("  frames not decoded (--no-frames): no frozen-run or image check")
         else:
-            lines.append(f"  frozen thermal runs: {len(self.frozen)}" + (f", {sum(r.duration_s for r in self.frozen):.2f} s in total" if self.frozen else ""))
+            total = f", {sum(r.duration_s for r in self.frozen):.2f} s in total" if self.frozen else ""
+            lines.append(f"  frozen thermal runs: {len(self.frozen)}{total}")
             for r in self.frozen:
-                lines.append(f"    frames {r.i_first}-{r.i_last} ({r.n_frames}), t {r.t_first_s:.3f}-{r.t_last_s:.3f} s, "
+                lines.append(f"    frames {r.i_first}-{r.i_last} ({r.n_frames}), "
+                             f"t {r.t_first_s:.3f}-{r.t_last_s:.3f} s, "
                              f"{r.duration_s:.3f} s, {'bit-identical' if r.identical else 'near-identical'}")
         if self.truth_nuc_freezes is not None:
             lines.append(f"  simulator truth: {len(self.truth_nuc_freezes)} NUC freeze(s)"
                          + "".join(f" [{a:.3f}, {b:.3f}]" for a, b in self.truth_nuc_freezes))
         n = {lvl: sum(f.level == lvl for f in self.findings) for lvl in ("error", "warning", "repair")}
-        lines.append(f"  {n['error']} error(s), {n['warning']} warning(s), {n['repair']} repair(s): {'OK' if self.ok else 'FAILED'}")
+        lines.append(f"  {n['error']} error(s), {n['warning']} warning(s), {n['repair']} repair(s): "
+                     f"{'OK' if self.ok else 'FAILED'}")
         return "\n".join(lines)
 
 
@@ -124,8 +130,8 @@ def _summary(name: str, path: Path, stamps_ns: np.ndarray, rate_nominal: float |
     d = np.diff(t)
     measured = float(1.0 / np.median(d)) if len(d) and np.median(d) > 0 else None
     n_gaps = int(np.sum(d > GAP_FACTOR / rate_nominal)) if rate_nominal and len(d) else 0
-    return StreamSummary(name, str(path), len(t), float(t[0]), float(t[-1]), float(t[-1] - t[0]), rate_nominal, measured,
-                         n_gaps, float(d.max()) if len(d) else 0.0)
+    return StreamSummary(name, str(path), len(t), float(t[0]), float(t[-1]), float(t[-1] - t[0]), rate_nominal,
+                         measured, n_gaps, float(d.max()) if len(d) else 0.0)
 
 
 def _digest(stream: ImageStream, i: int, stride: int) -> tuple[bytes, np.ndarray] | Finding | None:
@@ -137,7 +143,8 @@ def _digest(stream: ImageStream, i: int, stride: int) -> tuple[bytes, np.ndarray
         img = stream.load(i)
     except DataError as exc:
         return Finding("error", exc.path, _message(exc), exc.line, exc.t_ns)
-    return hashlib.blake2b(np.ascontiguousarray(img).data, digest_size=16).digest(), img[::stride, ::stride].astype(np.float32)
+    digest = hashlib.blake2b(np.ascontiguousarray(img).data, digest_size=16).digest()
+    return digest, img[::stride, ::stride].astype(np.float32)
 
 
 def check_frames(stream: ImageStream, name: str, *, mad_counts: float = FROZEN_MAD_COUNTS,
@@ -184,7 +191,8 @@ def check_frames(stream: ImageStream, name: str, *, mad_counts: float = FROZEN_M
 
 def _message(exc: DataError) -> str:
     """The message of a ``DataError`` without the location prefix its constructor adds."""
-    where = str(exc.path) + (f":{exc.line}" if exc.line is not None else "") + (f" (t={exc.t_ns} ns)" if exc.t_ns is not None else "")
+    where = (str(exc.path) + (f":{exc.line}" if exc.line is not None else "")
+             + (f" (t={exc.t_ns} ns)" if exc.t_ns is not None else ""))
     return str(exc).removeprefix(where + ": ")
 
 
@@ -200,15 +208,18 @@ def _coverage(seq: Sequence) -> list[Finding]:
         g = seq.groundtruth.stamps_s
         if g[0] > t0 / 1e9 + 1e-6 or g[-1] < t1 / 1e9 - 1e-6:
             out.append(Finding("warning", seq.root / "groundtruth.tum",
-                               f"ground truth spans {g[0]:.6f}..{g[-1]:.6f} s but thermal spans {t0 / 1e9:.6f}..{t1 / 1e9:.6f} s"))
+                               f"ground truth spans {g[0]:.6f}..{g[-1]:.6f} s but thermal spans "
+                               f"{t0 / 1e9:.6f}..{t1 / 1e9:.6f} s"))
     return out
 
 
 def _rates(streams: list[StreamSummary]) -> list[Finding]:
     """Warnings for measured rates off the nominal ones (IMU range and saturation are checked on reading)."""
-    return [Finding("warning", Path(st.path), f"measured rate {st.rate_measured_hz:.3f} Hz but sequence.yaml says {st.rate_nominal_hz:g} Hz")
+    return [Finding("warning", Path(st.path),
+                    f"measured rate {st.rate_measured_hz:.3f} Hz but sequence.yaml says {st.rate_nominal_hz:g} Hz")
             for st in streams
-            if st.rate_nominal_hz and st.rate_measured_hz and abs(st.rate_measured_hz / st.rate_nominal_hz - 1) > RATE_TOLERANCE]
+            if st.rate_nominal_hz and st.rate_measured_hz
+            and abs(st.rate_measured_hz / st.rate_nominal_hz - 1) > RATE_TOLERANCE]
 
 
 def validate_sequence(path: str | Path, *, frames: bool = True, mad_counts: float = FROZEN_MAD_COUNTS,
@@ -225,9 +236,11 @@ def validate_sequence(path: str | Path, *, frames: bool = True, mad_counts: floa
         rate = (s.foot_imu or s.imu).rate_hz
         streams.append(_summary("foot_imu", seq.root / "foot_imu" / "data.csv", seq.foot_imu.stamps_ns, rate))
     if seq.wheel is not None:
-        streams.append(_summary("wheel", seq.root / "wheel" / "data.csv", seq.wheel.stamps_ns, s.wheel.rate_hz if s.wheel else None))
+        streams.append(_summary("wheel", seq.root / "wheel" / "data.csv", seq.wheel.stamps_ns,
+                                s.wheel.rate_hz if s.wheel else None))
     if seq.groundtruth is not None:
-        streams.append(_summary("groundtruth", seq.root / "groundtruth.tum", np.round(seq.groundtruth.stamps_s * 1e9).astype(np.int64), None))
+        streams.append(_summary("groundtruth", seq.root / "groundtruth.tum",
+                                np.round(seq.groundtruth.stamps_s * 1e9).astype(np.int64), None))
     findings = list(seq.findings) + _coverage(seq) + _rates(streams)
     frozen: list[FrozenRun] = []
     if frames:

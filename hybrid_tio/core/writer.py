@@ -56,7 +56,7 @@ class SequenceWriter:
         img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if stream == "rgb" else image
         ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 1])
         if not ok:
-            raise IOError(f"could not encode {stream} frame at {t_ns} ns")
+            raise OSError(f"could not encode {stream} frame at {t_ns} ns")
         atomic.write_bytes(data / fname, buf.tobytes())
         rows[int(t_ns)] = fname
 
@@ -92,7 +92,8 @@ class SequenceWriter:
             meta.update(extra)
         if truth is not None:
             meta["truth"] = truth
-        atomic.write_text(self.root / "sequence.yaml", yaml.safe_dump(_plain(meta), sort_keys=False, default_flow_style=None))
+        atomic.write_text(self.root / "sequence.yaml", yaml.safe_dump(_plain(meta), sort_keys=False,
+                                                                      default_flow_style=None))
         return self.root
 
 

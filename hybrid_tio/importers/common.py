@@ -113,10 +113,12 @@ def build_sensors(measured: dict[str, dict], overrides: dict, where: str, report
         given = user.get(name) or {}
         defaulted = [k for k in fields.pop("_defaulted", []) if k not in given]
         if defaulted:
-            report.warnings.append(f"sensors.{name}: {', '.join(defaulted)} not in the data or --sensors; using defaults (docs/format.md)")
+            report.warnings.append(f"sensors.{name}: {', '.join(defaulted)} not in the data or --sensors; using "
+                                   "defaults (docs/format.md)")
         for k in ("rate_hz", "width", "height"):
             if k in given and k in fields and float(given[k]) != float(fields[k]):
-                report.warnings.append(f"sensors.{name}.{k}: --sensors says {given[k]}, the data says {fields[k]}; using --sensors")
+                report.warnings.append(f"sensors.{name}.{k}: --sensors says {given[k]}, the data says {fields[k]}; "
+                                       "using --sensors")
         merged[name] = {**fields, **given}
     try:
         return sensors_from_dict(merged, where)
@@ -133,7 +135,8 @@ def gt_extrinsic(overrides: dict, where: str, report: ImportReport, have_gt: boo
     """``T_gt_body``: pose of the body (IMU) frame in the frame the ground truth tracks (default identity)."""
     if "T_gt_body" not in overrides:
         if have_gt:
-            report.warnings.append("T_gt_body not in --sensors: ground truth is taken as the pose of the body (IMU) frame")
+            report.warnings.append("T_gt_body not in --sensors: ground truth is taken as the pose of the body (IMU) "
+                                   "frame")
         return np.eye(4)
     T = np.asarray(overrides["T_gt_body"], dtype=np.float64)
     if T.shape != (4, 4) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):

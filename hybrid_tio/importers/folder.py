@@ -72,7 +72,8 @@ def euroc_T_BS(meta: dict, path: Path) -> np.ndarray:
 
 
 def read_euroc_groundtruth(path: Path) -> Trajectory:
-    """EuRoC ``state_groundtruth_estimate0/data.csv``: ns, position (m), quaternion w, x, y, z (extra columns ignored)."""
+    """EuRoC ``state_groundtruth_estimate0/data.csv``: ns, position (m), quaternion w, x, y, z (extra columns
+    ignored)."""
     findings: list[Finding] = []
     st, val, ln = read_numeric_csv(path, 8, findings, extra_cols_ok=True)
     if any(f.level == "error" for f in findings):
@@ -169,7 +170,8 @@ class _Frames:
         else:
             img = _rgb_from_bgr(img, where, t_ns, self.report)
         if self.shapes.setdefault(stream, img.shape[:2]) != img.shape[:2]:
-            raise DataError(where, f"frame size {img.shape[1]}x{img.shape[0]} differs from the first frame's", line=line, t_ns=t_ns)
+            raise DataError(where, f"frame size {img.shape[1]}x{img.shape[0]} differs from the first frame's",
+                            line=line, t_ns=t_ns)
         self.w.add_frame(stream, t_ns, img)
 
 
@@ -223,7 +225,8 @@ def import_folder(src: str | Path, out: str | Path, *, layout: Layout = "auto", 
                     cam_d["T_body_sensor"] = (inv_T(T_B_imu) @ euroc_T_BS(meta, folder / "sensor.yaml")).tolist()
                     cam_d["_defaulted"].remove("T_body_sensor")
                 if meta.get("distortion_coefficients") and any(float(c) != 0 for c in meta["distortion_coefficients"]):
-                    report.warnings.append(f"{cam}: lens distortion {meta['distortion_coefficients']} is not applied (frames copied as recorded)")
+                    report.warnings.append(f"{cam}: lens distortion {meta['distortion_coefficients']} is not applied "
+                                           "(frames copied as recorded)")
                 measured[stream] = cam_d
                 report.counts[stream] = len(ystream)
             gt_dir = root / "state_groundtruth_estimate0"
@@ -249,7 +252,8 @@ def import_folder(src: str | Path, out: str | Path, *, layout: Layout = "auto", 
                     files.append(f)
             order = sort_unique(t_ns, "thermal", report)
             for k in order:
-                frames.add("thermal", int(t_ns[k]), _read_image(files[k], stamps, int(lines[k]), int(t_ns[k])), files[k], int(lines[k]))
+                frames.add("thermal", int(t_ns[k]), _read_image(files[k], stamps, int(lines[k]), int(t_ns[k])),
+                           files[k], int(lines[k]))
             h, wd = frames.shapes["thermal"]
             measured["thermal"] = default_camera("thermal", wd, h, measured_rate(t_ns[order]))
             report.counts["thermal"] = len(order)
@@ -264,8 +268,10 @@ def import_folder(src: str | Path, out: str | Path, *, layout: Layout = "auto", 
             report.repairs.append(str(f))
         w.write_imu("imu", st, val[:, 0:3], val[:, 3:6])
         imu_d = default_imu(measured_rate(st))
-        for ours, theirs in (("gyro_noise_density", "gyroscope_noise_density"), ("gyro_random_walk", "gyroscope_random_walk"),
-                             ("accel_noise_density", "accelerometer_noise_density"), ("accel_random_walk", "accelerometer_random_walk")):
+        for ours, theirs in (("gyro_noise_density", "gyroscope_noise_density"),
+                             ("gyro_random_walk", "gyroscope_random_walk"),
+                             ("accel_noise_density", "accelerometer_noise_density"),
+                             ("accel_random_walk", "accelerometer_random_walk")):
             if theirs in imu_meta:
                 imu_d[ours] = float(imu_meta[theirs])
                 imu_d["_defaulted"].remove(ours)

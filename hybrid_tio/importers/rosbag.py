@@ -51,13 +51,15 @@ def decode_image(msg, where: str) -> np.ndarray:
     t = stamp_ns(msg)
     enc = msg.encoding.lower()
     if enc not in ENCODINGS:
-        raise DataError(where, f"unsupported image encoding {msg.encoding!r} (supported: {', '.join(ENCODINGS)})", t_ns=t)
+        raise DataError(where, f"unsupported image encoding {msg.encoding!r} (supported: {', '.join(ENCODINGS)})",
+                        t_ns=t)
     dtype, ch = ENCODINGS[enc]
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     row = w * ch * np.dtype(dtype).itemsize
     data = np.asarray(msg.data, dtype=np.uint8)
     if h == 0 or w == 0 or step < row or data.size < h * step:
-        raise DataError(where, f"image {w}x{h} {enc} with step {step} needs {h * step} bytes, message has {data.size}", t_ns=t)
+        raise DataError(where, f"image {w}x{h} {enc} with step {step} needs {h * step} bytes, message has {data.size}",
+                        t_ns=t)
     rows = np.ascontiguousarray(data[: h * step].reshape(h, step)[:, :row])
     img = rows.view(np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")).reshape(h, w, ch).astype(dtype)
     if ch == 1:
@@ -88,9 +90,11 @@ def _resolve_topics(bag: Path, available: dict[str, str], requested: dict[str, s
                 listing = ", ".join(f"{k} [{v}]" for k, v in sorted(available.items()))
                 raise DataError(bag, f"{stream} topic {topic!r} not in the bag; topics: {listing}")
             continue
-        allowed = {"thermal": IMAGE_TYPES, "rgb": IMAGE_TYPES, "imu": IMU_TYPES, "foot_imu": IMU_TYPES, "gt": GT_TYPES}[stream]
+        allowed = {"thermal": IMAGE_TYPES, "rgb": IMAGE_TYPES, "imu": IMU_TYPES, "foot_imu": IMU_TYPES,
+                   "gt": GT_TYPES}[stream]
         if available[topic] not in allowed:
-            raise DataError(bag, f"{stream} topic {topic!r} has type {available[topic]}, expected {' or '.join(sorted(allowed))}")
+            expected = " or ".join(sorted(allowed))
+            raise DataError(bag, f"{stream} topic {topic!r} has type {available[topic]}, expected {expected}")
         out[stream] = topic
     return out
 
@@ -135,7 +139,9 @@ def import_rosbag(bag: str | Path, out: str | Path, *, thermal_topic: str | None
                     t = stamp_ns(msg)
                     where = f"{bag} [{conn.topic}]"
                     if t <= 0:
-                        raise DataError(where, "header stamp is 0: the driver did not stamp its messages (receive time is never used)")
+                        raise DataError(where,
+                                        "header stamp is 0: the driver did not stamp its messages (receive time is "
+                                        "never used)")
                     last_t = t
                     if stream in frames:
                         img = decode_image(msg, where)
@@ -160,7 +166,8 @@ def import_rosbag(bag: str | Path, out: str | Path, *, thermal_topic: str | None
             raise
         except Exception as exc:  # rosbags' readers raise many types on truncated or corrupt input
             after = f"after header stamp {last_t} ns" if last_t is not None else "before any message was read"
-            raise DataError(bag, f"cannot read bag (truncated or corrupt?) {after}: {type(exc).__name__}: {exc}") from None
+            raise DataError(bag,
+                            f"cannot read bag (truncated or corrupt?) {after}: {type(exc).__name__}: {exc}") from None
 
         measured: dict[str, dict] = {}
         for stream in ("thermal", "rgb"):
@@ -171,7 +178,8 @@ def import_rosbag(bag: str | Path, out: str | Path, *, thermal_topic: str | None
                 if np.any(np.diff(st) < 0):
                     report.repairs.append(f"{stream}: out-of-order frames sorted by header stamp")
                 if repeated[stream]:
-                    report.repairs.append(f"{stream}: {repeated[stream]} frame(s) with a repeated header stamp dropped (first kept)")
+                    report.repairs.append(f"{stream}: {repeated[stream]} frame(s) with a repeated header stamp "
+                                          "dropped (first kept)")
                 h, wd = shapes[stream][:2]
                 measured[stream] = default_camera(stream, wd, h, measured_rate(np.sort(st)))
                 report.counts[stream] = len(st)
@@ -179,7 +187,8 @@ def import_rosbag(bag: str | Path, out: str | Path, *, thermal_topic: str | None
             if stream in topics:
                 arr = np.array(imu[stream], dtype=np.float64).reshape(-1, 7)
                 if len(arr) < 2:
-                    raise DataError(bag, f"{stream} topic {topics[stream]!r} has {len(arr)} message(s); need at least 2")
+                    raise DataError(bag,
+                                    f"{stream} topic {topics[stream]!r} has {len(arr)} message(s); need at least 2")
                 st = np.array([r[0] for r in imu[stream]], dtype=np.int64)
                 keep = sort_unique(st, stream, report)
                 bad = ~np.all(np.isfinite(arr[keep, 1:]), axis=1)
@@ -206,5 +215,6 @@ def import_rosbag(bag: str | Path, out: str | Path, *, thermal_topic: str | None
 
 def _rgb(img: np.ndarray, where: str, t_ns: int) -> np.ndarray:
     if img.ndim != 3 or img.dtype != np.uint8:
-        raise DataError(where, f"RGB topic must carry rgb8 or bgr8 images, got shape {img.shape} {img.dtype}", t_ns=t_ns)
+        raise DataError(where, f"RGB topic must carry rgb8 or bgr8 images, got shape {img.shape} {img.dtype}",
+                        t_ns=t_ns)
     return img
