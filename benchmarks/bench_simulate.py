@@ -35,7 +35,8 @@ REPO = Path(__file__).resolve().parents[1]
 class _StageTimer:
     """Accumulates the CPU time spent in stage functions, patched in for the duration of a ``with`` block."""
 
-    STAGES: ClassVar[dict[str, tuple[object, str]]] = {"raycast": (sim_mod, "cast"), "thermal_render": (sim_mod.ThermalCamera, "render"),
+    STAGES: ClassVar[dict[str, tuple[object, str]]] = {"raycast": (sim_mod, "cast"),
+                                                       "thermal_render": (sim_mod.ThermalCamera, "render"),
               "rgb_render": (sim_mod.RgbCamera, "render"), "png_write": (sim_mod.SequenceWriter, "add_frame")}
 
     def __init__(self) -> None:

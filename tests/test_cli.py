@@ -32,7 +32,7 @@ def test_every_registered_command_loads_and_has_help():
 
 def test_a_command_whose_module_is_gone_is_an_error_not_silently_missing(monkeypatch, capsys):
     monkeypatch.setitem(COMMANDS, "ghost", "hybrid_tio.app.commands.ghost:ghost")
-    with pytest.raises(CommandLoadError, match="'ghost' cannot be loaded.*ModuleNotFoundError"):
+    with pytest.raises(CommandLoadError, match=r"'ghost' cannot be loaded.*ModuleNotFoundError"):
         LazyGroup._load("ghost")
     code, _, err = run_cli(["--help"], capsys)
     assert code == 1 and "command 'ghost' cannot be loaded" in err
@@ -42,7 +42,8 @@ def test_a_command_whose_module_is_gone_is_an_error_not_silently_missing(monkeyp
 
 
 def test_data_error_becomes_message_not_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "hybrid_tio.app.cli", "run", "--mode", "imu", "--sequence", str(tmp_path),
+    proc = subprocess.run([sys.executable, "-m", "hybrid_tio.app.cli", "run", "--mode", "imu", "--sequence",
+                           str(tmp_path),
                            "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert proc.returncode == 2
     assert "sequence.yaml not found" in proc.stderr
@@ -83,7 +84,8 @@ def test_graph_that_fuses_no_measurement_is_failed_and_exits_1(tmp_path, capsys)
     assert any(e["type"] == "warning" and "not one relative pose was fused" in e["message"] for e in rec["events"])
 
 
-@pytest.mark.parametrize("override, field", [("smoother.lag_s=-1", "smoother.lag_s"), ("relpose.robust_k=0", "relpose.robust_k"),
+@pytest.mark.parametrize("override, field",
+                         [("smoother.lag_s=-1", "smoother.lag_s"), ("relpose.robust_k=0", "relpose.robust_k"),
                                              ("relpose.chi2_gate=-3", "relpose.chi2_gate")])
 def test_out_of_range_override_is_a_config_error_naming_the_field(override, field, tmp_path, capsys):
     seq = write_tiny_sequence(tmp_path / "seq")

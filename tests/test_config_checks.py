@@ -33,7 +33,8 @@ def test_graph_override_out_of_range_names_the_field(key, value):
 
 
 def test_in_range_edges_are_accepted():
-    cfg = graph_config_from_params({"relpose.chi2_gate": "null", "relpose.gate_holdoff_s": 0, "standstill.min_fraction": 1,
+    cfg = graph_config_from_params({"relpose.chi2_gate": "null", "relpose.gate_holdoff_s": 0,
+                                    "standstill.min_fraction": 1,
                                     "relpose.gate_max_consecutive": 0, "smoother.lag_margin_s": 0})
     assert cfg.relpose.chi2_gate is None and cfg.standstill.min_fraction == 1.0
 

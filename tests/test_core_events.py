@@ -44,7 +44,8 @@ def test_one_name_per_kind_of_event():
     values = {t.value for t in EventType}
     assert all(t.value == t.name.lower() for t in EventType)
     assert {"recovery", "imu_saturated", "imu_gap", "imu_gap_cut", "wheel_samples_dropped"} <= values
-    assert not {"smoother_restart", "imu_saturation", "recovery_failed", "imu_error", "input_finding"} & values  # the drifted names
+    drifted = {"smoother_restart", "imu_saturation", "recovery_failed", "imu_error", "input_finding"}
+    assert not drifted & values
 
 
 def test_every_event_type_is_documented_in_the_run_json_schema():

@@ -22,7 +22,8 @@ ORACLE = "0.002,0.005"
 
 @pytest.fixture(scope="module")
 def sim_seq(tmp_path_factory):
-    cfg = SimConfig(duration_s=10.0, time_offset_imu_s=1.5, seed=3, cameras=CameraRigConfig(width=32, height=24, write_rgb=False))
+    cfg = SimConfig(duration_s=10.0, time_offset_imu_s=1.5, seed=3,
+                    cameras=CameraRigConfig(width=32, height=24, write_rgb=False))
     return simulate_sequence(cfg, tmp_path_factory.mktemp("sim") / "seq", progress=False)
 
 
@@ -112,16 +113,18 @@ def test_sequence_without_imu_is_a_clear_error(sim_seq, tmp_path):
     seq_dir = tmp_path / "noimu"
     shutil.copytree(sim_seq, seq_dir)
     shutil.rmtree(seq_dir / "imu")
-    with pytest.raises(DataError, match="imu/data.csv"):
+    with pytest.raises(DataError, match=r"imu/data\.csv"):
         run("graph", seq_dir, tmp_path / "out", RunOptions(oracle=ORACLE))
 
 
 def test_params_override_and_reject_unknown_keys():
     cfg = graph_config_from_params({"smoother.lag_s": 3.0, "relpose.robust": "huber"})
     assert cfg.smoother.lag_s == 3.0 and cfg.relpose.robust == "huber"
-    cli = graph_config_from_params({"smoother.lag_s": "3", "relpose.chi2_gate": "null", "nuc.enabled": "false", "nuc.action": "inflate"})
-    assert cli.smoother.lag_s == 3.0 and cli.relpose.chi2_gate is None and cli.nuc.enabled is False and cli.nuc.action == "inflate"
-    with pytest.raises(ConfigError, match="smoother.lagg"):
+    cli = graph_config_from_params({"smoother.lag_s": "3", "relpose.chi2_gate": "null", "nuc.enabled": "false",
+                                    "nuc.action": "inflate"})
+    assert cli.smoother.lag_s == 3.0 and cli.relpose.chi2_gate is None
+    assert cli.nuc.enabled is False and cli.nuc.action == "inflate"
+    with pytest.raises(ConfigError, match=r"smoother\.lagg"):
         graph_config_from_params({"smoother.lagg": 3.0})
     with pytest.raises(ConfigError):
         graph_config_from_params({"relpose.robust": "tukey"})
@@ -141,8 +144,10 @@ def tiny_bundle(tmp_path_factory):
     cfg = tiny_model_config()
     torch.manual_seed(0)
     folder = tmp_path_factory.mktemp("model")
-    norm = Normalisation(16000.0, 400.0, [128.0] * 3, [40.0] * 3, [0.0] * 3 + [0.0, 0.0, 9.8] + [0.013], [0.5] * 6 + [0.01])
-    save_bundle(folder, BundleConfig(model=cfg, data=DataConfig(target_fps=5.0)), build(cfg), norm, build(cfg, teacher=True))
+    norm = Normalisation(16000.0, 400.0, [128.0] * 3, [40.0] * 3, [0.0] * 3 + [0.0, 0.0, 9.8] + [0.013],
+                         [0.5] * 6 + [0.01])
+    save_bundle(folder, BundleConfig(model=cfg, data=DataConfig(target_fps=5.0)), build(cfg), norm,
+                build(cfg, teacher=True))
     return folder
 
 
@@ -155,5 +160,5 @@ def test_network_source_feeds_the_graph_and_size_mismatch_is_named(tiny_bundle, 
     assert rec["status"] == "ok" and rec["model"] == str(tiny_bundle) and len(meas) == 14  # 15 Hz at stride 3
     assert rec["keyframes"] >= len(meas) + 1
     small = write_moving_sequence(tmp_path / "small", seconds=1.0, width=32, height=24)
-    with pytest.raises(DataError, match="32x24.*64x48"):
+    with pytest.raises(DataError, match=r"32x24.*64x48"):
         run("graph", small, tmp_path / "out2", RunOptions(model=tiny_bundle))

@@ -30,7 +30,9 @@ def test_mismatched_variant_names_the_tensors(tmp_path):
     cfg = tiny_model_config("all_sf")
     checkpoint.save_weights(tmp_path / "w.safetensors", DeepTIO(cfg), cfg)
     other = tiny_model_config("all")
-    with pytest.raises(DataError, match=r"w.safetensors: checkpoint does not match the model: missing \[\], unexpected \['fusion.masks.weight'\]"):
+    with pytest.raises(DataError,
+                       match=r"w\.safetensors: checkpoint does not match the model: "
+                             r"missing \[\], unexpected \['fusion\.masks\.weight'\]"):
         checkpoint.load_weights(tmp_path / "w.safetensors", DeepTIO(other), other)
 
 
@@ -42,7 +44,8 @@ def test_mismatched_shapes_and_input_size(tmp_path):
         checkpoint.load_weights(tmp_path / "w.safetensors", DeepTIO(wide), wide)
     import dataclasses
     bigger = dataclasses.replace(cfg, regressor_hidden=16)
-    with pytest.raises(DataError, match=r"tensor regressor.lstm.weight_ih_l0 has shape \(32, 36\), the model needs \(64, 36\)"):
+    with pytest.raises(DataError,
+                       match=r"tensor regressor.lstm.weight_ih_l0 has shape \(32, 36\), the model needs \(64, 36\)"):
         checkpoint.load_weights(tmp_path / "w.safetensors", DeepTIO(bigger), bigger)
 
 

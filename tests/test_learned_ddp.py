@@ -13,9 +13,10 @@ from safetensors.torch import load_file
 
 from tests.support.sequences import write_suite
 
-TINY = ["model.width=64", "model.height=48", "model.encoder.channels=[4,4,8,8,8,8,8,8,8]", "model.encoder.pooled_cols=1",
-        "model.imu_samples=5", "model.imu_hidden=4", "model.regressor_hidden=8", "model.head_dims=[8]", "model.dropout=0.0",
-        "data.cut_length=4", "teacher.optimizer=sgd", "teacher.lr=0.05", "teacher.batch_cuts=4", "teacher.epochs=2", "max_cuts_per_epoch=8"]
+TINY = ["model.width=64", "model.height=48", "model.encoder.channels=[4,4,8,8,8,8,8,8,8]",
+        "model.encoder.pooled_cols=1", "model.imu_samples=5", "model.imu_hidden=4", "model.regressor_hidden=8",
+        "model.head_dims=[8]", "model.dropout=0.0", "data.cut_length=4", "teacher.optimizer=sgd", "teacher.lr=0.05",
+        "teacher.batch_cuts=4", "teacher.epochs=2", "max_cuts_per_epoch=8"]
 
 
 def _train(cmd_prefix: list[str], suite: Path, out: Path) -> None:
@@ -31,8 +32,9 @@ def _train(cmd_prefix: list[str], suite: Path, out: Path) -> None:
 def test_two_process_ddp_matches_one_process(tmp_path):
     suite = write_suite(tmp_path / "suite", seconds=4.0, rgb=True)
     _train([sys.executable], suite, tmp_path / "one")
-    _train([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"], suite, tmp_path / "two")
-    a, b = load_file(str(tmp_path / "one" / "teacher.safetensors")), load_file(str(tmp_path / "two" / "teacher.safetensors"))
+    _train([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"], suite,
+           tmp_path / "two")
+    a, b = (load_file(str(tmp_path / run / "teacher.safetensors")) for run in ("one", "two"))
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=1e-4, atol=1e-6, msg=k)
     one, two = _val(tmp_path / "one"), _val(tmp_path / "two")

@@ -27,7 +27,8 @@ def test_turn_through_180_deg_has_no_wrap():
     np.testing.assert_allclose(y[:, 5], np.radians(10.0), atol=1e-9)
     np.testing.assert_allclose(y[:, 3:5], 0.0, atol=1e-9)
     # in a forward camera frame the same turn is a constant rotation about -y, still with no jump
-    yc = labels_between(gt, np.arange(len(yaws) - 1, dtype=float), np.arange(1, len(yaws), dtype=float), make_T(R_BC, [0.1, 0, 0]))
+    yc = labels_between(gt, np.arange(len(yaws) - 1, dtype=float), np.arange(1, len(yaws), dtype=float),
+                        make_T(R_BC, [0.1, 0, 0]))
     np.testing.assert_allclose(yc[:, 4], -np.radians(10.0), atol=1e-9)
 
 

@@ -76,7 +76,8 @@ def test_wrong_bit_depth_channels_or_size(seq, capsys, img, match):
 def test_non_monotonic_and_duplicate_timestamps(seq, capsys):
     imu = seq / "imu" / "data.csv"
     edit_lines(imu, lambda L: L[:10] + [L[11], L[10]] + L[12:])
-    with pytest.raises(DataError, match=r"imu/data.csv:12 \(t=990000000 ns\): non-monotonic timestamp 990000000 after 1000000000"):
+    with pytest.raises(DataError,
+                       match=r"imu/data.csv:12 \(t=990000000 ns\): non-monotonic timestamp 990000000 after 1000000000"):
         Sequence.open(seq)
     code, _, err = run_cli(["validate", str(seq)], capsys)
     assert code == 2 and "imu/data.csv:12" in err and "non-monotonic" in err
@@ -96,7 +97,7 @@ def test_duplicated_imu_row_is_a_reported_repair(seq, capsys):
     code, out, err = run_cli(["validate", str(seq)], capsys)
     assert code == 0 and "1 repair(s)" in out and "dropped 1 duplicated row" in err
     edit_lines(seq / "imu" / "data.csv", lambda L: L[:6] + [L[5].replace(",0,", ",0.5,", 1)] + L[7:])
-    with pytest.raises(DataError, match="imu/data.csv:7 .*duplicate timestamp with different values"):
+    with pytest.raises(DataError, match=r"imu/data\.csv:7 .*duplicate timestamp with different values"):
         Sequence.open(seq)
 
 
@@ -189,7 +190,8 @@ def test_an_unparsable_value_names_its_column(seq):
         Sequence.open(seq)
 
 
-@pytest.mark.parametrize("field,value", [("rate_hz", "fast"), ("gyro_noise_density", "[1, 2]"), ("saturation_accel", "true")])
+@pytest.mark.parametrize("field,value",
+                         [("rate_hz", "fast"), ("gyro_noise_density", "[1, 2]"), ("saturation_accel", "true")])
 def test_a_bad_sensor_field_names_the_field_and_its_line(seq, capsys, field, value):
     yml = seq / "sequence.yaml"
     lines = yml.read_text().splitlines()
@@ -216,7 +218,8 @@ def test_unusable_imu_rows_are_dropped_and_become_input_events(seq):
     events = [e.to_dict() for e in s.input_events()]
     csv = seq / "imu" / "data.csv"
     assert events == [
-        {"type": "imu_samples_dropped", "t_s": 0.95, "t_end_s": 0.96, "message": f"{csv}:7", "stream": "imu", "samples": 2,
+        {"type": "imu_samples_dropped", "t_s": 0.95, "t_end_s": 0.96, "message": f"{csv}:7", "stream": "imu",
+         "samples": 2,
          "reason": "beyond the sensor range"},
         {"type": "imu_samples_dropped", "t_s": 1.01, "message": f"{csv}:13", "stream": "imu", "samples": 1,
          "reason": "non-finite value"},
@@ -226,6 +229,7 @@ def test_unusable_imu_rows_are_dropped_and_become_input_events(seq):
 
 def test_a_long_imu_hole_is_an_input_event(tmp_path):
     seq = write_tiny_sequence(tmp_path / "s", n_frames=40)
-    edit_lines(seq / "imu" / "data.csv", lambda L: [x for x in L if x.startswith("#") or not 2e9 < int(x.split(",")[0]) < 4e9])
+    edit_lines(seq / "imu" / "data.csv",
+               lambda L: [x for x in L if x.startswith("#") or not 2e9 < int(x.split(",")[0]) < 4e9])
     assert [e.to_dict() for e in Sequence.open(seq).input_events()] == [
         {"type": "imu_gap", "t_s": 2.0, "t_end_s": 4.0, "stream": "imu", "duration_s": 2.0}]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -81,7 +82,7 @@ def office_view():
     scene = build_scene("office", np.random.default_rng(21))
     route = scene.route(np.random.default_rng(22), 40.0)
     best = None
-    for a, b in zip(route[:-1], route[1:]):
+    for a, b in itertools.pairwise(route):
         yaw = np.arctan2(b[1] - a[1], b[0] - a[0])
         T = make_T(R_from_euler(np.array([0.0, 0.05, yaw])) @ R_LOOK_X, np.array([a[0], a[1], 1.5]))
         hit = cast(scene, T, K, W, H, 0.0)
@@ -129,7 +130,7 @@ def test_planck_radiometry_matches_slope_and_offset():
 
 
 def test_netd_measured_from_two_frames_matches_config():
-    room, hit = _room_view(296.0)
+    room, _ = _room_view(296.0)
     cfg = dataclasses.replace(ThermalCameraConfig(), nuc_interval_s=(1e4, 1e4))  # full fixed pattern, no NUC
     cam = ThermalCamera(cfg, dataclasses.replace(SENSOR, width=128, height=96), np.random.default_rng(1), 10.0)
     h2 = cast(room, make_T(R_LOOK_X, np.array([1.0, 2.0, 1.5])), SENSOR.K * [[2], [2], [1]], 128, 96, 0.0)
@@ -169,7 +170,7 @@ def test_offset_drift_grows_linearly_since_nuc_and_resets():
     cfg = dataclasses.replace(CLEAN, netd_k=0.0, drift_counts_per_s_since_nuc=20.0, nuc_interval_s=(8.0, 8.0),
                               nuc_freeze_s=(0.5, 0.5))
     cam = ThermalCamera(cfg, SENSOR, np.random.default_rng(3), 30.0)
-    a0, b0 = cam.nuc_freezes[0]
+    _, b0 = cam.nuc_freezes[0]
     t = np.arange(1, 30 * 15) / 15.0
     level = {ti: cam.render(ti, hit, room).astype(np.float64).mean() for ti in t}
     after = [ti for ti in t if b0 <= ti < b0 + 6.0]
@@ -203,7 +204,7 @@ def test_render_requires_increasing_time():
 
 
 def test_smoke_kills_rgb_contrast_but_not_thermal(office_view):
-    scene, T, hit = office_view
+    scene, _, hit = office_view
     imgs = {}
     for smoke in (0.0, 1.0):
         rgb = RgbCamera(RgbCameraConfig(), SENSOR, np.random.default_rng(4), "benign", smoke)
@@ -237,7 +238,7 @@ def test_smoke_is_beer_lambert_with_airlight():
 
 
 def test_dark_condition_lowers_mean_and_raises_relative_noise(office_view):
-    scene, T, hit = office_view
+    scene, _, hit = office_view
     stats = {}
     for cond in ("benign", "dark"):
         cam = RgbCamera(RgbCameraConfig(), SENSOR, np.random.default_rng(8), cond, 0.0)
@@ -251,7 +252,7 @@ def test_dark_condition_lowers_mean_and_raises_relative_noise(office_view):
 
 
 def test_thermal_is_low_texture_rgb_is_rich(office_view):
-    scene, T, hit = office_view
+    scene, _, hit = office_view
     th_cam = ThermalCamera(ThermalCameraConfig(), SENSOR, np.random.default_rng(1), 10.0)
     rgb_cam = RgbCamera(RgbCameraConfig(), SENSOR, np.random.default_rng(1), "benign", 0.0)
     th, rgb = th_cam.render(1.0, hit, scene), rgb_cam.render(1.0, hit, scene)
@@ -262,7 +263,7 @@ def test_thermal_is_low_texture_rgb_is_rich(office_view):
     # noise-free structure along a walk: few trackable corners in the temperature field, many in the albedo
     route = scene.route(np.random.default_rng(22), 40.0)
     counts = []
-    for a, b in list(zip(route[:-1], route[1:]))[:6]:
+    for a, b in list(itertools.pairwise(route))[:6]:
         yaw = np.arctan2(b[1] - a[1], b[0] - a[0])
         view = make_T(R_from_euler(np.array([0.0, 0.05, yaw])) @ R_LOOK_X, np.array([a[0], a[1], 1.5]))
         h = cast(scene, view, K, W, H, 0.0)
@@ -273,7 +274,7 @@ def test_thermal_is_low_texture_rgb_is_rich(office_view):
 
 
 def test_cameras_are_deterministic_under_seed(office_view):
-    scene, T, hit = office_view
+    scene, _, hit = office_view
 
     def run():
         th = ThermalCamera(ThermalCameraConfig(), SENSOR, np.random.default_rng(7), 10.0)
@@ -344,10 +345,10 @@ def test_image_stats_known_answers():
 
 def test_impossible_configs_name_the_field():
     from hybrid_tio.core.errors import ConfigError
-    with pytest.raises(ConfigError, match="ThermalCameraConfig.nuc_freeze_s"):
+    with pytest.raises(ConfigError, match=r"ThermalCameraConfig\.nuc_freeze_s"):
         ThermalCamera(dataclasses.replace(CLEAN, nuc_interval_s=(1.0, 2.0), nuc_freeze_s=(0.5, 1.5)), SENSOR,
                       np.random.default_rng(0), 10.0)
-    with pytest.raises(ConfigError, match="ThermalCameraConfig.netd_k"):
+    with pytest.raises(ConfigError, match=r"ThermalCameraConfig\.netd_k"):
         ThermalCamera(dataclasses.replace(CLEAN, netd_k=-0.01), SENSOR, np.random.default_rng(0), 10.0)
-    with pytest.raises(ConfigError, match="RgbCameraConfig.min_gain"):
+    with pytest.raises(ConfigError, match=r"RgbCameraConfig\.min_gain"):
         RgbCamera(RgbCameraConfig(min_gain=10.0), SENSOR, np.random.default_rng(0), "benign", 0.0)

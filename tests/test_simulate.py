@@ -31,7 +31,8 @@ def handheld(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory):
-    return Sequence.open(simulate_sequence(_cfg(platform="robot", scenario="lab", condition="dark"), tmp_path_factory.mktemp("rb") / "seq"))
+    return Sequence.open(simulate_sequence(_cfg(platform="robot", scenario="lab", condition="dark"),
+                                           tmp_path_factory.mktemp("rb") / "seq"))
 
 
 def _gyro_error_deg(seq, t0_ns, t1_ns, offset_ns):
@@ -56,7 +57,8 @@ def test_handheld_sequence_has_all_streams(handheld):
     np.testing.assert_allclose(np.diff(s.imu.stamps_ns), 5_000_000)
     # ground truth covers the camera span at >= 100 Hz
     gt = s.groundtruth
-    assert gt.stamps_s[0] == pytest.approx(s.thermal.stamps_ns[0] / 1e9) and gt.stamps_s[-1] >= s.thermal.stamps_ns[-1] / 1e9 - 1e-6
+    assert gt.stamps_s[0] == pytest.approx(s.thermal.stamps_ns[0] / 1e9)
+    assert gt.stamps_s[-1] >= s.thermal.stamps_ns[-1] / 1e9 - 1e-6
     assert np.median(np.diff(gt.stamps_s)) <= 0.01
     assert not [f for f in s.findings if f.level == "error"]
     # camera mounts: thermal looks along body +x, RGB 2.5 cm to its right (body -y)
@@ -81,7 +83,8 @@ def test_time_offset_applied_exactly_and_imu_covers_cameras(handheld):
 
 def test_truth_records(handheld, robot):
     t = handheld.truth
-    for key in ("time_offset_imu_s", "nuc_freezes", "imu", "smoke_density_per_m", "stationary", "scenario", "seed", "condition", "files"):
+    for key in ("time_offset_imu_s", "nuc_freezes", "imu", "smoke_density_per_m", "stationary", "scenario", "seed",
+                "condition", "files"):
         assert key in t
     assert len(t["imu"]["gyro_bias"]) == 3 and len(t["foot_imu"]["accel_bias"]) == 3
     bias = np.loadtxt(handheld.root / t["imu"]["file"], delimiter=",")
@@ -152,8 +155,9 @@ def test_mini_suite_runs_resumes_and_writes_manifest(tmp_path):
 
 def test_cli_simulate_writes_a_sequence(tmp_path):
     out = tmp_path / "cli"
-    res = CliRunner().invoke(simulate_cmd, ["--scenario", "office", "--platform", "robot", "--duration", "1", "--seed", "3",
-                                        "--size", "16x12", "--thermal-rate", "4", "--time-offset", "1.2", "--out", str(out)])
+    res = CliRunner().invoke(simulate_cmd, ["--scenario", "office", "--platform", "robot", "--duration", "1",
+                                            "--seed", "3", "--size", "16x12", "--thermal-rate", "4",
+                                            "--time-offset", "1.2", "--out", str(out)])
     assert res.exit_code == 0, res.output
     s = Sequence.open(out)
     assert s.thermal.load(0).shape == (12, 16) and len(s.thermal) == 5 and s.truth["time_offset_imu_s"] == 1.2
@@ -205,7 +209,8 @@ def test_bad_configs_are_rejected_with_the_field_named(tmp_path):
 
 
 def test_negative_time_offset_keeps_stamps_positive_and_covers_cameras(tmp_path):
-    s = Sequence.open(simulate_sequence(_cfg(duration_s=1.0, time_offset_imu_s=-1.25, cameras=replace(TINY, write_rgb=False)), tmp_path / "n"))
+    s = Sequence.open(simulate_sequence(_cfg(duration_s=1.0, time_offset_imu_s=-1.25,
+                                             cameras=replace(TINY, write_rgb=False)), tmp_path / "n"))
     assert s.rgb is None and s.sensors.rgb is None
     assert s.imu.stamps_ns[0] >= 0 and s.foot_imu.stamps_ns[0] >= 0
     assert s.imu.stamps_ns[0] <= s.thermal.stamps_ns[0] and s.imu.stamps_ns[-1] >= s.thermal.stamps_ns[-1]

@@ -91,7 +91,8 @@ def test_rerun_reuses_models_and_runs(study):
 def test_ablation_with_the_same_cache_reuses_the_single_rate_model(study):
     out, cfg, _, _ = study
     suite = Path(study[2]["data"])
-    acfg = AblationStudyConfig(budget=cfg.budget, train=cfg.train, variants=["all_sf"], table1=False, graph=False, plots=False)
+    acfg = AblationStudyConfig(budget=cfg.budget, train=cfg.train, variants=["all_sf"], table1=False, graph=False,
+                               plots=False)
     res = run_ablation(suite, out / "ablation", acfg, train_cache=out / "train")
     assert res["units_trained"] == 0 and set(res["training"]) == {"shared_huber", "all_sf"}
 
@@ -104,5 +105,6 @@ def test_cli_rejects_bad_gaps_and_unknown_variants(tmp_path):
     (tmp_path / "d").mkdir()
     r = CliRunner().invoke(rate, ["--data", str(tmp_path / "d"), "--out", str(tmp_path / "o"), "--gaps", "1,two"])
     assert r.exit_code == 2 and "--gaps" in r.output
-    r = CliRunner().invoke(ablation, ["--data", str(tmp_path / "d"), "--out", str(tmp_path / "o"), "--variants", "imu,bogus"])
+    r = CliRunner().invoke(ablation,
+                           ["--data", str(tmp_path / "d"), "--out", str(tmp_path / "o"), "--variants", "imu,bogus"])
     assert isinstance(r.exception, ConfigError) and "bogus" in str(r.exception)

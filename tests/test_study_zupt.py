@@ -67,15 +67,18 @@ def fake_imu(seq, opts):
 
 
 def _sequence(root, name, tags, truth, platform="handheld"):
-    sensors = Sensors(thermal=CameraSensor(rate_hz=10.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0], radiometry=Radiometry()),
-                      imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5, accel_noise_density=1e-3, accel_random_walk=1e-4))
+    sensors = Sensors(thermal=CameraSensor(rate_hz=10.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0],
+                                           radiometry=Radiometry()),
+                      imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5,
+                                    accel_noise_density=1e-3, accel_random_walk=1e-4))
     w = SequenceWriter(root, name=name, platform=platform, sensors=sensors)
     t = 0.5 + 0.1 * np.arange(41)
     w.add_frame("thermal", int(0.5e9), np.full((6, 8), 16000, np.uint16))
     imu_t = np.arange(int(0.4e9), int(4.6e9), 10_000_000, dtype=np.int64)
     w.write_imu("imu", imu_t, np.zeros((len(imu_t), 3)), np.tile([0, 0, 9.80665], (len(imu_t), 1)))
     a = np.linspace(0, 2.0, len(t))
-    w.write_groundtruth(Trajectory(t, np.array([make_T(so3_exp([0, 0, x]), [np.cos(x), np.sin(x), 0.1 * x]) for x in a])))
+    poses = np.array([make_T(so3_exp([0, 0, x]), [np.cos(x), np.sin(x), 0.1 * x]) for x in a])
+    w.write_groundtruth(Trajectory(t, poses))
     return w.close(tags=tags, truth=truth)
 
 
@@ -114,8 +117,10 @@ def _helix(n=60):
 def test_shape_similarity_of_itself_is_perfect():
     p = _traj(_helix())
     s = sz.shape_similarity(p, p, 0.01)
-    assert s["n_matched"] == 60 and s["rms_se3_m"] == pytest.approx(0, abs=1e-12) and s["rms_sim3_m"] == pytest.approx(0, abs=1e-12)
-    assert s["similarity"] == pytest.approx(1.0) and s["rigid_similarity"] == pytest.approx(1.0) and s["scale"] == pytest.approx(1.0)
+    assert s["n_matched"] == 60
+    assert s["rms_se3_m"] == pytest.approx(0, abs=1e-12) and s["rms_sim3_m"] == pytest.approx(0, abs=1e-12)
+    assert s["similarity"] == pytest.approx(1.0) and s["rigid_similarity"] == pytest.approx(1.0)
+    assert s["scale"] == pytest.approx(1.0)
 
 
 def test_shape_similarity_of_scaled_rotated_shifted_copy():
@@ -135,7 +140,8 @@ def test_shape_similarity_of_an_ellipse_against_a_circle():
     s = sz.shape_similarity(_traj(p), _traj(p * [a, 1, 1]), 0.01)
     scale = (a + 1) / (a**2 + 1)
     rms = np.sqrt(r**2 / 2 * ((1 - scale * a) ** 2 + (1 - scale) ** 2))
-    assert s["scale"] == pytest.approx(scale) and s["rms_sim3_m"] == pytest.approx(rms) and s["spread_m"] == pytest.approx(r)
+    assert s["scale"] == pytest.approx(scale) and s["rms_sim3_m"] == pytest.approx(rms)
+    assert s["spread_m"] == pytest.approx(r)
     assert s["similarity"] == pytest.approx(1 - np.sqrt(0.1)) and s["disparity"] == pytest.approx(0.1)
 
 
@@ -152,7 +158,8 @@ def test_shape_similarity_associates_in_time():
 
 def test_interval_scores_known_answers():
     s = sz.interval_scores([(1.0, 1.5), (3.0, 4.0)], [tuple(x) for x in STILL])
-    assert s["overlap_s"] == pytest.approx(1.0) and s["precision"] == pytest.approx(2 / 3) and s["recall"] == pytest.approx(2 / 3)
+    assert s["overlap_s"] == pytest.approx(1.0)
+    assert s["precision"] == pytest.approx(2 / 3) and s["recall"] == pytest.approx(2 / 3)
     merged = sz.interval_scores([(0.0, 2.0), (1.0, 3.0)], [(0.0, 3.0)])  # overlapping detections count once
     assert merged["detected_s"] == 3.0 and merged["precision"] == 1.0 and merged["recall"] == 1.0
     none = sz.interval_scores([], [(0.0, 1.0)])
@@ -165,7 +172,8 @@ def test_interval_scores_known_answers():
 def test_study_tables_shape_failures_and_cache(data, tmp_path, monkeypatch):
     out = tmp_path / "out"
     res = sz.run_study(data, None, out)
-    assert [s["sequence"] for s in res["sequences"]] == ["hall_smoke", "tagged"]  # smoke by truth or tag; hand-held only
+    # smoke by truth or tag; hand-held only
+    assert [s["sequence"] for s in res["sequences"]] == ["hall_smoke", "tagged"]
     names = ["hybrid-tio graph", "DeepTIO", "ZUPT INS (foot)", "VIO (RGB)"]
     assert all(res["tables"][k]["columns"] == names for k in ("ate_se3_m", "ate_percent", "ate_sim3_m"))
 
@@ -182,7 +190,8 @@ def test_study_tables_shape_failures_and_cache(data, tmp_path, monkeypatch):
     assert vio["status"] == "lost" and vio["ate_se3_m"] == approx(0)
 
     shape = seq["shape"]  # the ZUPT track (0.8 x truth) aligned onto each trajectory
-    assert shape["hybrid-tio graph"]["similarity"] == approx(1.0) and shape["hybrid-tio graph"]["scale"] == approx(1.1 / 0.8)
+    graph = shape["hybrid-tio graph"]
+    assert graph["similarity"] == approx(1.0) and graph["scale"] == approx(1.1 / 0.8)
     assert shape["hybrid-tio graph"]["rigid_similarity"] == approx(0.8 / 1.1)
     assert shape["ground truth"]["rigid_similarity"] == approx(0.8)
     assert shape["DeepTIO"]["status"] == "n/a" and "failed" in shape["DeepTIO"]["error"]
@@ -191,7 +200,8 @@ def test_study_tables_shape_failures_and_cache(data, tmp_path, monkeypatch):
     md = (out / "zupt.md").read_text()
     row = f"| hall_smoke (smoke) | {0.1 * spread:.4f} | failed | {0.2 * spread:.4f} | **0.0000**† |"
     assert row in md
-    assert f"| ATE (% of distance) | {100 * 0.1 * spread / length:.2f} | failed | {100 * 0.2 * spread / length:.2f} | 0.00† |" in md
+    ate_pct = [f"{100 * k * spread / length:.2f}" for k in (0.1, 0.2)]
+    assert f"| ATE (% of distance) | {ate_pct[0]} | failed | {ate_pct[1]} | 0.00† |" in md
     assert "| sim3 scale | 0.909 | failed | 1.250 | 1.000† |" in md
     assert "- DeepTIO on hall_smoke: failed — FileNotFoundError: model folder models/compact not found" in md
     assert "similarity = 1 - RMS sim3 / spread" in md and "foot" in md.split("## Caveats")[1]
@@ -209,7 +219,8 @@ def test_study_tables_shape_failures_and_cache(data, tmp_path, monkeypatch):
 
 
 def test_benign_contrast_and_extra_columns(data, tmp_path):
-    res = sz.run_study(data, None, tmp_path / "o", sz.ZuptStudyConfig(conditions=["smoke", "benign"], extras=True, plots=False))
+    res = sz.run_study(data, None, tmp_path / "o",
+                       sz.ZuptStudyConfig(conditions=["smoke", "benign"], extras=True, plots=False))
     assert res["tables"]["ate_se3_m"]["rows"] == ["hall (benign)", "hall_smoke (smoke)", "tagged (smoke)"]
     assert res["tables"]["ate_se3_m"]["columns"][-2:] == ["graph, no standstill", "IMU only"]
     m = res["sequences"][0]["methods"]
@@ -221,8 +232,10 @@ def test_benign_contrast_and_extra_columns(data, tmp_path):
 
 
 def test_manifest_splits_select_smoke_sequences(data, tmp_path):
-    (data / "manifest.yaml").write_text(yaml.safe_dump({"splits": {"train": ["a", "b"], "validation": ["a"], "test": ["c", "d"]}}))
-    assert [s["sequence"] for s in sz.run_study(data, None, tmp_path / "o", sz.ZuptStudyConfig(plots=False))["sequences"]] == ["hall_smoke", "tagged"]
+    (data / "manifest.yaml").write_text(yaml.safe_dump({"splits": {"train": ["a", "b"], "validation": ["a"],
+                                                                   "test": ["c", "d"]}}))
+    res = sz.run_study(data, None, tmp_path / "o", sz.ZuptStudyConfig(plots=False))
+    assert [s["sequence"] for s in res["sequences"]] == ["hall_smoke", "tagged"]
     test = sz.run_study(data, None, tmp_path / "o", sz.ZuptStudyConfig(split="test", plots=False))
     assert [s["sequence"] for s in test["sequences"]] == ["tagged"]
     with pytest.raises(DataError, match="no hand-held sequence in condition smoke of split 'val'"):
@@ -232,8 +245,8 @@ def test_manifest_splits_select_smoke_sequences(data, tmp_path):
 
 
 def test_cli_study_zupt(data, tmp_path):
-    res = CliRunner().invoke(cli, ["study", "zupt", "--data", str(data), "--out", str(tmp_path / "o"), "--no-plots", "--with-benign",
-                                   "--oracle", "0.01,0.05"])
+    res = CliRunner().invoke(cli, ["study", "zupt", "--data", str(data), "--out", str(tmp_path / "o"), "--no-plots",
+                                   "--with-benign", "--oracle", "0.01,0.05"])
     assert res.exit_code == 0, res.output
     assert "graph measurements: oracle 0.01,0.05" in (tmp_path / "o" / "zupt.md").read_text().lower()
     assert "3 sequences, 12 runs (0 reused, 3 failed)" in res.output
@@ -247,9 +260,11 @@ def test_real_zupt_ins_on_simulated_smoke(tmp_path, monkeypatch):
 
     for mode in ("graph", "end2end", "vio"):
         monkeypatch.setitem(runner.MODES, mode, f"{__name__}:fake_{mode}")
-    cfg = SimConfig(duration_s=8.0, seed=4, condition="smoke", cameras=CameraRigConfig(width=32, height=24, thermal_rate_hz=4.0, write_rgb=False))
+    cfg = SimConfig(duration_s=8.0, seed=4, condition="smoke",
+                    cameras=CameraRigConfig(width=32, height=24, thermal_rate_hz=4.0, write_rgb=False))
     simulate_sequence(cfg, tmp_path / "data" / "walk", progress=False)
-    simulate_sequence(SimConfig(duration_s=2.0, seed=4, cameras=cfg.cameras), tmp_path / "data" / "benign", progress=False)
+    simulate_sequence(SimConfig(duration_s=2.0, seed=4, cameras=cfg.cameras), tmp_path / "data" / "benign",
+                      progress=False)
     res = sz.run_study(tmp_path / "data", None, tmp_path / "o")
     (seq,) = res["sequences"]
     z = seq["methods"]["ZUPT INS (foot)"]
@@ -257,5 +272,6 @@ def test_real_zupt_ins_on_simulated_smoke(tmp_path, monkeypatch):
     assert seq["zupt_vs_foot_truth"]["ate_se3_m"] < z["ate_se3_m"] < 0.5
     shape = seq["shape"]
     assert 0.5 < shape["ground truth"]["similarity"] < 1.0  # the foot swings around the body's path
-    assert shape["hybrid-tio graph"]["similarity"] == pytest.approx(shape["ground truth"]["similarity"], rel=1e-4)  # 1.1 x truth: same shape
+    # 1.1 x truth: same shape
+    assert shape["hybrid-tio graph"]["similarity"] == pytest.approx(shape["ground truth"]["similarity"], rel=1e-4)
     assert (tmp_path / "o" / seq["plot"]).stat().st_size > 5000

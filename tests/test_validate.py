@@ -64,7 +64,8 @@ def test_summary_and_frozen_runs(tmp_path):
     got = [(r.i_first, r.i_last, r.identical) for r in rep.frozen]
     assert got == [(4, 9, True), (14, 17, False)]
     assert rep.frozen[0].duration_s == pytest.approx(0.25) and rep.frozen[0].n_frames == 6
-    assert rep.truth_nuc_freezes == [[2.2, 2.45]] and "simulator truth: 1 NUC freeze(s) [2.200, 2.450]" in rep.format_text()
+    assert rep.truth_nuc_freezes == [[2.2, 2.45]]
+    assert "simulator truth: 1 NUC freeze(s) [2.200, 2.450]" in rep.format_text()
 
 
 def test_strict_threshold_finds_only_identical_run(tmp_path):
@@ -105,7 +106,8 @@ def test_bad_rgb_frame_is_reported(tmp_path, capsys):
     f = sorted((seq / "rgb" / "data").glob("*.png"))[2]
     cv2.imwrite(str(f), np.zeros((H, W), np.uint8))
     rep = validate_sequence(seq)
-    assert not rep.ok and len(rep.findings) == 1 and "3 channels" in rep.findings[0].message and rep.findings[0].line == 4
+    assert not rep.ok and len(rep.findings) == 1
+    assert "3 channels" in rep.findings[0].message and rep.findings[0].line == 4
     code, _, err = run_cli(["validate", "--json", str(seq)], capsys)
     assert code == 2 and f.name in err
 
@@ -137,7 +139,8 @@ def test_a_sample_beyond_the_range_is_an_error_with_its_line(tmp_path, capsys, v
     rep = validate_sequence(seq, frames=False)
     errors = [f for f in rep.findings if f.level == "error"]
     assert not rep.ok and len(errors) == 1 and errors[0].line == 21 and errors[0].path.name == "data.csv"
-    assert errors[0].message.startswith("1 gyro sample(s) beyond the sensor range 34.9 rad s^-1") and "dropped" in errors[0].message
+    assert errors[0].message.startswith("1 gyro sample(s) beyond the sensor range 34.9 rad s^-1")
+    assert "dropped" in errors[0].message
     assert not any("saturated" in f.message for f in rep.findings)
     code, _, err = run_cli(["validate", "--no-frames", str(seq)], capsys)
     assert code == 2 and "imu/data.csv:21" in err and "beyond the sensor range" in err
