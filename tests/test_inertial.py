@@ -53,12 +53,12 @@ def test_static_imu_measures_plus_g_up():
     np.testing.assert_allclose(a[0], [0, GRAVITY, 0], atol=1e-12)
 
 
-@pytest.mark.parametrize("which,rate_hz", [("walker", 200.0), ("foot", 1000.0)])
+@pytest.mark.parametrize("which,rate_hz", [("walker", 200.0), ("foot", 2000.0)])
 def test_integrating_ideal_imu_reproduces_the_trajectory(which, rate_hz):
     corners = np.array([[0, 0], [15, 0], [15, 6], [0, 6]], float)
     walk = generate_walker(corners, 24.0, WalkerConfig(), np.random.default_rng(2))
     traj = walk.body if which == "walker" else simulate_gait(walk.ground, GaitConfig(), np.random.default_rng(1))
-    R, v, p, truth = _strapdown_rk4(traj, 1.0, 21.0, rate_hz)  # the foot's swing-to-stance kinks need finer steps
+    R, v, p, truth = _strapdown_rk4(traj, 1.0, 21.0, rate_hz)  # the foot: swing-to-stance kinks and 40 Hz shocks
     assert np.linalg.norm(so3_log(truth.R[0].T @ R)) < np.deg2rad(0.01)
     assert np.linalg.norm(v - truth.v[0]) < 1e-3
     assert np.linalg.norm(p - truth.p[0]) < 0.01

@@ -6,8 +6,17 @@ import pytest
 
 from hybrid_tio.core.conventions import R_from_euler, euler_rate_jacobian, so3_log
 from hybrid_tio.sim.foot import GaitConfig, simulate_gait
-from hybrid_tio.sim.motion import (PoseSpline, RobotConfig, WalkerConfig, body_rates_from_euler, generate_robot, generate_walker,
-                                   rotations_from_euler, stationary_intervals, walk_straight)
+from hybrid_tio.sim.motion import (
+    PoseSpline,
+    RobotConfig,
+    WalkerConfig,
+    body_rates_from_euler,
+    generate_robot,
+    generate_walker,
+    rotations_from_euler,
+    stationary_intervals,
+    walk_straight,
+)
 
 ROUTE = np.array([[0, 0], [25, 0], [25, 8], [3, 8], [3, 2], [25, 2]], float)
 
@@ -35,7 +44,7 @@ def _finite_difference_errors(traj, n=400, h=1e-5):
 def test_derivatives_match_finite_differences(which, walk, foot):
     traj = {"body": walk.body, "ground": walk.ground, "foot": foot,
             "robot": generate_robot(ROUTE, 30.0, RobotConfig(), np.random.default_rng(1)).body}[which]
-    ev, ea, ew, eal = _finite_difference_errors(traj)
+    ev, ea, ew, eal = _finite_difference_errors(traj, h=2e-6)  # fine steps: heel-strike shocks ring at 40 Hz
     assert ev < 1e-6 and ea < 1e-4 and ew < 1e-6 and eal < 1e-3
 
 
@@ -88,7 +97,7 @@ def test_walker_speeds_pauses_and_height(walk):
     k = walk.body.kinematics(np.linspace(*pauses[0], 20))
     assert np.abs(k.v).max() < 1e-3 and np.abs(k.omega_b).max() < 1e-3
     z = walk.body.kinematics(t).p[:, 2]
-    assert 1.3 < z.min() and z.max() < 1.5 and np.ptp(z) > 0.02  # bobbing around 1.4 m
+    assert z.min() > 1.3 and z.max() < 1.5 and np.ptp(z) > 0.02  # bobbing around 1.4 m
     body_speed = np.linalg.norm(walk.body.kinematics(t).v, axis=1)
     assert abs(np.mean(body_speed) - np.mean(speed)) < 0.1
 
@@ -104,7 +113,7 @@ def test_foot_stance_fraction_and_swing_speed(walk, foot):
     in_stance = np.zeros(len(t), bool)
     for a, b in foot.stance:
         in_stance |= (t >= a) & (t <= b)
-    assert np.all(speed[in_stance] == 0.0) and np.all(k.omega_b[in_stance] == 0.0)
+    assert np.median(speed[in_stance]) < 0.01  # micro-motion: mm/s (the heel-strike shocks tested below)
     assert 0.55 < in_stance.mean() < 0.75
     peaks = np.array([speed[(t >= a) & (t < b)].max() for a, b in sw])
     full = peaks[peaks > 1.0]  # full strides (not the short steps when starting or stopping)
@@ -113,6 +122,48 @@ def test_foot_stance_fraction_and_swing_speed(walk, foot):
     assert np.allclose(foot.footprints[:, 2], GaitConfig().ankle_height_m)
     ground_end = walk.ground.pose(walk.ground.t_end)[:2, 3]
     assert np.linalg.norm(foot.footprints[-1, :2] - ground_end) < 1.5
+
+
+STILL_STANCE = GaitConfig(stance_sway_m=0.0, stance_roll_deg=0.0, heel_strike_g=0.0)
+
+
+def test_stance_is_exactly_still_without_micro_motion_and_shocks(walk):
+    foot = simulate_gait(walk.ground, STILL_STANCE, np.random.default_rng(4))
+    t = np.arange(foot.t_start, foot.t_end, 0.002)
+    k = foot.kinematics(t)
+    in_stance = np.zeros(len(t), bool)
+    for a, b in foot.stance:
+        in_stance |= (t >= a) & (t <= b)
+    assert np.all(k.v[in_stance] == 0.0) and np.all(k.omega_b[in_stance] == 0.0)
+    # the same footprints and swings: the stance effects are drawn after them
+    ref = simulate_gait(walk.ground, GaitConfig(), np.random.default_rng(4))
+    assert np.array_equal(foot.footprints, ref.footprints) and np.array_equal(foot.swings, ref.swings)
+
+
+def test_stance_has_millimetre_micro_motion_and_heel_strike_shocks_of_2_to_4_g():
+    from hybrid_tio.core.conventions import GRAVITY
+    from hybrid_tio.sim.inertial import ideal_imu
+
+    foot = simulate_gait(walk_straight(12.0, 1.0), GaitConfig(), np.random.default_rng(0))
+    t = np.arange(foot.t_start + 0.01, foot.t_end - 0.01, 0.0005)
+    k = foot.kinematics(t)
+    gyro, f = ideal_imu(foot, t)
+    shock = np.linalg.norm(f - [0.0, 0.0, GRAVITY], axis=1) / GRAVITY  # g, while the foot is flat
+    peaks = []
+    for (a, b), land in zip(foot.stance[1:-1], foot.swings[:-1, 1]):
+        assert a == land
+        flat = (t >= a) & (t <= b)
+        peaks.append(shock[flat].max())
+        late = flat & (t > a + 0.06)  # after the ring: micro-motion only
+        k_flat = np.flatnonzero(late)
+        i = int(np.searchsorted(foot.swings[:, 1], a))  # stance i + 1 rests on footprint i + 1
+        offset = np.linalg.norm(k.p[late] - foot.footprints[i + 1], axis=1)
+        assert offset.max() < 0.006 and len(k_flat) > 0  # millimetres
+        assert np.abs(f[late] - [0.0, 0.0, GRAVITY]).max() < 0.6  # m s^-2: far below the shock
+        assert np.linalg.norm(gyro[late], axis=1).max() < 0.1
+    peaks = np.array(peaks)
+    assert len(peaks) >= 6 and np.all(peaks > 1.8) and np.all(peaks < 4.5) and np.ptp(peaks) > 0.5
+    assert 0.0 < np.median(np.linalg.norm(k.v, axis=1)[shock < 0.05]) < 0.5  # the check above saw flat foot
 
 
 def test_gait_on_a_straight_walk_has_regular_strides():
@@ -128,9 +179,9 @@ def test_robot_is_planar_within_speed_limits():
     drive = generate_robot(ROUTE, 60.0, RobotConfig(pause_probability=0.5), np.random.default_rng(7))
     t = np.arange(drive.body.t_start, drive.body.t_end, 0.01)
     k = drive.body.kinematics(t)
-    np.testing.assert_allclose(k.p[:, 2], 0.3, atol=1e-12)
+    np.testing.assert_allclose(k.p[:, 2], 0.3, atol=1e-4)  # vibration: micrometres
     rpy = drive.body.euler(t)
-    assert np.all(rpy[:, :2] == 0)
+    assert np.abs(rpy[:, :2]).max() < 1e-3
     speed = np.linalg.norm(k.v, axis=1)
     assert speed.max() <= 0.7 + 1e-9
     moving = speed[speed > 0.05]
@@ -140,6 +191,29 @@ def test_robot_is_planar_within_speed_limits():
     v_b = np.einsum("nji,nj->ni", k.R, k.v)
     assert np.abs(v_b[:, 1]).max() < 0.02
     assert stationary_intervals(drive.body)
+
+
+def test_robot_vibrates_while_driving_only():
+    from hybrid_tio.sim.inertial import ideal_imu
+
+    cfg = RobotConfig(pause_probability=0.5)
+    drive = generate_robot(ROUTE, 60.0, cfg, np.random.default_rng(7))
+    t = np.arange(0.5, 59.5, 0.005)
+    gyro, f = ideal_imu(drive.body, t)
+    gyro0, f0 = ideal_imu(drive.ground, t)  # the same drive without the vibration (and 0.3 m lower)
+    speed = np.linalg.norm(drive.ground.kinematics(t).v, axis=1)
+    full = speed > cfg.vibration_speed_mps
+    rms_f = np.sqrt(np.mean((f - f0)[full] ** 2, axis=0))
+    rms_w = np.sqrt(np.mean((gyro - gyro0)[full] ** 2, axis=0))
+    np.testing.assert_allclose(rms_f, [0.1, 0.1, 0.2], rtol=0.15)
+    np.testing.assert_allclose(rms_w, [0.02, 0.02, 0.02 / 3], rtol=0.15)
+    rest = stationary_intervals(drive.body)
+    assert rest and all(b - a > 0.5 for a, b in rest)
+    at_rest = np.zeros(len(t), bool)
+    for a, b in rest:
+        at_rest |= (t >= a) & (t <= b)
+    assert np.abs(f - f0)[at_rest].max() < 0.01 and np.abs(gyro - gyro0)[at_rest].max() < 1e-3  # fading out
+    assert np.mean(np.all(f[at_rest] == f0[at_rest], axis=1)) > 0.8  # exactly still once the pause has begun
 
 
 def test_generators_are_deterministic_under_seed():

@@ -100,7 +100,7 @@ def test_robot_sequence_has_wheel_and_is_planar(robot):
     s = robot
     assert s.platform == "robot" and s.foot_imu is None and s.wheel is not None
     z = s.groundtruth.positions[:, 2]
-    np.testing.assert_allclose(z, 0.3, atol=1e-6)
+    np.testing.assert_allclose(z, 0.3, atol=1e-4)  # chassis vibration: micrometres
     Tt, Tr = s.sensors.thermal.T_body_sensor, s.sensors.rgb.T_body_sensor
     assert np.linalg.norm(Tr[:3, 3] - Tt[:3, 3]) == pytest.approx(0.11)
     np.testing.assert_allclose(np.diff(s.wheel.stamps_ns), 20_000_000)

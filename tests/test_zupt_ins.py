@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hybrid_tio.app.runner import RunOptions, run
-from hybrid_tio.core.conventions import R_from_euler, euler_from_R, skew, so3_exp
+from hybrid_tio.core.conventions import GRAVITY, R_from_euler, euler_from_R, skew, so3_exp
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sensors import CameraSensor, Radiometry, Sensors
 from hybrid_tio.core.sequence import ImuData, Sequence
@@ -58,13 +58,16 @@ def foot_walk():
     route = np.array([[0, 0], [8, 0], [8, 5], [0, 5]], float)
     wc = WalkerConfig(pause_probability=0.0)
     mot = generate_walker(route, 30.0, wc, rng)
-    foot = simulate_gait(mot.ground, GaitConfig(), rng)
+    # no heel-strike shocks: sampled at 200 Hz they leave velocity errors that the EKF's zero-velocity updates take
+    # seconds to remove; this test is about the long stop (micro-motion stays on)
+    foot = simulate_gait(mot.ground, GaitConfig(heel_strike_g=0.0), rng)
     t = np.arange(foot.t_start, foot.t_end, 1 / RATE)
     s = imu_from_trajectory(foot, t, ImuConfig(), rng)
     # a 12 s stop in the middle: hold the foot still (truth and IMU), shifting the rest later
     k = int(np.searchsorted(t, foot.stance[len(foot.stance) // 2][0] + 0.1))
     n_hold = int(12 * RATE)
-    w0, f0 = ideal_imu(foot, t[k:k + 1])
+    # the reading of a foot at rest in the pose at t[k] (a stance sample itself carries the simulated micro-motion)
+    w0, f0 = np.zeros((1, 3)), foot.poses(t[k:k + 1])[0, :3, :3].T @ [0.0, 0.0, GRAVITY]
     sg, sa = zv.sample_sigmas(SENSOR.accel_noise_density, SENSOR.gyro_noise_density, RATE)[::-1]
     hold_g = w0 + s.gyro_bias[k] + rng.normal(0, sg, (n_hold, 3))
     hold_a = f0 + s.accel_bias[k] + rng.normal(0, sa, (n_hold, 3))

@@ -327,13 +327,80 @@ class RobotConfig:
     """Height of the sensor rig (body frame) above the floor, m."""
     spline_dt_s: float = 0.05
     """Knot spacing of the pose spline, s."""
+    vibration_accel_mps2: float = 0.2
+    """RMS vertical acceleration of the chassis vibration at ``vibration_speed_mps`` and above, m s^-2
+    (horizontal: half of it); see ``Vibration``."""
+    vibration_rate_rps: float = 0.02
+    """RMS roll and pitch rate of the chassis vibration at full amplitude, rad s^-1 (yaw: a third of it)."""
+    vibration_band_hz: tuple[float, float] = (12.0, 35.0)
+    """Band of the vibration's frequencies (three random tones per axis), Hz."""
+    vibration_speed_mps: float = 0.2
+    """Driving speed from which the vibration has full amplitude (it grows linearly from 0 at rest), m s^-1."""
+
+
+class Vibration:
+    """Small high-frequency chassis vibration of a wheeled robot, as additive position and Euler-angle terms.
+
+    A Turtlebot-class base on a hard indoor floor rides on a caster and two wheels that pass over tile joints,
+    grout and grit; with its motors running, that excites the chassis and the sensor mast at tens of Hz. Each
+    axis is a sum of three tones with random frequencies in ``vibration_band_hz`` and random phases, scaled to an
+    RMS acceleration of ``vibration_accel_mps2`` vertically (half horizontally) and an RMS rate of
+    ``vibration_rate_rps`` in roll and pitch (a third in yaw): a few tenths of m s^-2 and a few hundredths of
+    rad s^-1 while driving, 10-25 times the accelerometer's and gyro's white noise per sample at 200 Hz (about
+    8e-3 m s^-2 and 1.7e-3 rad s^-1), as in the IMU logs of small indoor robots. The displacement is
+    micrometres. The amplitude follows the speed envelope (0 at rest, 1 from ``vibration_speed_mps``), a quintic
+    B-spline with the pose spline's knots, so standing pauses stay exactly still.
+    """
+
+    def __init__(self, t: np.ndarray, speed: np.ndarray, cfg: RobotConfig, rng: np.random.Generator) -> None:
+        m = np.clip(speed / cfg.vibration_speed_mps, 0.0, 1.0)
+        m[speed < 1e-6] = 0.0
+        zeros = np.zeros(len(t))
+        self._envelope = PoseSpline.from_samples(t, np.column_stack([m, zeros, zeros]), np.zeros((len(t), 3)))
+        lo, hi = cfg.vibration_band_hz
+        self._omega = 2 * np.pi * rng.uniform(lo, hi, (6, 3))  # (axis: x y z roll pitch yaw, tone)
+        self._phase = rng.uniform(0.0, 2 * np.pi, (6, 3))
+        rms = np.array([0.5, 0.5, 1.0]) * cfg.vibration_accel_mps2
+        rate = np.array([1.0, 1.0, 1.0 / 3.0]) * cfg.vibration_rate_rps
+        # a tone c sin(w t) has RMS acceleration c w^2 / sqrt(2) and rate c w / sqrt(2): three tones share the RMS
+        self._amp = np.vstack([rms[:, None] * np.sqrt(2 / 3) / self._omega[:3] ** 2,
+                               rate[:, None] * np.sqrt(2 / 3) / self._omega[3:]])
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(dp, dv, da, drpy, ddrpy, dddrpy) at times ``t`` (N,): each (N, 3), m / rad and their derivatives."""
+        e, de, dde = (x[:, 0] for x in self._envelope._euler_state(t)[:3])
+        arg = t[:, None, None] * self._omega + self._phase  # (N, 6, 3)
+        sn, cs = np.sin(arg), np.cos(arg)
+        x = (self._amp * sn).sum(-1)
+        dx = (self._amp * self._omega * cs).sum(-1)
+        ddx = -(self._amp * self._omega**2 * sn).sum(-1)
+        e, de, dde = e[:, None], de[:, None], dde[:, None]
+        y, dy, ddy = e * x, de * x + e * dx, dde * x + 2 * de * dx + e * ddx
+        return y[:, :3], dy[:, :3], ddy[:, :3], y[:, 3:], dy[:, 3:], ddy[:, 3:]
+
+
+class Perturbed(SmoothTrajectory):
+    """``base`` plus small additive terms on position and Euler angles, each a callable giving the terms and their
+    first two time derivatives (like ``Vibration``), so the IMU synthesised from it stays exactly consistent with its
+    poses."""
+
+    def __init__(self, base: SmoothTrajectory, *terms) -> None:
+        self.base, self.terms = base, terms
+        self.t_start, self.t_end = base.t_start, base.t_end
+
+    def _euler_state(self, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        state = tuple(np.array(x, dtype=np.float64) for x in self.base._euler_state(t))
+        for term in self.terms:
+            for x, dx in zip(state, term(t)):
+                x += dx
+        return state
 
 
 @dataclass
 class Motion:
     """A generated platform motion: the rig (``body``) and its floor track (``ground``, z = 0, yaw only)."""
 
-    body: PoseSpline
+    body: SmoothTrajectory
     ground: PoseSpline
     route_length_m: float
 
@@ -453,8 +520,10 @@ def generate_walker(route_xy: np.ndarray, duration_s: float, cfg: WalkerConfig, 
     return Motion(body, _ground_spline(tt, xy, yaw), path.length)
 
 
-def generate_robot(route_xy: np.ndarray, duration_s: float, cfg: RobotConfig, rng: np.random.Generator, t0_s: float = 0.0) -> Motion:
-    """A planar drive of ``duration_s`` seconds along ``route_xy`` (M,2) m: z and roll/pitch constant."""
+def generate_robot(route_xy: np.ndarray, duration_s: float, cfg: RobotConfig, rng: np.random.Generator,
+                   t0_s: float = 0.0) -> Motion:
+    """A planar drive of ``duration_s`` seconds along ``route_xy`` (M,2) m: z and roll/pitch constant but for the
+    chassis ``Vibration`` while driving (the floor track ``ground`` has none: it is what the wheels measure)."""
     dt = cfg.spline_dt_s
     t = _knot_times(duration_s, dt)
     path = SmoothPath(route_xy, cfg.corner_radius_m)
@@ -464,8 +533,10 @@ def generate_robot(route_xy: np.ndarray, duration_s: float, cfg: RobotConfig, rn
     xy, yaw = path.at(s)
     tt = t0_s + t
     zeros = np.zeros(len(t))
-    body = PoseSpline.from_samples(tt, np.column_stack([xy, np.full(len(t), cfg.height_m)]), np.column_stack([zeros, zeros, yaw]))
-    return Motion(body, _ground_spline(tt, xy, yaw), path.length)
+    body = PoseSpline.from_samples(tt, np.column_stack([xy, np.full(len(t), cfg.height_m)]),
+                                   np.column_stack([zeros, zeros, yaw]))
+    vibration = Vibration(tt, np.gradient(s, dt), cfg, rng)  # drawn last: the drive does not depend on it
+    return Motion(Perturbed(body, vibration), _ground_spline(tt, xy, yaw), path.length)
 
 
 def stationary_intervals(traj: SmoothTrajectory, *, rate_hz: float = 200.0, max_speed_mps: float = 1e-3, max_rate_rps: float = 1e-3,
@@ -483,4 +554,5 @@ def stationary_intervals(traj: SmoothTrajectory, *, rate_hz: float = 200.0, max_
 
 
 __all__ = ["Kinematics", "SmoothTrajectory", "PoseSpline", "SmoothPath", "walk_straight", "WalkerConfig", "RobotConfig", "Motion",
-           "generate_walker", "generate_robot", "stationary_intervals", "rotations_from_euler", "body_rates_from_euler"]
+           "generate_walker", "generate_robot", "stationary_intervals", "rotations_from_euler", "body_rates_from_euler",
+           "Vibration", "Perturbed"]

@@ -314,7 +314,7 @@ def simulate_sequence(cfg: SimConfig, out: str | Path, *, progress: bool | None 
         files.update(foot_imu_bias=truth["foot_imu"]["file"], stance="truth/stance.csv", foot_groundtruth="truth/foot_groundtruth.tum")
     else:
         wheel_t = np.arange(clock.t_cam0 - cfg.imu_margin_s, clock.t_frames[-1] + cfg.imu_margin_s, 1.0 / cfg.wheel_rate_hz)
-        wheel = wheel_from_trajectory(motion.body, wheel_t, cfg.wheel, _rng(cfg, "wheel"))
+        wheel = wheel_from_trajectory(motion.ground, wheel_t, cfg.wheel, _rng(cfg, "wheel"))  # no vibration
         writer.write_wheel(s_to_ns(wheel.t_s), wheel.v, wheel.omega)
         _intervals_csv(out / "truth" / "wheel_slip.csv", wheel.slips, 0)
         truth["wheel"] = {"speed_scale": wheel.speed_scale, "yaw_rate_scale": wheel.yaw_rate_scale, "file": "truth/wheel_slip.csv"}
