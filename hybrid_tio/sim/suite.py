@@ -11,24 +11,26 @@
 ``smoke-mini``: 2 hand-held + 2 robot sequences of a few seconds for CI and tests.
 
 ``plan_suite(name, ...)`` returns the entries without simulating anything; ``run_suite`` simulates them
-in parallel processes, skipping finished sequences (a folder with ``sequence.yaml``) and redoing
+in parallel processes or Ray tasks, skipping finished sequences (a folder with ``sequence.yaml``) and redoing
 half-written ones, and writes ``DIR/manifest.yaml``.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
-from tqdm import tqdm
 
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import config_hash, to_dict
 from hybrid_tio.sim.config import CameraRigConfig, SimConfig
 from hybrid_tio.sim.simulate import simulate_sequence
+
+if TYPE_CHECKING:
+    from hybrid_tio.app.executor import Executor
 
 SUITES = ("paper", "smoke-mini")
 """Suite names accepted by ``plan_suite``."""
@@ -147,28 +149,24 @@ def _simulate_one(args: tuple[SimConfig, str]) -> str:
     return cfg.sequence_name()
 
 
-def run_suite(suite: str, out: str | Path, *, rig: CameraRigConfig | dict[str, CameraRigConfig] | None = None, duration_scale: float = 1.0,
-              workers: int | None = None, progress: bool | None = None) -> Path:
+def run_suite(suite: str, out: str | Path, *, rig: CameraRigConfig | dict[str, CameraRigConfig] | None = None,
+              duration_scale: float = 1.0, workers: int | None = None, progress: bool | None = None,
+              executor: Executor | None = None) -> Path:
     """Simulate suite ``suite`` into ``out`` (one folder per sequence) and write ``out/manifest.yaml``.
 
-    Finished sequences (their ``sequence.yaml`` exists) are skipped; ``workers`` processes (default:
-    all cores) simulate the rest. Returns the manifest path.
+    Finished sequences (their ``sequence.yaml`` exists) are skipped; the rest run on ``executor`` (an
+    entered ``hybrid_tio.app.executor`` executor; default: ``workers`` local processes, default all
+    cores). A failed sequence is reported by name after the others have finished, and no manifest is
+    written then. Returns the manifest path.
     """
+    from hybrid_tio.app.executor import LocalExecutor, run_tasks
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     entries = plan_suite(suite, rig, duration_scale)
-    todo = [(e.config, str(out / e.name)) for e in entries if not (out / e.name / "sequence.yaml").is_file()]
-    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
-    bar = tqdm(total=len(todo), desc=f"suite {suite}", unit="seq", disable=(None if progress is None else not progress))
-    if workers == 1:
-        for job in todo:
-            _simulate_one(job)
-            bar.update()
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for _ in pool.imap_unordered(_simulate_one, todo):
-                bar.update()
-    bar.close()
+    todo = [(e.name, (e.config, str(out / e.name))) for e in entries if not (out / e.name / "sequence.yaml").is_file()]
+    executor = executor or LocalExecutor(workers or os.cpu_count() or 1)
+    run_tasks(executor, _simulate_one, todo, what=f"suite {suite} sequences", progress=progress)
     path = out / "manifest.yaml"
     atomic.write_text(path, yaml.safe_dump(manifest(suite, entries), sort_keys=False))
     return path

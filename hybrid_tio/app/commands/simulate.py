@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from hybrid_tio.app.executor import executor_options, make_executor
 from hybrid_tio.core.config_tree import load_yaml
 
 SCENARIOS = ("corridor", "office", "library", "apartment", "storage", "firefighter", "lab")
@@ -39,9 +40,11 @@ def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> tupl
               help="YAML SimConfig to start from (any parameter, with units as documented in hybrid_tio/sim/config.py).")
 @click.option("--suite", type=click.Choice(["paper", "smoke-mini"]), default=None, help="Simulate a suite with train/validation/test splits into OUT.")
 @click.option("--duration-scale", type=click.FloatRange(min=0.001), default=1.0, show_default=True, help="Suite only: multiply every sequence's duration (s) by this (e.g. 0.05 for a quick suite).")
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="Suite only: parallel processes. [default: all cores]")
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Suite only: parallel processes (or Ray CPUs of a local instance). [default: all cores]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output sequence folder (or suite folder with --suite).")
-def simulate(scenario, platform, condition, duration, seed, time_offset, size, thermal_rate, use_paper_rig, config_path, suite, duration_scale, workers, out) -> None:
+@executor_options
+def simulate(scenario, platform, condition, duration, seed, time_offset, size, thermal_rate, use_paper_rig, config_path, suite, duration_scale, workers, out,
+             executor_kind, ray_address) -> None:
     """Simulate thermal, RGB, body-IMU, foot-IMU / wheel streams with ground truth (the sequence format)."""
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig, paper_rig
 
@@ -61,7 +64,8 @@ def simulate(scenario, platform, condition, duration, seed, time_offset, size, t
         if given:
             raise click.UsageError(f"{', '.join(given)} cannot be combined with --suite (the suite fixes them)")
 
-        path = run_suite(suite, out, rig={p: rig_for(p) for p in ("handheld", "robot")}, duration_scale=duration_scale, workers=workers)
+        with make_executor(executor_kind, workers, ray_address) as ex:
+            path = run_suite(suite, out, rig={p: rig_for(p) for p in ("handheld", "robot")}, duration_scale=duration_scale, executor=ex)
         click.echo(f"wrote {path}")
         return
     overrides = {k: v for k, v in dict(scenario=scenario, platform=platform, condition=condition, duration_s=duration, seed=seed,

@@ -1,0 +1,98 @@
+"""Executors: results by task name, a failed task reported by name without losing the others, and a
+suite simulated on Ray writes the same files, byte for byte, as one simulated locally."""
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from hybrid_tio.app.executor import LocalExecutor, RayExecutor, TasksFailed, make_executor, run_tasks
+from hybrid_tio.core.errors import ConfigError
+
+TASKS = [("four", 4.0), ("negative", -1.0), ("nine", 9.0)]
+"""math.sqrt of each: the middle one raises ValueError (importable by every worker, unlike a test function)."""
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    """A local Ray instance of 2 CPUs shared by the module's tests (executors leave it running)."""
+    ray = pytest.importorskip("ray", reason="Ray is the [cluster] extra, included in the test extras")
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def _check_results(results: dict) -> None:
+    assert set(results) == {name for name, _ in TASKS}
+    assert results["four"].value == 2.0 and results["nine"].value == 3.0
+    bad = results["negative"]
+    assert not bad.ok and bad.error == "ValueError: math domain error" and "Traceback" in bad.traceback
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_local_executor_reports_a_failed_task_by_name_and_keeps_the_others(workers):
+    with LocalExecutor(workers) as ex:
+        _check_results({r.name: r for r in ex.map(math.sqrt, TASKS)})
+
+
+def test_run_tasks_raises_after_all_tasks_naming_each_failure():
+    seen = []
+    with pytest.raises(TasksFailed, match=r"^1 roots failed: negative: ValueError: math domain error$") as err:
+        run_tasks(LocalExecutor(1), math.sqrt, TASKS, what="roots", progress=False,
+                  on_result=lambda r: seen.append(r.name))
+    assert seen == ["four", "negative", "nine"] and [r.name for r in err.value.failed] == ["negative"]
+    assert run_tasks(LocalExecutor(1), math.sqrt, [("a", 16.0), ("b", 1.0)], progress=False) == {"a": 4.0, "b": 1.0}
+
+
+def test_make_executor_checks_its_arguments():
+    assert isinstance(make_executor("local", 3), LocalExecutor) and make_executor("local", 3).workers == 3
+    with pytest.raises(ConfigError, match="--ray-address needs --executor ray"):
+        make_executor("local", ray_address="auto")
+    with pytest.raises(ConfigError, match="unknown executor 'dask'"):
+        make_executor("dask")
+
+
+def test_ray_executor_reports_a_failed_task_by_name_and_keeps_the_others(ray_local):
+    with RayExecutor() as ex:
+        _check_results({r.name: r for r in ex.map(math.sqrt, TASKS)})
+    assert ray_local.is_initialized()  # joined, not started: left running for its owner
+
+
+def _hashes(root: Path) -> dict[str, str]:
+    files = (p for p in sorted(root.rglob("*")) if p.is_file())
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+@pytest.mark.slow
+def test_suite_on_ray_writes_the_same_files_as_local(ray_local, tmp_path):
+    from hybrid_tio.app.cli import cli
+
+    args = ["simulate", "--suite", "smoke-mini", "--duration-scale", "0.05", "--workers", "2"]
+    for kind in ("local", "ray"):
+        res = CliRunner().invoke(cli, args + ["--executor", kind, "--out", str(tmp_path / kind)])
+        assert res.exit_code == 0, res.output
+    local, ray = _hashes(tmp_path / "local"), _hashes(tmp_path / "ray")
+    assert len(local) > 4 * 10 and "manifest.yaml" in local  # 4 sequences with their images, CSVs and YAML
+    assert ray == local
+
+
+def test_a_failed_suite_sequence_is_named_and_the_others_are_kept(tmp_path, monkeypatch):
+    from hybrid_tio.sim import suite
+
+    real = suite.simulate_sequence
+
+    def fail_one(cfg, out, progress=False):
+        if cfg.name == "mini_rb_lab":
+            raise RuntimeError("renderer crashed")
+        return real(cfg, out, progress=progress)
+
+    monkeypatch.setattr(suite, "simulate_sequence", fail_one)
+    failed = r"1 suite smoke-mini sequences failed: mini_rb_lab: RuntimeError: renderer crashed"
+    with pytest.raises(TasksFailed, match=failed):
+        suite.run_suite("smoke-mini", tmp_path, duration_scale=0.05, executor=LocalExecutor(1), progress=False)
+    done = sorted(p.parent.name for p in tmp_path.glob("*/sequence.yaml"))
+    assert done == ["mini_hh_corridor", "mini_hh_smoke", "mini_rb_corridor"]
+    assert not (tmp_path / "manifest.yaml").exists()  # a suite with a missing sequence gets no manifest
