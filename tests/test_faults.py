@@ -13,6 +13,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 import yaml
 
@@ -68,6 +70,8 @@ FATAL: list[tuple[str, Edit, str, str]] = [
     ("invalid YAML", lambda s: (s / "sequence.yaml").write_text("name: tiny\nsensors: [unclosed\n"),
      "{seq}/sequence.yaml:3", "invalid YAML"),
     ("missing sensors.imu", lambda s: edit_yaml(s, lambda m: m["sensors"].pop("imu")), "{seq}/sequence.yaml",
+     "sensors must contain at least 'thermal' and 'imu'"),
+    ("missing sensors.thermal", lambda s: edit_yaml(s, lambda m: m["sensors"].pop("thermal")), "{seq}/sequence.yaml",
      "sensors must contain at least 'thermal' and 'imu'"),
     ("a sensor field that is not a number", set_imu_rate, "{seq}/sequence.yaml:{rate_line}",
      "sensors.imu.rate_hz: expected a number, got 'fast'"),
@@ -296,6 +300,19 @@ def test_image_faults_name_the_csv_line_and_the_png_and_clear_an_earlier_graph_r
     png.unlink()
     code, _, err = run_cli(["validate", "--no-frames", str(seq)], capsys)
     assert code == 2 and f"[error] {thermal(seq)}:6 (t={png.stem} ns): 1 image file(s) missing, first {png.name}" in err
+
+
+@pytest.mark.parametrize("image,problem", [
+    (np.zeros((12, 16), np.uint8), "thermal frames must be 16-bit raw counts, got uint8"),
+    (np.zeros((12, 16, 3), np.uint16), "thermal frames must have 1 channel, got 3"),
+    (np.zeros((10, 16), np.uint16), "frame is 16x10 px, sequence.yaml says 16x12"),
+], ids=["bit depth", "channels", "size"])
+def test_a_malformed_frame_names_its_csv_line_and_its_png(tmp_path, capsys, image, problem):
+    seq = write_tiny_sequence(tmp_path / "seq")
+    png = sorted((seq / "thermal" / "data").glob("*.png"))[2]
+    cv2.imwrite(str(png), image)
+    code, _, err = run_cli(["validate", str(seq)], capsys)
+    assert code == 2 and f"[error] {thermal(seq)}:4 (t={png.stem} ns): image {png}: {problem}" in err
 
 
 def test_end2end_records_the_input_repairs_as_every_mode_does(tmp_path, capsys):
