@@ -267,6 +267,27 @@ def test_an_output_that_cannot_be_created_is_refused_before_the_work(tmp_path, c
     assert code == 2 and f"error: {out}: cannot write here (Not a directory)" in err
 
 
+def test_an_output_the_system_refuses_is_refused_before_the_estimate(tmp_path, capsys, monkeypatch):
+    """The refusal root never meets (see the next test), made by the OS call the write probe uses; an earlier
+    run's results stay as they were and the estimator never starts."""
+    import tempfile
+
+    seq = write_tiny_sequence(tmp_path / "seq")
+    out = tmp_path / "out"
+    run_imu(seq, out, capsys)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    calls = []
+    monkeypatch.setattr(runner, "resolve_mode", lambda mode: lambda seq, opts: calls.append(mode))
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", refuse)
+    code, _, err = run_cli(["run", "--mode", "imu", "--sequence", str(seq), "--out", str(out)], capsys)
+    assert code == 2 and f"error: {out}: cannot write here (Permission denied)" in err
+    assert calls == [] and {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders: permission bits cannot refuse it")
 def test_a_read_only_output_is_refused_before_the_work(tmp_path, capsys):
     seq = write_tiny_sequence(tmp_path / "seq")
