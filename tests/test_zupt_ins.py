@@ -15,7 +15,7 @@ from hybrid_tio.factors import zv_detectors as zv
 from hybrid_tio.factors.baseline_config import EkfConfig, ZuptConfig
 from hybrid_tio.factors.strapdown import mechanise_step, output_stamps, static_init
 from hybrid_tio.sim.foot import GaitConfig, simulate_gait
-from hybrid_tio.sim.inertial import ImuConfig, ideal_imu, imu_from_trajectory, imu_sensor
+from hybrid_tio.sim.inertial import ImuConfig, imu_from_trajectory, imu_sensor
 from hybrid_tio.sim.motion import WalkerConfig, generate_walker
 
 RATE = 200.0
