@@ -344,5 +344,6 @@ def test_end2end_records_the_input_repairs_as_every_mode_does(tmp_path, capsys):
     code, _, err = run_cli(["run", "--mode", "end2end", "--sequence", str(seq), "--out", str(out)], capsys)
     assert code == 0, err
     events = json.loads((out / "run.json").read_text())["events"]
-    inputs = [(e["type"], e["t_s"], e.get("t_end_s")) for e in events if e["type"] in ("imu_samples_dropped", "imu_gap")]
+    kept = {"imu_samples_dropped", "imu_gap"}
+    inputs = [(e["type"], e["t_s"], e.get("t_end_s")) for e in events if e["type"] in kept]
     assert inputs == [("imu_samples_dropped", 0.97, None), ("imu_gap", 1.2, 1.8)]
