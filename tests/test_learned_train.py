@@ -25,7 +25,8 @@ def tiny_train_config(epochs: int = 2) -> TrainConfig:
     cfg = TrainConfig(model=tiny_model_config())
     cfg.data.cut_length = 4
     for s in ("teacher", "hallucination", "odometry", "finetune"):
-        setattr(cfg, s, StageConfig(epochs=epochs, optimizer="rmsprop" if s in ("odometry", "finetune") else "adam", lr=1e-3, batch_cuts=2, lr_step_epochs=1))
+        optimizer = "rmsprop" if s in ("odometry", "finetune") else "adam"
+        setattr(cfg, s, StageConfig(epochs=epochs, optimizer=optimizer, lr=1e-3, batch_cuts=2, lr_step_epochs=1))
     cfg.uncertainty.nll_warmup_epochs = 1
     cfg.flow = FlowPretrainConfig(scenarios=["corridor"], pairs_per_scene=4, epochs=0, batch=2)
     return cfg
@@ -61,13 +62,13 @@ def _w(path: Path) -> dict[str, torch.Tensor]:
 
 
 def test_hallucination_weights_are_bit_identical_after_odometry(staged):
-    h, o, f = _w(staged / "hallucination.safetensors"), _w(staged / "odometry.safetensors"), _w(staged / "finetune.safetensors")
+    h, o, f = (_w(staged / f"{stage}.safetensors") for stage in ("hallucination", "odometry", "finetune"))
     hk = [k for k in h if k.startswith("halluc.")]
     assert hk
     for k in hk:
         assert torch.equal(h[k], o[k]) and torch.equal(h[k], f[k]), k
     changed = [k for k in h if not k.startswith("halluc.") and not torch.equal(h[k], o[k])]
-    assert any(k.startswith("thermal.") for k in changed) and any(k.startswith("regressor.") for k in changed) and any(k.startswith("fusion.") for k in changed)
+    assert all(any(k.startswith(prefix) for k in changed) for prefix in ("thermal.", "regressor.", "fusion."))
 
 
 def test_hallucination_stage_moves_only_psi_h_towards_the_teacher(suite, staged, tmp_path):
@@ -80,11 +81,13 @@ def test_hallucination_stage_moves_only_psi_h_towards_the_teacher(suite, staged,
     b = ds.batch(ds.all_cuts(), run.norm)
     with torch.no_grad():
         a_v = teacher.eval().visual_features(torch.from_numpy(b.rgb))
-        before, after = (float(hallucination_loss(m.eval().hallucinate(torch.from_numpy(b.thermal)), a_v)) for m in (start, trained))
+        thermal = torch.from_numpy(b.thermal)
+        before, after = (float(hallucination_loss(m.eval().hallucinate(thermal), a_v)) for m in (start, trained))
     assert after < 0.95 * before  # the Huber distance to the teacher's features falls
     w0, w1 = start.state_dict(), trained.state_dict()
     moved = {k for k in w1 if not torch.equal(w0[k], w1[k])}
-    assert moved == {k for k, p in trained.named_parameters() if k.startswith("halluc.")}  # every Ψ_H weight, nothing else
+    # every Ψ_H weight, nothing else
+    assert moved == {k for k, _ in trained.named_parameters() if k.startswith("halluc.")}
 
 
 def test_finetune_epoch_zero_freezes_fusion_and_trains_regressor(staged):
@@ -148,7 +151,8 @@ def test_all_packages_a_calibrated_model(suite, tmp_path):
     cfg.flow.epochs = 1
     res = train("all", cfg, suite, tmp_path, progress=False)
     assert res["cov_scale"] == pytest.approx(res["val_anees_over_d"])
-    assert res["val_shuffled_thermal_r_ratio"] > 0 and res["val_shuffled_thermal_r_ratio"] != 1.0  # image dependence on validation
+    ratio = res["val_shuffled_thermal_r_ratio"]
+    assert ratio > 0 and ratio != 1.0  # image dependence on validation
     for f in ("weights.safetensors", "teacher.safetensors", "config.yaml", "normalisation.json"):
         assert (tmp_path / "model" / f).is_file()
     from hybrid_tio.learned.bundle import load_bundle
@@ -166,7 +170,7 @@ def test_all_packages_a_calibrated_model(suite, tmp_path):
 
 
 def test_stage_without_its_input_is_a_clear_error(suite, tmp_path):
-    with pytest.raises(ConfigError, match="teacher.safetensors not found: run --stage teacher first"):
+    with pytest.raises(ConfigError, match=r"teacher\.safetensors not found: run --stage teacher first"):
         train("hallucination", tiny_train_config(), suite, tmp_path, progress=False)
     cfg = tiny_train_config()
     cfg.model.variant = "imu_thermal"
