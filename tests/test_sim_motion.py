@@ -167,7 +167,8 @@ def test_stance_has_millimetre_micro_motion_and_heel_strike_shocks_of_2_to_4_g()
 
 
 def test_gait_on_a_straight_walk_has_regular_strides():
-    foot = simulate_gait(walk_straight(12.0, 1.0), GaitConfig(placement_noise_m=0.0, placement_yaw_deg=0.0), np.random.default_rng(0))
+    exact = GaitConfig(placement_noise_m=0.0, placement_yaw_deg=0.0)
+    foot = simulate_gait(walk_straight(12.0, 1.0), exact, np.random.default_rng(0))
     steps = np.diff(foot.footprints[:, 0])
     full = steps[steps > 0.5]
     # stride length = speed * stride period = 1.0 * 2 / (1.0 + 0.65)
