@@ -195,6 +195,49 @@ def test_bolometer_lag_is_first_order():
     assert abs((c2 - c0) - (1 - (1 - a) ** 2) * step) <= 1.0
 
 
+def test_lag_bins_split_the_first_order_step():
+    cam = ThermalCamera(CLEAN, SENSOR, np.random.default_rng(0), 10.0)
+    for dt in (1 / 60, 1 / 15, 0.003):
+        offsets, weights = cam.lag_bins(dt)
+        assert len(weights) == CLEAN.lag_subframes
+        assert weights.sum() == pytest.approx(1.0 - np.exp(-dt / CLEAN.lag_tau_s), rel=1e-12)
+        assert np.all(np.diff(offsets) > 0) and offsets[0] > 0 and offsets[-1] < min(dt, 4 * CLEAN.lag_tau_s)
+
+
+def test_bolometer_lag_smears_a_rotating_view_by_omega_tau():
+    """A still camera gets the first-order step exactly; turning at 100 deg/s smears a hot edge by about
+    omega tau = 1.75 rad/s x 10 ms x 60 px/rad = 1 px (this 64 px / 56 deg view), trailing the motion."""
+    cfg = dataclasses.replace(CLEAN, netd_k=0.0, blur_sigma_px=0.0)
+    room = uniform_room((6.0, 4.0, 3.0), temperature_k=300.0)
+    T = make_T(R_LOOK_X, np.array([1.0, 2.0, 1.5]))
+    hit = cast(room, T, K, W, H, 0.0)
+    x = np.full((H, W), 8192.0, np.float32)
+    x[:, 32:] += 500.0  # a hot edge between columns 31 and 32
+    omega = np.deg2rad(100.0)
+    R0 = T[:3, :3]
+
+    def turning(times):  # yaw about world z (camera -y) at omega, to the left: the scene moves right
+        return np.array([R_from_euler(np.array([0.0, 0.0, omega * (t - 1.0)])) @ R0 for t in times])
+
+    def still(times):
+        return np.repeat(R0[None], len(times), axis=0)
+
+    cam = ThermalCamera(cfg, SENSOR, np.random.default_rng(0), 10.0)
+    dt = 1 / 15
+    a = 1.0 - np.exp(-dt / cfg.lag_tau_s)
+    np.testing.assert_allclose(cam._smeared(x, 1.0, dt, still), a * x, rtol=1e-5)
+    smeared = cam._smeared(x, 1.0, dt, turning) / a
+    row = smeared[H // 2]
+    step = np.diff(row)
+    edge = float(np.sum((np.arange(W - 1) + 0.5) * step) / np.sum(step))  # mean edge position, px (still: 31.5)
+    offsets, weights = cam.lag_bins(dt)
+    expected = 31.5 - K[0, 0] * omega * float(np.sum(offsets * weights) / np.sum(weights))  # earlier: further left
+    assert edge == pytest.approx(expected, abs=0.05) and 31.5 - edge > 0.9
+    width = np.interp(8192.0 + 450.0, row, np.arange(W)) - np.interp(8192.0 + 50.0, row, np.arange(W))
+    assert width > 1.2  # a sharp edge, widened by the smear (a still view: 0.8 px of linear interpolation)
+    assert cam.render(1.0, hit, room, 0.0, turning).shape == (H, W)  # the render path takes it
+
+
 def test_render_requires_increasing_time():
     room, hit = _room_view()
     cam = ThermalCamera(CLEAN, SENSOR, np.random.default_rng(0), 10.0)

@@ -268,3 +268,18 @@ def test_ctrl_c_stops_simulate_at_once_leaving_the_folder_unfinished(tmp_path):
     assert f"interrupted: {out} is left unfinished (no sequence.yaml)" in err and "Traceback" not in err
     assert not (out / "sequence.yaml").exists()
     assert len(list(frames.glob("*.png"))) < 900  # 60 s at 15 Hz is 901 frames
+
+
+def test_foot_imu_can_run_on_its_own_clock(tmp_path):
+    cams = replace(TINY, write_rgb=False)
+    same = Sequence.open(simulate_sequence(_cfg(duration_s=2.0, time_offset_imu_s=1.0, cameras=cams), tmp_path / "a"))
+    own = Sequence.open(simulate_sequence(_cfg(duration_s=2.0, time_offset_imu_s=1.0, foot_imu_time_offset_s=0.4,
+                                               cameras=cams), tmp_path / "b"))
+    assert same.truth["foot_imu"]["time_offset_s"] == 1.0 and own.truth["foot_imu"]["time_offset_s"] == 0.4
+    # the same samples, recorded 0.6 s earlier on the foot's clock; the body IMU is untouched
+    np.testing.assert_array_equal(same.foot_imu.stamps_ns - own.foot_imu.stamps_ns, 600_000_000)
+    np.testing.assert_array_equal(same.foot_imu.gyro, own.foot_imu.gyro)
+    np.testing.assert_array_equal(same.imu.stamps_ns, own.imu.stamps_ns)
+    stance = [np.loadtxt(s.root / "truth" / "stance.csv", delimiter=",", dtype=np.int64, ndmin=2) for s in (same, own)]
+    np.testing.assert_array_equal(stance[0] - stance[1], 600_000_000)
+    assert "misaligned" in own.tags

@@ -85,7 +85,12 @@ class SimConfig:
     name: str | None = None
     """Sequence name; None = ``<scenario>_<platform>_<condition>_s<seed>``."""
     time_offset_imu_s: float = 0.0
-    """Clock offset of the IMUs: recorded IMU stamp = true time + this, s (paper's misaligned: 1-2)."""
+    """Clock offset of the body IMU (and of the foot IMU unless ``foot_imu_time_offset_s`` is set): recorded IMU
+    stamp = true time + this, s (paper's misaligned: 1-2)."""
+    foot_imu_time_offset_s: float | None = None
+    """Clock offset of the foot IMU, s: recorded foot-IMU stamp = true time + this (a shoe-mounted IMU logs on its
+    own clock, e.g. its own logger or a wireless link); None: the body IMU's ``time_offset_imu_s``. Recorded in
+    ``truth.foot_imu.time_offset_s``."""
     imu_margin_s: float = 1.0
     """Extra IMU coverage before and after the camera span (beyond the time offset), s."""
     smoke_density_per_m: float = 2.5
@@ -136,6 +141,10 @@ class SimConfig:
         for name, ok, why in rules:
             if not ok:
                 raise ConfigError(f"SimConfig.{name} {why}")
+
+    def foot_clock_offset_s(self) -> float:
+        """Recorded foot-IMU stamp - true time, s."""
+        return self.time_offset_imu_s if self.foot_imu_time_offset_s is None else float(self.foot_imu_time_offset_s)
 
     def sequence_name(self) -> str:
         """``name`` or the default ``<scenario>_<platform>_<condition>_s<seed>``."""

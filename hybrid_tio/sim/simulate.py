@@ -2,23 +2,28 @@
 
 ``simulate_sequence(cfg, out) -> Path`` streams frames to disk through ``SequenceWriter`` (memory stays
 bounded) and writes ``sequence.yaml`` last. Clocks: the camera clock is the true time; the trajectory
-starts at t = 0 s and the first camera frame is at ``t_cam0 = |time_offset_imu_s| + imu_margin_s``;
-recorded IMU stamps (body and foot) = true time + ``time_offset_imu_s`` and cover the camera span.
+starts at t = 0 s and the first camera frame is at ``t_cam0 = max |offset| + imu_margin_s``; recorded body-IMU
+stamps = true time + ``time_offset_imu_s``, recorded foot-IMU stamps = true time + ``foot_imu_time_offset_s``
+(default: the body IMU's), and both cover the camera span.
 
 Ground truth and truth files (every time below is in seconds or ns of the *camera* clock unless said):
 
-* ``groundtruth.tum``: ``T_world_body`` of the body (= body IMU) frame at ``groundtruth_rate_hz`` over the camera span.
+* ``groundtruth.tum``: ``T_world_body`` of the body (= body IMU) frame at ``groundtruth_rate_hz`` over the camera
+  span.
 * ``truth/imu_bias.csv``: ``#timestamp [ns],bg_x [rad s^-1],bg_y,bg_z,ba_x [m s^-2],ba_y,ba_z``, the body IMU's true
   bias random walk at 10 Hz, stamped in *recorded IMU* time.
 * ``truth/foot_imu_bias.csv`` (hand-held): the same for the foot IMU, in recorded foot-IMU time.
-* ``truth/stance.csv`` (hand-held): ``#t_start [ns],t_end [ns]`` foot stance (zero-velocity) intervals in recorded foot-IMU time.
-* ``truth/foot_groundtruth.tum`` (hand-held): ``T_world_foot`` (foot IMU frame) at ``groundtruth_rate_hz`` over the camera span.
+* ``truth/stance.csv`` (hand-held): ``#t_start [ns],t_end [ns]`` foot stance (zero-velocity) intervals in recorded
+  foot-IMU time.
+* ``truth/foot_groundtruth.tum`` (hand-held): ``T_world_foot`` (foot IMU frame) at ``groundtruth_rate_hz`` over the
+  camera span.
 * ``truth/wheel_slip.csv`` (robot): ``#t_start [ns],t_end [ns]`` wheel slip events, camera (= wheel) clock.
 
 ``truth`` in ``sequence.yaml``: ``time_offset_imu_s``; ``nuc_freezes`` [[t0_s, t1_s]] (camera clock);
-``imu`` / ``foot_imu``: initial ``gyro_bias`` (rad s^-1), ``accel_bias`` (m s^-2) and the bias file;
-``smoke_density_per_m``; ``stationary`` [[t0_s, t1_s]] body at rest (camera clock); ``scenario``, ``seed``,
-``condition``, ``platform``; ``path_length_m``; ``wheel`` scale errors (robot); ``files`` (the list above).
+``imu`` / ``foot_imu``: initial ``gyro_bias`` (rad s^-1), ``accel_bias`` (m s^-2) and the bias file, and for
+``foot_imu`` its ``time_offset_s`` (recorded foot-IMU stamp - true time); ``smoke_density_per_m``; ``stationary``
+[[t0_s, t1_s]] body at rest (camera clock); ``scenario``, ``seed``, ``condition``, ``platform``;
+``path_length_m``; ``wheel`` scale errors (robot); ``files`` (the list above).
 """
 from __future__ import annotations
 
@@ -82,7 +87,8 @@ def scene_for(cfg: SimConfig) -> Scene:
 
 
 def camera_sensors(cfg: SimConfig) -> tuple[CameraSensor, CameraSensor]:
-    """Thermal and RGB ``CameraSensor`` (radiometry unset) for ``cfg``: intrinsics from the HFOV, mounts from the platform."""
+    """Thermal and RGB ``CameraSensor`` (radiometry unset) for ``cfg``: intrinsics from the HFOV, mounts from the
+    platform."""
     rig = cfg.cameras
     handheld = cfg.platform == "handheld"
     lever = np.array(rig.handheld_lever_arm_m if handheld else rig.robot_lever_arm_m)
@@ -94,7 +100,8 @@ def camera_sensors(cfg: SimConfig) -> tuple[CameraSensor, CameraSensor]:
                             T_body_sensor=make_T(R_BODY_CAM, p))
 
     thermal = cam(rig.width, rig.height, rig.thermal_hfov_deg, lever)
-    rgb = cam(rig.rgb_width or rig.width, rig.rgb_height or rig.height, rig.rgb_hfov_deg, lever + R_BODY_CAM @ [baseline, 0.0, 0.0])
+    rgb = cam(rig.rgb_width or rig.width, rig.rgb_height or rig.height, rig.rgb_hfov_deg,
+              lever + R_BODY_CAM @ [baseline, 0.0, 0.0])
     rgb.rate_hz = rig.thermal_rate_hz / rig.rgb_every
     return thermal, rgb
 
@@ -104,8 +111,10 @@ def _motion(cfg: SimConfig, scene: Scene, total_s: float, t_cam0: float) -> Moti
     fast = max(cfg.walker.cruise_speed_mps) if cfg.platform == "handheld" else max(cfg.robot.speed_mps)
     route = scene.route(_rng(cfg, "route"), length_m=1.2 * fast * total_s + 10.0, clearance_m=cfg.route_clearance_m)
     if cfg.platform == "handheld":
-        return generate_walker(route, total_s, replace(cfg.walker, start_hold_s=t_cam0 + cfg.walker.start_hold_s), _rng(cfg, "motion"))
-    return generate_robot(route, total_s, replace(cfg.robot, start_hold_s=t_cam0 + cfg.robot.start_hold_s), _rng(cfg, "motion"))
+        walker = replace(cfg.walker, start_hold_s=t_cam0 + cfg.walker.start_hold_s)
+        return generate_walker(route, total_s, walker, _rng(cfg, "motion"))
+    return generate_robot(route, total_s, replace(cfg.robot, start_hold_s=t_cam0 + cfg.robot.start_hold_s),
+                          _rng(cfg, "motion"))
 
 
 def _bias_csv(path: Path, imu: ImuSamples, offset_ns: int) -> None:
@@ -136,7 +145,9 @@ class _Clock:
     """Time layout of one sequence (s on the true = camera clock, starting at the trajectory start)."""
 
     offset_ns: int
-    """Recorded IMU stamp - true time, ns."""
+    """Recorded body-IMU stamp - true time, ns."""
+    foot_offset_ns: int
+    """Recorded foot-IMU stamp - true time, ns."""
     t_cam0: float
     """First camera frame, s."""
     total: float
@@ -146,9 +157,11 @@ class _Clock:
 
     @classmethod
     def of(cls, cfg: SimConfig) -> _Clock:
-        t_cam0 = abs(cfg.time_offset_imu_s) + cfg.imu_margin_s
+        foot = cfg.foot_clock_offset_s()
+        t_cam0 = max(abs(cfg.time_offset_imu_s), abs(foot)) + cfg.imu_margin_s
         n = int(np.floor(cfg.duration_s * cfg.cameras.thermal_rate_hz + 1e-9)) + 1
-        return cls(s_to_ns(cfg.time_offset_imu_s), t_cam0, cfg.duration_s + 2 * t_cam0, t_cam0 + np.arange(n) / cfg.cameras.thermal_rate_hz)
+        return cls(s_to_ns(cfg.time_offset_imu_s), s_to_ns(foot), t_cam0, cfg.duration_s + 2 * t_cam0,
+                   t_cam0 + np.arange(n) / cfg.cameras.thermal_rate_hz)
 
     def span_grid(self, rate_hz: float) -> np.ndarray:
         """Times (s) at ``rate_hz`` from the first camera frame, ending exactly at the last one (so that
@@ -247,15 +260,16 @@ def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory,
             worker.join()
 
 
-def _write_imu(writer: SequenceWriter, stream: str, traj: SmoothTrajectory, imu_cfg: ImuConfig, rate_hz: float, clock: _Clock,
-               rng: np.random.Generator) -> tuple[ImuSamples, dict]:
-    """Synthesise and write one IMU stream and its bias truth file; returns the samples and its truth entry."""
+def _write_imu(writer: SequenceWriter, stream: str, traj: SmoothTrajectory, imu_cfg: ImuConfig, rate_hz: float,
+               clock: _Clock, offset_ns: int, rng: np.random.Generator) -> tuple[ImuSamples, dict]:
+    """Synthesise and write one IMU stream (recorded stamp = true time + ``offset_ns``) and its bias truth file;
+    returns the samples and its truth entry."""
     t_ns = np.arange(0, s_to_ns(clock.total), s_to_ns(1.0 / rate_hz), dtype=np.int64)
-    t_ns = t_ns[t_ns + clock.offset_ns >= 0]  # recorded stamps stay >= 0; the camera span stays covered
+    t_ns = t_ns[t_ns + offset_ns >= 0]  # recorded stamps stay >= 0; the camera span stays covered
     imu = imu_from_trajectory(traj, t_ns / 1e9, imu_cfg, rng)
-    writer.write_imu(stream, t_ns + clock.offset_ns, imu.gyro, imu.accel)
+    writer.write_imu(stream, t_ns + offset_ns, imu.gyro, imu.accel)
     rel = f"truth/{stream}_bias.csv"
-    _bias_csv(writer.root / rel, imu, clock.offset_ns)
+    _bias_csv(writer.root / rel, imu, offset_ns)
     return imu, {"gyro_bias": imu.gyro_bias[0].tolist(), "accel_bias": imu.accel_bias[0].tolist(), "file": rel}
 
 
@@ -278,7 +292,10 @@ def simulate_sequence(cfg: SimConfig, out: str | Path, *, progress: bool | None 
     thermal_s, rgb_s = camera_sensors(cfg)
     thermal_cam = ThermalCamera(cfg.thermal, thermal_s, _rng(cfg, "thermal"), clock.total)
     thermal_s.radiometry = thermal_cam.radiometry()
-    cameras = [("thermal", thermal_s, lambda t, hit: thermal_cam.render(t, hit, scene, smoke), 1)]
+    def thermal_rotation(t_s: np.ndarray) -> np.ndarray:  # R_world_cam within a frame, for the bolometer lag's smear
+        return (motion.body.poses(t_s) @ thermal_s.T_body_sensor)[:, :3, :3]
+
+    cameras = [("thermal", thermal_s, lambda t, hit: thermal_cam.render(t, hit, scene, smoke, thermal_rotation), 1)]
     if cfg.cameras.write_rgb:
         lighting = "benign" if cfg.condition == "smoke" else cfg.condition  # smoke is the extinction, not a lighting
         rgb_cam = RgbCamera(cfg.rgb, rgb_s, _rng(cfg, "rgb"), lighting, smoke)
@@ -286,8 +303,9 @@ def simulate_sequence(cfg: SimConfig, out: str | Path, *, progress: bool | None 
     wheel_s = None
     if not handheld:
         wheel_s = wheel_sensor(cfg.wheel, cfg.wheel_rate_hz)
-        wheel_s.T_body_sensor = make_T(np.eye(3), [0.0, 0.0, -cfg.robot.height_m])  # the base, on the floor below the rig
-    sensors = Sensors(thermal=thermal_s, imu=imu_sensor(cfg.imu, cfg.imu_rate_hz), rgb=rgb_s if cfg.cameras.write_rgb else None,
+        wheel_s.T_body_sensor = make_T(np.eye(3), [0.0, 0.0, -cfg.robot.height_m])  # the base, below the rig
+    sensors = Sensors(thermal=thermal_s, imu=imu_sensor(cfg.imu, cfg.imu_rate_hz),
+                      rgb=rgb_s if cfg.cameras.write_rgb else None,
                       foot_imu=imu_sensor(cfg.foot_imu, cfg.foot_imu_rate_hz) if handheld else None, wheel=wheel_s)
     writer = SequenceWriter(out, name=cfg.sequence_name(), platform=cfg.platform, sensors=sensors)
     try:
@@ -303,25 +321,33 @@ def simulate_sequence(cfg: SimConfig, out: str | Path, *, progress: bool | None 
                    "smoke_density_per_m": smoke, "stationary": clock.in_span(stationary_intervals(motion.body)),
                    "scenario": cfg.scenario, "seed": cfg.seed, "condition": cfg.condition, "platform": cfg.platform,
                    "camera_start_s": float(clock.t_frames[0]), "path_length_m": gt.path_length()}
-    _, truth["imu"] = _write_imu(writer, "imu", motion.body, cfg.imu, cfg.imu_rate_hz, clock, _rng(cfg, "imu"))
+    _, truth["imu"] = _write_imu(writer, "imu", motion.body, cfg.imu, cfg.imu_rate_hz, clock, clock.offset_ns,
+                                 _rng(cfg, "imu"))
     files = {"imu_bias": truth["imu"]["file"]}
     if handheld:
         foot = simulate_gait(motion.ground, cfg.gait, _rng(cfg, "gait"))
-        _, truth["foot_imu"] = _write_imu(writer, "foot_imu", foot, cfg.foot_imu, cfg.foot_imu_rate_hz, clock, _rng(cfg, "foot_imu"))
-        _intervals_csv(out / "truth" / "stance.csv", foot.stance, clock.offset_ns)
+        _, truth["foot_imu"] = _write_imu(writer, "foot_imu", foot, cfg.foot_imu, cfg.foot_imu_rate_hz, clock,
+                                          clock.foot_offset_ns, _rng(cfg, "foot_imu"))
+        truth["foot_imu"]["time_offset_s"] = cfg.foot_clock_offset_s()
+        _intervals_csv(out / "truth" / "stance.csv", foot.stance, clock.foot_offset_ns)
         t_foot = clock.span_grid(cfg.groundtruth_rate_hz)
         write_tum(out / "truth" / "foot_groundtruth.tum", Trajectory(t_foot, foot.poses(t_foot)))
-        files.update(foot_imu_bias=truth["foot_imu"]["file"], stance="truth/stance.csv", foot_groundtruth="truth/foot_groundtruth.tum")
+        files.update(foot_imu_bias=truth["foot_imu"]["file"], stance="truth/stance.csv",
+                     foot_groundtruth="truth/foot_groundtruth.tum")
     else:
-        wheel_t = np.arange(clock.t_cam0 - cfg.imu_margin_s, clock.t_frames[-1] + cfg.imu_margin_s, 1.0 / cfg.wheel_rate_hz)
+        wheel_t = np.arange(clock.t_cam0 - cfg.imu_margin_s, clock.t_frames[-1] + cfg.imu_margin_s,
+                            1.0 / cfg.wheel_rate_hz)
         wheel = wheel_from_trajectory(motion.ground, wheel_t, cfg.wheel, _rng(cfg, "wheel"))  # no vibration
         writer.write_wheel(s_to_ns(wheel.t_s), wheel.v, wheel.omega)
         _intervals_csv(out / "truth" / "wheel_slip.csv", wheel.slips, 0)
-        truth["wheel"] = {"speed_scale": wheel.speed_scale, "yaw_rate_scale": wheel.yaw_rate_scale, "file": "truth/wheel_slip.csv"}
+        truth["wheel"] = {"speed_scale": wheel.speed_scale, "yaw_rate_scale": wheel.yaw_rate_scale,
+                          "file": "truth/wheel_slip.csv"}
         files["wheel_slip"] = "truth/wheel_slip.csv"
     truth["files"] = files
-    tags = ["simulated", cfg.scenario, cfg.platform, cfg.condition] + (["misaligned"] if cfg.time_offset_imu_s != 0 else [])
-    return writer.close(tags=tags, truth=truth, extra={"simulator": {"config": to_dict(cfg), "config_hash": config_hash(cfg)}})
+    misaligned = cfg.time_offset_imu_s != 0 or (handheld and cfg.foot_clock_offset_s() != 0)
+    tags = ["simulated", cfg.scenario, cfg.platform, cfg.condition] + (["misaligned"] if misaligned else [])
+    return writer.close(tags=tags, truth=truth,
+                        extra={"simulator": {"config": to_dict(cfg), "config_hash": config_hash(cfg)}})
 
 
 __all__ = ["camera_sensors", "chains_in_processes", "scene_for", "simulate_sequence"]

@@ -6,6 +6,15 @@ counts (linear ``counts_per_kelvin`` around ``offset_counts``, or Planck R, B, F
 (first-order, tau) -> per-pixel gain/offset fixed pattern, column stripes, vignetting, residual NUC offset and an
 offset drift growing since the last NUC -> temporal noise (NETD) -> dead/hot pixels -> clip to 14 bit.
 
+The lag is the exponential response y(t) = int_0^inf x(t - s) exp(-s / tau) / tau ds, so a rotating camera smears
+within a frame (about omega tau: 1 deg, 2.7 px of the compact 128 px / 45 deg image, at 100 deg/s with tau = 10 ms;
+10 px at the paper's 464 px), even when the frame interval is many tau and the previous frame has faded. Given the
+camera's orientation over the frame (``rotation_at``), ``render`` integrates that response over ``lag_subframes``
+sub-frame bins of the kernel (within ``4 tau`` of the frame time; the rest of the frame interval goes into the last
+bin), taking each bin's image as the frame's own, warped by the rotation since (the homography K R_a^T R_b K^-1:
+rotation dominates the image motion over milliseconds; translation parallax is ignored). Without ``rotation_at``
+the update is the discrete first-order step, as from a still camera.
+
 NUC (flat-field correction): every ``nuc_interval_s`` (uniform range, between consecutive NUC starts) the shutter
 closes for ``nuc_freeze_s``; frames inside the freeze repeat the last frame bit-identically; afterwards the drift
 restarts from zero and the residual offset steps. Band radiance uses the Planck form L(T) ~ 1 / (exp(B / T) - 1)
@@ -53,6 +62,8 @@ class ThermalCameraConfig:
     """Gaussian optics blur, px (at the paper's 464 px width; scaled with image width)."""
     lag_tau_s: float = 0.010
     """Bolometer thermal time constant, s (8-12 ms)."""
+    lag_subframes: int = 4
+    """Sub-frame bins over which the lag's response to a rotating view is integrated (1: no smear)."""
     fpn_gain_std: float = 0.01
     """Std of the per-pixel relative gain after NUC."""
     fpn_offset_std_counts: float = 3.0
@@ -83,6 +94,7 @@ class ThermalCameraConfig:
         lo, hi = self.nuc_interval_s
         f0, f1 = self.nuc_freeze_s
         rules = [("counts_per_kelvin", self.counts_per_kelvin > 0, "must be > 0"),
+                 ("lag_subframes", self.lag_subframes >= 1, "must be >= 1"),
                  ("reference_kelvin", self.reference_kelvin > 0, "must be > 0 K"),
                  ("planck_b_k", self.planck_b_k > 0, "must be > 0 K"),
                  ("bit_depth", 8 <= self.bit_depth <= 16, "must be in [8, 16]"),
@@ -187,9 +199,39 @@ class ThermalCamera:
         T_app = B / np.log1p(1.0 / L)
         return self._rad.counts_from_kelvin(T_app).astype(np.float32)
 
-    def render(self, t_s: float, hit: SurfaceHit, scene: Scene, smoke_density_per_m: float = 0.0) -> np.ndarray:
+    def lag_bins(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Sub-frame offsets before the frame time (s) and weights of the lag kernel over a frame interval ``dt_s``:
+        the weights sum to ``1 - exp(-dt_s / tau)``, the share of the new frame in a first-order step."""
+        tau = self.cfg.lag_tau_s
+        span = min(dt_s, 4.0 * tau)
+        edges = np.linspace(0.0, span, self.cfg.lag_subframes + 1)
+        mass = np.exp(-edges / tau)
+        weights = mass[:-1] - mass[1:]
+        weights[-1] += mass[-1] - np.exp(-dt_s / tau)  # the kernel's tail beyond 4 tau
+        # each bin at its kernel-weighted mean offset
+        centre = tau + (edges[:-1] * mass[:-1] - edges[1:] * mass[1:]) / np.maximum(mass[:-1] - mass[1:], 1e-300)
+        return centre, weights
+
+    def _smeared(self, x: np.ndarray, t_s: float, dt_s: float, rotation_at) -> np.ndarray:
+        """Lag-kernel-weighted sum of ``x`` warped to the camera orientations of the sub-frame bins."""
+        offsets, weights = self.lag_bins(dt_s)
+        R = rotation_at(np.concatenate([[t_s], t_s - offsets]))  # (1 + bins, 3, 3) R_world_cam
+        K, Kinv = self.sensor.K, np.linalg.inv(self.sensor.K)
+        h, w = x.shape
+        out = np.zeros_like(x)
+        for Rb, wt in zip(R[1:], weights):
+            H = K @ R[0].T @ Rb @ Kinv  # pixel of the frame at t_s seen at that earlier time
+            out += np.float32(wt) * cv2.warpPerspective(x, H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                                        borderMode=cv2.BORDER_REPLICATE)
+        return out
+
+    def render(self, t_s: float, hit: SurfaceHit, scene: Scene, smoke_density_per_m: float = 0.0,
+               rotation_at=None) -> np.ndarray:
         """(H, W) uint16 raw counts at time ``t_s`` (s). Call once per frame in increasing time; during a NUC freeze
-        the last frame before the freeze is returned bit-identically, after it the offset steps."""
+        the last frame before the freeze is returned bit-identically, after it the offset steps.
+
+        ``rotation_at(times_s) -> (n, 3, 3)`` gives the camera's ``R_world_cam`` at earlier times within the frame
+        interval, for the bolometer lag's smear under rotation (module doc); None: a still camera."""
         if t_s <= self._last_t:
             raise ValueError(f"ThermalCamera.render: time {t_s} s is not after the previous frame {self._last_t} s")
         c = self.cfg
@@ -210,9 +252,12 @@ class ThermalCamera:
             x = cv2.GaussianBlur(x, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
         if self._lag is None or c.lag_tau_s <= 0:
             self._lag = x
-        else:
+        elif rotation_at is None or c.lag_subframes <= 1:
             a = np.float32(1.0 - np.exp(-(t_s - self._last_t) / c.lag_tau_s))
             self._lag = self._lag + a * (x - self._lag)
+        else:
+            keep = np.float32(np.exp(-(t_s - self._last_t) / c.lag_tau_s))
+            self._lag = keep * self._lag + self._smeared(x, t_s, t_s - self._last_t, rotation_at)
         off0 = np.float32(c.offset_counts)
         dt = np.float32(t_s - self._t_nuc)
         y = (off0 + self._gain * (self._lag - off0) + self._fixed + self._offset
