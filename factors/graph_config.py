@@ -44,8 +44,12 @@ class PriorConfig:
 
     init_window_s: float = 0.5
     """Length of the first stationary accelerometer window used for roll and pitch, s."""
-    rot_sigma_rad: float = 0.002
-    """Prior sigma on roll and pitch at start, rad: the accelerometer bias sigma / g (0.02 / 9.81)."""
+    rot_sigma_rad: float = 0.02
+    """Prior sigma on roll and pitch at start when the first window is stationary, rad. Not the
+    accelerometer bias sigma / g (0.002): the start attitude comes from the mean specific force, so its
+    tilt error is exactly -bias / g, and a tilt prior that tight would count the bias prior twice (the
+    tilt marginal was 1.4 mrad where the truth spreads 2 mrad; oracle robot runs: rotation ANEES/3 up
+    to 2.6). Loose, the IMU factors and the bias prior share the tilt-bias split correctly."""
     rot_sigma_moving_rad: float = 0.05
     """Prior sigma on roll and pitch when the first window is not stationary (the mean specific
     force then holds motion too), rad."""
@@ -124,6 +128,9 @@ class StandstillConfig:
         detector="shoe", shoe=DetectorParams(window=21, gamma=300.0), min_run_s=0.1))
     """SHOE on the body IMU with a 0.1 s window. Gamma is in noise-floor units: a still IMU with the
     simulator's turn-on gyro bias (0.2 deg/s) scores 20-60, walking or turning scores > 5000."""
+    edge_margin_s: float = 0.15
+    """Still runs are shortened by this much at both ends, s: the IMU and the wheels miss the first and
+    last tens of ms of a smooth speed ramp (see ``factors.standstill``)."""
     min_fraction: float = 1.0
     """Fraction of a keyframe interval's IMU samples that must be still for a standstill."""
     wheel_sigmas: float = 4.0
@@ -132,14 +139,18 @@ class StandstillConfig:
     vel_sigma_mps: float = 1e-3
     """Sigma of the zero-velocity prior, m s^-1 (Kimera-VIO: 1e-3)."""
     rot_sigma_rad: float = 1e-4
-    """Rotation sigma of the no-motion between-factor, rad (Kimera-VIO: 1e-4)."""
+    """Rotation sigma of the no-motion between-factor, rad (Kimera-VIO: 1e-4). Looser than the gyro's own
+    white noise over a keyframe interval (3e-5 rad at 15 Hz), so after a pause the gyro bias, and with it
+    the yaw marginal, stays wider than its error (yaw z ~0.2-0.6 with oracle measurements); 1e-5 fixes
+    that on the simulator's perfectly still pauses but not on a platform that sways while standing."""
     pos_sigma_m: float = 1e-3
     """Translation sigma of the no-motion between-factor, m (Kimera-VIO: 1e-3)."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "wheel_sigmas", "vel_sigma_mps", "rot_sigma_rad", "pos_sigma_m") + [
-            ("min_fraction", 0 < self.min_fraction <= 1, "must be in (0, 1]")])
+            ("min_fraction", 0 < self.min_fraction <= 1, "must be in (0, 1]"),
+            ("edge_margin_s", self.edge_margin_s >= 0, "must be >= 0 s")])
 
 
 @dataclass
