@@ -4,7 +4,8 @@ For every sequence of the split: ``run --mode end2end`` through the runner (outp
 ``out/<sequence>``), ATE and RPE over 1 s against ground truth (``hybrid_tio.eval.metrics``, SE(3)
 alignment), and the calibration of the per-pair measurement covariances against ground-truth relative
 poses (``hybrid_tio.core.nees.consistency``: ANEES/d and the 95 % coverage of NEES, 6 dof; consecutive
-pairs do not overlap).
+pairs do not overlap). Beside ATE: the image dependence, ATE with the camera frames shuffled in time
+over ATE with the real ones (``hybrid_tio.eval.studies.sensitivity``; about 1 = the camera is ignored).
 """
 from __future__ import annotations
 
@@ -20,12 +21,13 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.calibration import measurement_errors
 from hybrid_tio.eval.metrics import evaluate
+from hybrid_tio.eval.studies.sensitivity import geomean, run_case
 
 
 def evaluate_model(model: Path, suite: Path, split: str, out: Path, mode: str = "end2end") -> dict:
-    """``{"sequences": [{name, frames, fps, ate_rmse_m, rpe_trans_m, rpe_rot_deg, path_length_m,
-    anees_over_d, coverage95}], "pooled": {pairs, anees_over_d, coverage95}}`` (m, deg; the pooled
-    numbers are None without pairs)."""
+    """``{"sequences": [{name, frames, fps, ate_rmse_m, image_dependence, ate_shuffled_m, rpe_trans_m, rpe_rot_deg,
+    path_length_m, anees_over_d, coverage95}], "pooled": {pairs, anees_over_d, coverage95}, "image_dependence"}``
+    (m, deg; the pooled numbers are None without pairs; the top-level image dependence is the geometric mean)."""
     rows, all_nees = [], []
     for path in read_manifest(suite)[split]:
         seq = Sequence.open(path)
@@ -37,7 +39,12 @@ def evaluate_model(model: Path, suite: Path, split: str, out: Path, mode: str = 
         e, covs, _ = measurement_errors(meas, gt)
         eps = nees(e, covs)
         all_nees.append(eps)
-        accuracy = {k: m[k] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg", "path_length_m")}
+        case = "rgb_shuffled" if mode == "vinet" else "thermal_shuffled"
+        shuffled, _ = run_case(Path(path), mode, case, Path(model), out / seq.name / "shuffled")
+        accuracy = {"ate_rmse_m": m["ate_rmse_m"], "image_dependence": shuffled["ate_rmse_m"] / m["ate_rmse_m"],
+                    "ate_shuffled_m": shuffled["ate_rmse_m"],
+                    **{k: m[k] for k in ("rpe_trans_m", "rpe_rot_deg", "path_length_m")}}
         rows.append({"name": seq.name, "frames": rec["frames"], "fps": rec["fps"], **accuracy, **consistency(eps, 6)})
     pooled = np.concatenate(all_nees) if all_nees else np.zeros(0)
-    return {"split": split, "sequences": rows, "pooled": {"pairs": int(len(pooled)), **consistency(pooled, 6)}}
+    return {"split": split, "sequences": rows, "pooled": {"pairs": int(len(pooled)), **consistency(pooled, 6)},
+            "image_dependence": geomean([r["image_dependence"] for r in rows])}

@@ -20,12 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from hybrid_tio.eval import metrics, plots
-from hybrid_tio.eval.studies.cache import run_key
-from hybrid_tio.learned import perturb
-from hybrid_tio.learned.bundle import BundleConfig
-from hybrid_tio.learned.dataset import frame_stride
-from hybrid_tio.learned.inference import DEFAULT_MODEL
 
 from hybrid_tio.app.runner import RunOptions, resolve_mode
 from hybrid_tio.core import atomic
@@ -33,6 +27,12 @@ from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum, write_tum
+from hybrid_tio.eval import metrics, plots
+from hybrid_tio.eval.studies.cache import run_key
+from hybrid_tio.learned import perturb
+from hybrid_tio.learned.bundle import BundleConfig
+from hybrid_tio.learned.dataset import frame_stride
+from hybrid_tio.learned.inference import DEFAULT_MODEL
 
 MODE_CASES: dict[str, tuple[str, ...]] = {
     "end2end": ("real", "thermal_shuffled", "thermal_static", "imu_zeroed", "imu_shuffled"),
@@ -99,7 +99,8 @@ def _ratio(value: float, real: float) -> float:
     return value / real if real > 0 and math.isfinite(value) and math.isfinite(real) else math.nan
 
 
-def _geomean(xs: list[float]) -> float:
+def geomean(xs: list[float]) -> float:
+    """Geometric mean of the finite positive values of ``xs`` (NaN if none)."""
     good = [x for x in xs if math.isfinite(x) and x > 0]
     return float(math.exp(sum(map(math.log, good)) / len(good))) if good else math.nan
 
@@ -125,12 +126,16 @@ def run_study(sequences: list[Path], model: Path | None, out: Path, cfg: Sensiti
                 real = res if case == "real" else real
                 ratios = {f"{k}_ratio": _ratio(res[k], real[k]) for k in METRICS}
                 rows.append({"sequence": name, **{k: v for k, v in res.items() if k != "cache_key"}, **ratios})
-    summary = [{"mode": mode, "case": case, **{f"{k}_ratio": _geomean([r[f"{k}_ratio"] for r in rows if r["mode"] == mode and r["case"] == case])
-                                                for k in METRICS}}
-               for mode in cfg.modes for case in MODE_CASES[mode]]
-    record = {"model": str(model), "seed": cfg.seed, "sequences": names, "runs": rows, "summary": summary, "runs_reused": reused,
-              "image_dependence": {m: next(s["ate_rmse_m_ratio"] for s in summary if s["mode"] == m and s["case"].endswith("shuffled")
-                                           and not s["case"].startswith("imu")) for m in cfg.modes}}
+    summary = []
+    for mode in cfg.modes:
+        for case in MODE_CASES[mode]:
+            mine = [r for r in rows if r["mode"] == mode and r["case"] == case]
+            ratios = {f"{k}_ratio": geomean([r[f"{k}_ratio"] for r in mine]) for k in METRICS}
+            summary.append({"mode": mode, "case": case, **ratios})
+    camera_shuffled = {s["mode"]: s["ate_rmse_m_ratio"] for s in summary
+                       if s["case"] in ("thermal_shuffled", "rgb_shuffled")}
+    record = {"model": str(model), "seed": cfg.seed, "sequences": names, "runs": rows, "summary": summary,
+              "runs_reused": reused, "image_dependence": camera_shuffled}
     atomic.write_text(out / "sensitivity.json", json.dumps(record, indent=2, default=float) + "\n")
     atomic.write_text(out / "sensitivity.md", report_markdown(record))
     if cfg.plots:
@@ -145,20 +150,23 @@ def _f(x: float, fmt: str) -> str:
 def _md_table(header: list[str], rows: list[list[str]]) -> str:
     """A Markdown table; every column right-aligned but the text ones (``numeric`` from the first row)."""
     align = ["---:" if c[:1].isdigit() or c == "failed" else "---" for c in rows[0]] if rows else ["---"] * len(header)
-    return "\n".join(["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"] + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(align) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
 
 
 def summary_table(record: dict) -> str:
     """Markdown: per mode and case, the geometric-mean ATE and RPE ratios against the real case."""
     return _md_table(["mode", "case", "ATE ratio", "RPE trans ratio", "RPE rot ratio"],
-                     [[s["mode"], s["case"], *(_f(s[f"{k}_ratio"], ".2f") for k in METRICS)] for s in record["summary"]])
+                     [[s["mode"], s["case"], *(_f(s[f"{k}_ratio"], ".2f") for k in METRICS)]
+                      for s in record["summary"]])
 
 
 def runs_table(record: dict) -> str:
     """Markdown: every run's ATE (m, with its ratio to the real case) and RPE (m, deg)."""
     return _md_table(["sequence", "mode", "case", "ATE (m)", "ATE ratio", "RPE (m)", "RPE (deg)"],
-                     [[r["sequence"], r["mode"], r["case"], _f(r["ate_rmse_m"], ".3f"), _f(r["ate_rmse_m_ratio"], ".2f"),
-                       _f(r["rpe_trans_m"], ".3f"), _f(r["rpe_rot_deg"], ".2f")] for r in record["runs"]])
+                     [[r["sequence"], r["mode"], r["case"], _f(r["ate_rmse_m"], ".3f"),
+                       _f(r["ate_rmse_m_ratio"], ".2f"), _f(r["rpe_trans_m"], ".3f"), _f(r["rpe_rot_deg"], ".2f")]
+                      for r in record["runs"]])
 
 
 def report_markdown(record: dict) -> str:
@@ -166,9 +174,10 @@ def report_markdown(record: dict) -> str:
     legend = "\n".join(f"- `{c}`: {perturb.describe(c)}" for c in cases)
     dep = ", ".join(f"{m} {_f(v, '.2f')}" for m, v in record["image_dependence"].items())
     return (f"# Input sensitivity of `{record['model']}`\n\n"
-            f"Sequences: {', '.join(record['sequences'])}; perturbation seed {record['seed']}. Ratio = perturbed / real "
-            f"(geometric mean over sequences); ATE after SE(3) alignment, RPE over 1 s. A ratio near 1: the mode ignores that input.\n\n"
-            f"{legend}\n\nImage dependence (shuffled-frames ATE / real ATE): {dep}.\n\n## Summary\n\n{summary_table(record)}\n"
+            f"Sequences: {', '.join(record['sequences'])}; perturbation seed {record['seed']}. "
+            f"Ratio = perturbed / real (geometric mean over sequences); ATE after SE(3) alignment, RPE over 1 s. "
+            f"A ratio near 1: the mode ignores that input.\n\n{legend}\n\n"
+            f"Image dependence (shuffled-frames ATE / real ATE): {dep}.\n\n## Summary\n\n{summary_table(record)}\n"
             f"## Every run\n\n{runs_table(record)}")
 
 
@@ -182,9 +191,9 @@ def ratio_figure(record: dict):
         means = [s["ate_rmse_m_ratio"] for s in record["summary"] if s["mode"] == mode]
         x = np.arange(len(cases))
         ax.bar(x, [m if math.isfinite(m) else 0 for m in means], color="0.8")
+        ratio = {(r["sequence"], r["case"]): r["ate_rmse_m_ratio"] for r in record["runs"] if r["mode"] == mode}
         for name in record["sequences"]:
-            ys = [next((r["ate_rmse_m_ratio"] for r in record["runs"] if r["sequence"] == name and r["mode"] == mode and r["case"] == c), math.nan)
-                  for c in cases]
+            ys = [ratio.get((name, c), math.nan) for c in cases]
             ax.plot(x, ys, "o", label=name)
         ax.axhline(1.0, color="k", lw=0.8)
         ax.set_yscale("log")
