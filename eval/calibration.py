@@ -11,8 +11,9 @@ Statistics assume independent samples: compute ANEES on non-overlapping interval
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 from scipy import optimize, stats
@@ -63,7 +64,8 @@ def first_pose_alignment(T_gt0: np.ndarray, T_est0: np.ndarray, kind: Literal["y
     raise ValueError(f"alignment must be 'yaw', 'full' or 'none', got {kind!r}")
 
 
-def state_errors(est: Trajectory, gt: Trajectory, stamps_s: np.ndarray, align: Literal["yaw", "full", "none"] = "yaw") -> tuple[np.ndarray, np.ndarray]:
+def state_errors(est: Trajectory, gt: Trajectory, stamps_s: np.ndarray,
+                 align: Literal["yaw", "full", "none"] = "yaw") -> tuple[np.ndarray, np.ndarray]:
     """Errors of estimated poses at ``stamps_s`` against ground truth, ``e = Log(T_est^-1 T_gt)``.
 
     The estimate's world frame is first corrected at the first kept stamp (``first_pose_alignment``),
@@ -209,7 +211,7 @@ class Recalibration:
         return {"kind": self.kind, "params": [float(x) for x in self.params]}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Recalibration":
+    def from_dict(cls, d: dict) -> Recalibration:
         return cls(d["kind"], tuple(float(x) for x in d["params"]))
 
 

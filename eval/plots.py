@@ -2,8 +2,8 @@
 Each ``*_figure`` builds and returns a ``Figure``; ``save_png`` writes it atomically."""
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -42,7 +42,9 @@ def trajectory_figure(estimates: Mapping[str, np.ndarray], gt_xyz: np.ndarray | 
         ax.plot(gt_xyz[0, 0], gt_xyz[0, 1], "ko", ms=5)
     for label, xyz in estimates.items():
         ax.plot(xyz[:, 0], xyz[:, 1], lw=1.2, label=label)
-    paths = [np.asarray(x)[:, :2] for x in estimates.values() if len(x)] + ([gt_xyz[:, :2]] if gt_xyz is not None else [])
+    paths = [np.asarray(x)[:, :2] for x in estimates.values() if len(x)]
+    if gt_xyz is not None:
+        paths.append(gt_xyz[:, :2])
     if floor_plan is not None and len(floor_plan) and paths:
         pts = np.concatenate(paths)
         lo, hi = pts.min(axis=0), pts.max(axis=0)

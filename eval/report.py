@@ -42,7 +42,8 @@ class ReportConfig:
 
 _ALIGN_CAVEAT = {
     "se3": "- Rigid (se3) alignment absorbs a constant frame offset; drift it cannot absorb shows as error.",
-    "sim3": "- sim3 alignment also absorbs a wrong scale, flattering methods whose scale is off (see `scale` in report.json).",
+    "sim3": "- sim3 alignment also absorbs a wrong scale, flattering methods whose scale is off "
+            "(see `scale` in report.json).",
     "none": "- No alignment: the error includes any offset between the estimator's world frame and the ground truth's.",
 }
 
@@ -115,12 +116,15 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, cfg: ReportConfig | 
             seq = Sequence.open(run.sequence_path)
             other = next((p for p, s in seqs.items() if s.name == seq.name), None)
             if other is not None:
-                raise DataError(run.sequence_path / "sequence.yaml", f"sequence name {seq.name!r} is also the name of {other}; table rows need unique names")
+                raise DataError(run.sequence_path / "sequence.yaml",
+                                f"sequence name {seq.name!r} is also the name of {other}; table rows need unique names")
             seqs[run.sequence_path] = seq
         seq = seqs[run.sequence_path]
         key = (seq.name, run.method)
         if key in seen:
-            raise DataError(run.folder / "run.json", f"second run of {run.method!r} on {seq.name!r} (first: {seen[key] / 'run.json'}); set a distinct 'label' in run.json")
+            first = seen[key] / "run.json"
+            raise DataError(run.folder / "run.json", f"second run of {run.method!r} on {seq.name!r} (first: {first}); "
+                                                     "set a distinct 'label' in run.json")
         seen[key] = run.folder
         cell, entry, xyz = evaluate_run(run, seq.groundtruth, cfg)
         entry.update(sequence=seq.name, platform=seq.platform, sequence_path=str(run.sequence_path))
@@ -139,11 +143,13 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, cfg: ReportConfig | 
     for platform, shape in (("handheld", tables.HANDHELD), ("robot", tables.ROBOT)):
         if platform not in by_platform:
             continue
-        notes = [f"\\* sensor time misalignment above {MISALIGNED_S} s (simulator truth)."] if marks.get(platform) else []
+        misaligned = marks.get(platform)
+        notes = [f"\\* sensor time misalignment above {MISALIGNED_S} s (simulator truth)."] if misaligned else []
         table = tables.build_table(shape, by_platform[platform], marks.get(platform), notes)
         report["tables"][platform] = tables.to_dict(table)
         md += [f"## {platform}", "", tables.to_markdown(table, cfg.decimals)]
-        why = [f"- n/a {e['sequence']} / {e['method']}: {e['error']}" for e in entries if e["platform"] == platform and "error" in e]
+        why = [f"- n/a {e['sequence']} / {e['method']}: {e['error']}" for e in entries
+               if e["platform"] == platform and "error" in e]
         if why:
             md += why + [""]
         if cfg.plots:
@@ -174,4 +180,5 @@ def _plot_row(platform: str, rows: list[str], positions: dict, seqs: dict[Path, 
         images.append(f"![{name}]({rel})")
     if not images:
         return []
-    return ["| " + " | ".join(rows) + " |", "|" + "|".join(":---:" for _ in rows) + "|", "| " + " | ".join(images) + " |", ""]
+    header, rule = "| " + " | ".join(rows) + " |", "|" + "|".join(":---:" for _ in rows) + "|"
+    return [header, rule, "| " + " | ".join(images) + " |", ""]

@@ -70,7 +70,8 @@ class Table:
     footnotes: list[str] = field(default_factory=list)
     mean_row: bool = True
     best_per: Literal["row", "column"] = "row"
-    """Bold the lowest value of each row (methods compete on a sequence) or of each column (rows compete on a metric)."""
+    """Bold the lowest value of each row (methods compete on a sequence) or of each column (rows compete on a
+    metric)."""
 
     @property
     def columns(self) -> list[str]:
@@ -126,7 +127,8 @@ def to_markdown(table: Table, decimals: int = 4) -> str:
     header = [""] + [f"{c} (ref.)" if c in table.shape.reference else c for c in cols]
     lines = [f"**{table.shape.title}**", "", "| " + " | ".join(header) + " |", "|" + "|".join(sep) + "|"]
     any_lost = any_na = False
-    col_best = {c: _best({r: table.cell(r, c).value for r in table.rows if table.cell(r, c).has_value}) for c in compete}
+    col_best = {c: _best({r: table.cell(r, c).value for r in table.rows if table.cell(r, c).has_value})
+                for c in compete}
     for r in table.rows:
         row_best = _best({c: table.cell(r, c).value for c in compete if table.cell(r, c).has_value})
         out = [r + table.row_marks.get(r, "")]
@@ -161,7 +163,8 @@ def to_markdown(table: Table, decimals: int = 4) -> str:
     if table.mean_row and any(means[c][1] < n and means[c][0] is not None for c in cols):
         notes.append("(k/N): mean over the k sequences where the method gave a value; not comparable with full means.")
     if any_lost:
-        notes.append(f"{LOST_MARK} the method reported itself lost for part of the run; the value covers the poses it output.")
+        notes.append(f"{LOST_MARK} the method reported itself lost for part of the run; "
+                     "the value covers the poses it output.")
     if any_na:
         notes.append("n/a: no value could be computed (the reason is in the JSON record).")
     if table.shape.reference:

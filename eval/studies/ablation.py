@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import itertools
 import json
 import math
 import time
@@ -35,11 +36,25 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.run_index import load_run
-from hybrid_tio.eval.tables import is_number, number_text
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
-from hybrid_tio.eval.studies.training import (BudgetConfig, Log, Platform, TrainLog, TrainUnit, budget, budget_text, ensure_trained,
-                                            full_budget_estimate, l2_unit, no_log, prepare_training, shared_unit, training_revision,
-                                            variant_unit)
+from hybrid_tio.eval.studies.training import (
+    BudgetConfig,
+    Log,
+    Platform,
+    TrainLog,
+    TrainUnit,
+    budget,
+    budget_text,
+    ensure_trained,
+    full_budget_estimate,
+    l2_unit,
+    no_log,
+    prepare_training,
+    shared_unit,
+    training_revision,
+    variant_unit,
+)
+from hybrid_tio.eval.tables import is_number, number_text
 from hybrid_tio.learned import checkpoint, normalisation
 from hybrid_tio.learned.dataset import PairDataset
 from hybrid_tio.learned.model import build, count_params
@@ -73,24 +88,32 @@ CLAIMS_TABLE3: tuple[Claim, ...] = (
     Claim("imu_beats_thermal", "IMU alone beats thermal alone (ATE)", "less", "ate_m", "imu", "thermal"),
     Claim("thermal_helps_imu", "IMU+thermal beats IMU alone (ATE)", "less", "ate_m", "imu_thermal", "imu"),
     Claim("halluc_helps_imu", "IMU+fake RGB beats IMU alone (ATE)", "less", "ate_m", "imu_halluc", "imu"),
-    Claim("halluc_helps_imu_thermal", "adding fake RGB to IMU+thermal lowers ATE (no SF)", "less", "ate_m", "all", "imu_thermal"),
-    Claim("halluc_helps_imu_thermal_sf", "adding fake RGB to IMU+thermal lowers ATE (with SF)", "less", "ate_m", "all_sf", "imu_thermal_sf"),
+    Claim("halluc_helps_imu_thermal", "adding fake RGB to IMU+thermal lowers ATE (no SF)", "less", "ate_m", "all",
+          "imu_thermal"),
+    Claim("halluc_helps_imu_thermal_sf", "adding fake RGB to IMU+thermal lowers ATE (with SF)", "less", "ate_m",
+          "all_sf", "imu_thermal_sf"),
     Claim("sf_helps_imu_thermal", "SF lowers ATE of IMU+thermal", "less", "ate_m", "imu_thermal_sf", "imu_thermal"),
     Claim("sf_helps_imu_halluc", "SF lowers ATE of IMU+fake RGB", "less", "ate_m", "imu_halluc_sf", "imu_halluc"),
     Claim("sf_helps_all", "SF lowers ATE of IMU+thermal+fake RGB", "less", "ate_m", "all_sf", "all"),
-    Claim("sf_always_helps", "selective fusion always lowers ATE", "all", parts=("sf_helps_imu_thermal", "sf_helps_imu_halluc", "sf_helps_all")),
+    Claim("sf_always_helps", "selective fusion always lowers ATE", "all",
+          parts=("sf_helps_imu_thermal", "sf_helps_imu_halluc", "sf_helps_all")),
     Claim("all_sf_best_ate", "all three with SF has the best ATE", "best", "ate_m", "all_sf"),
     Claim("all_sf_best_rpe_t", "all three with SF has the best RPE t", "best", "rpe_t_m", "all_sf"),
     Claim("all_sf_best_rpe_r", "all three with SF has the best RPE r", "best", "rpe_r_deg", "all_sf"),
-    Claim("all_sf_best_graph", "all three with SF has the best graph-mode ATE (beyond the paper)", "best", "graph_ate_m", "all_sf"),
+    Claim("all_sf_best_graph", "all three with SF has the best graph-mode ATE (beyond the paper)", "best",
+          "graph_ate_m", "all_sf"),
 )
 """The orderings of DeepTIO section V-B (Table III), in the paper's words where possible."""
 
 CLAIMS_TABLE1: tuple[Claim, ...] = (
-    Claim("huber_beats_l2_t", "Fake VINet (Huber) has a lower RPE t than Fake VINet (L2)", "less", "rpe_t_m", "fake_huber", "fake_l2"),
-    Claim("huber_beats_l2_r", "Fake VINet (Huber) has a lower RPE r than Fake VINet (L2)", "less", "rpe_r_deg", "fake_huber", "fake_l2"),
-    Claim("huber_close_to_vinet_t", "Fake VINet (Huber) is within 10 % of VINet's RPE t", "close", "rpe_t_m", "fake_huber", "vinet", 0.10),
-    Claim("huber_close_to_vinet_r", "Fake VINet (Huber) is within 10 % of VINet's RPE r", "close", "rpe_r_deg", "fake_huber", "vinet", 0.10),
+    Claim("huber_beats_l2_t", "Fake VINet (Huber) has a lower RPE t than Fake VINet (L2)", "less", "rpe_t_m",
+          "fake_huber", "fake_l2"),
+    Claim("huber_beats_l2_r", "Fake VINet (Huber) has a lower RPE r than Fake VINet (L2)", "less", "rpe_r_deg",
+          "fake_huber", "fake_l2"),
+    Claim("huber_close_to_vinet_t", "Fake VINet (Huber) is within 10 % of VINet's RPE t", "close", "rpe_t_m",
+          "fake_huber", "vinet", 0.10),
+    Claim("huber_close_to_vinet_r", "Fake VINet (Huber) is within 10 % of VINet's RPE r", "close", "rpe_r_deg",
+          "fake_huber", "vinet", 0.10),
 )
 """The statements of DeepTIO section V-A (Table I)."""
 
@@ -132,7 +155,9 @@ def check_claims(values: dict[str, dict[str, float | None]], claims: tuple[Claim
             out[c.id] = r
             continue
         col = {k: float(v[c.metric]) for k, v in values.items() if is_number(v.get(c.metric))}
-        if c.a not in col or (c.kind in ("less", "close") and c.b not in col) or (c.kind in ("worst", "best") and len(col) < 2):
+        lacks_b = c.kind in ("less", "close") and c.b not in col
+        too_few = c.kind in ("worst", "best") and len(col) < 2
+        if c.a not in col or lacks_b or too_few:
             r["missing"] = True
             out[c.id] = r
             continue
@@ -151,7 +176,8 @@ def check_claims(values: dict[str, dict[str, float | None]], claims: tuple[Claim
             if c.kind == "less" and per_seq and c.a in per_seq and c.b in per_seq:
                 seqs = [s for s in per_seq[c.a] if s in per_seq[c.b] and is_number(per_seq[c.a][s].get(c.metric))
                         and is_number(per_seq[c.b][s].get(c.metric))]
-                r["per_sequence_wins"] = [sum(per_seq[c.a][s][c.metric] < per_seq[c.b][s][c.metric] for s in seqs), len(seqs)]
+                wins = sum(per_seq[c.a][s][c.metric] < per_seq[c.b][s][c.metric] for s in seqs)
+                r["per_sequence_wins"] = [wins, len(seqs)]
         out[c.id] = r
     return list(out.values())
 
@@ -169,7 +195,8 @@ def _evaluate(run_dir: Path, gt, align: str, max_dt: float) -> dict:
     wall = run.record.get("wall_s")
     res = metrics.evaluate_result(gt, run.trajectory(), align=align, max_dt=max_dt, delta=1, delta_unit="frames")  # type: ignore[arg-type]
     s = res.summary()
-    return {"status": run.status, "rpe_t_m": s["rpe_trans_m"], "rpe_r_deg": s["rpe_rot_deg"], "ate_m": s["ate_rmse_m"], "wall_s": wall}
+    return {"status": run.status, "rpe_t_m": s["rpe_trans_m"], "rpe_r_deg": s["rpe_rot_deg"], "ate_m": s["ate_rmse_m"],
+            "wall_s": wall}
 
 
 def evaluate_variant(name: str, model_dir: Path, seq_path: Path, out: Path, graph: bool, align: str, max_dt: float,
@@ -180,7 +207,8 @@ def evaluate_variant(name: str, model_dir: Path, seq_path: Path, out: Path, grap
     row: dict = {"eval_wall_s": 0.0}
     runs = [("end2end", RunOptions(model=model_dir / "model"), "")]
     if graph:
-        runs.append(("graph", RunOptions(model=model_dir / "model", measurements=out / "end2end" / "measurements.csv"), "graph_"))
+        fed = RunOptions(model=model_dir / "model", measurements=out / "end2end" / "measurements.csv")
+        runs.append(("graph", fed, "graph_"))
     for mode, opts, prefix in runs:
         folder = out / mode
         try:
@@ -246,7 +274,8 @@ def _touches(t0: float, t1: float, intervals: list) -> bool:
     return any(t0 < float(b) and t1 > float(a) for a, b in intervals)
 
 
-def table1_errors(shared_dir: Path, l2_dir: Path, test: list[Path], cfg: TrainConfig, notes: list[str], batch: int = 8) -> dict:
+def table1_errors(shared_dir: Path, l2_dir: Path, test: list[Path], cfg: TrainConfig, notes: list[str],
+                  batch: int = 8) -> dict:
     """Per-pair errors (vs the RGB camera's motion) of VINet, Fake VINet (L2) and Fake VINet (Huber)
     over the deterministic test cuts; ``nuc`` marks pairs touching a true NUC freeze (simulator truth);
     ``visual_sensitivity`` = mean |t(RGB) - t(blank images)| / mean |t(RGB)| of the teacher: near 0,
@@ -292,9 +321,11 @@ def table1_errors(shared_dir: Path, l2_dir: Path, test: list[Path], cfg: TrainCo
             for c in part:
                 st = ds.data[c.seq].stamps_ns
                 freezes = (ds.data[c.seq].seq.truth or {}).get("nuc_freezes", [])
-                nuc += [_touches(ns_to_s(int(st[a])), ns_to_s(int(st[b_])), freezes) for a, b_ in zip(c.frames[:-1], c.frames[1:])]
+                nuc += [_touches(ns_to_s(int(st[a])), ns_to_s(int(st[b_])), freezes)
+                        for a, b_ in itertools.pairwise(c.frames)]
     errs = {k: {m: np.concatenate(v[m]) for m in ("t", "r")} for k, v in out.items()}
-    return {"errors": errs, "nuc": np.array(nuc, dtype=bool), "pairs": len(nuc), "visual_sensitivity": shift / scale if scale > 0 else None}
+    return {"errors": errs, "nuc": np.array(nuc, dtype=bool), "pairs": len(nuc),
+            "visual_sensitivity": shift / scale if scale > 0 else None}
 
 
 def summarise_errors(e: dict, nuc: np.ndarray) -> dict:
@@ -305,8 +336,10 @@ def summarise_errors(e: dict, nuc: np.ndarray) -> dict:
         if n == 0:
             return {"n": 0, "rpe_t_m": None, "rpe_r_deg": None}
         ci = lambda x: float(1.96 * np.std(x, ddof=1) / math.sqrt(n)) if n > 1 else None  # noqa: E731
-        return {"n": n, "rpe_t_m": float(np.mean(t)), "rpe_r_deg": float(np.mean(r)), "ci95_t_m": ci(t), "ci95_r_deg": ci(r)}
-    return {"all": stats(e["t"], e["r"]), "nuc": stats(e["t"][nuc], e["r"][nuc]), "no_nuc": stats(e["t"][~nuc], e["r"][~nuc])}
+        return {"n": n, "rpe_t_m": float(np.mean(t)), "rpe_r_deg": float(np.mean(r)), "ci95_t_m": ci(t),
+                "ci95_r_deg": ci(r)}
+    return {"all": stats(e["t"], e["r"]), "nuc": stats(e["t"][nuc], e["r"][nuc]),
+            "no_nuc": stats(e["t"][~nuc], e["r"][~nuc])}
 
 
 def rpe_cdf_figure(errs: dict, labels: dict[str, str]):
@@ -351,16 +384,17 @@ class AblationStudyConfig:
 
 
 VARIANT_LABELS = {"thermal": ("Thermal", False), "imu": ("IMU", False), "imu_thermal": ("IMU+Thermal", False),
-                  "imu_thermal_sf": ("IMU+Thermal", True), "imu_halluc": ("IMU+Fake RGB", False), "imu_halluc_sf": ("IMU+Fake RGB", True),
-                  "all": ("IMU+Thermal+Fake RGB", False), "all_sf": ("IMU+Thermal+Fake RGB", True)}
+                  "imu_thermal_sf": ("IMU+Thermal", True), "imu_halluc": ("IMU+Fake RGB", False),
+                  "imu_halluc_sf": ("IMU+Fake RGB", True), "all": ("IMU+Thermal+Fake RGB", False),
+                  "all_sf": ("IMU+Thermal+Fake RGB", True)}
 """Variant -> (features as the paper's Table III names them, selective fusion)."""
 BLIND_TEACHER = 0.01
 """Visual sensitivity below which the teacher is reported as ignoring its images."""
 TABLE1_LABELS = {"vinet": "VINet", "fake_l2": "Fake VINet (L2)", "fake_huber": "Fake VINet (Huber)"}
 
 
-def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfig | None = None, train_cache: str | Path | None = None,
-              log: Log = no_log) -> dict:
+def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfig | None = None,
+              train_cache: str | Path | None = None, log: Log = no_log) -> dict:
     """Train (cached) and evaluate every variant; write ``ablation.md``, ``ablation.json`` and ``plots/``.
     ``train_cache`` (default ``OUT/train``) may be shared with ``study rate``."""
     cfg = cfg or AblationStudyConfig()
@@ -397,7 +431,8 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfi
         per_seq[v] = {}
         for p in splits.test:
             name = Sequence.open(p).name
-            row, hit = evaluate_variant(v, vdir, p, out_dir / "runs" / v / name, cfg.graph, cfg.align, cfg.max_dt_s, notes)
+            row, hit = evaluate_variant(v, vdir, p, out_dir / "runs" / v / name, cfg.graph, cfg.align, cfg.max_dt_s,
+                                        notes)
             reused_runs += hit
             eval_wall += float(row.get("eval_wall_s") or 0.0)
             per_seq[v][name] = row
@@ -414,7 +449,8 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfi
                   "visual_sensitivity": t1["visual_sensitivity"],
                   "params": {"vinet": count_params(build(base.model, teacher=True))},
                   "claims": check_claims({k: s["all"] for k, s in summ.items()}, CLAIMS_TABLE1,
-                                         spread={k: {"rpe_t_m": s["all"].get("ci95_t_m"), "rpe_r_deg": s["all"].get("ci95_r_deg")}
+                                         spread={k: {"rpe_t_m": s["all"].get("ci95_t_m"),
+                                                     "rpe_r_deg": s["all"].get("ci95_r_deg")}
                                                  for k, s in summ.items()}) if summ else []}
         if cfg.plots and t1["pairs"]:
             plots.save_png(rpe_cdf_figure(t1["errors"], TABLE1_LABELS), out_dir / "plots" / "table1_rpe_cdf.png")
@@ -422,13 +458,16 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfi
         plots.save_png(variant_bar_figure(means, cfg.variants), out_dir / "plots" / "table3_ate.png")
     nuc_train = sum(len((Sequence.open(p).truth or {}).get("nuc_freezes", [])) for p in splits.train)
     full = budget("full")
-    estimate = full_budget_estimate(cache, units, cfg.budget, full, splits, base, eval_wall) if cfg.budget.name != "full" else None
+    estimate = (full_budget_estimate(cache, units, cfg.budget, full, splits, base, eval_wall)
+                if cfg.budget.name != "full" else None)
     result = {"config": to_dict(cfg), "code_revision": code_revision(), "training_revision": training_revision(),
               "data": str(data_dir), "train_cache": str(cache),
-              "sequences": {"train": [p.name for p in splits.train], "val": [p.name for p in splits.val], "test": [p.name for p in splits.test]},
-              "nuc_freezes_in_training": nuc_train, "params": params, "table3": means, "per_sequence": per_seq, "claims_table3": claims3,
-              "graph_lower_ate_than_end2end": graph_better, "paper_table3": PAPER_TABLE3, "table1": table1, "paper_table1": PAPER_TABLE1,
-              "training": record.units, "units_trained": record.trained, "runs_reused": reused_runs, "eval_wall_s": eval_wall,
+              "sequences": {"train": [p.name for p in splits.train], "val": [p.name for p in splits.val],
+                            "test": [p.name for p in splits.test]},
+              "nuc_freezes_in_training": nuc_train, "params": params, "table3": means, "per_sequence": per_seq,
+              "claims_table3": claims3, "graph_lower_ate_than_end2end": graph_better, "paper_table3": PAPER_TABLE3,
+              "table1": table1, "paper_table1": PAPER_TABLE1, "training": record.units,
+              "units_trained": record.trained, "runs_reused": reused_runs, "eval_wall_s": eval_wall,
               "wall_s": time.perf_counter() - t_start, "full_budget_estimate": estimate, "notes": notes}
     out_dir.mkdir(parents=True, exist_ok=True)
     atomic.write_text(out_dir / "ablation.json", json.dumps(result, indent=2))
@@ -444,7 +483,8 @@ def variant_bar_figure(means: dict[str, dict], order: list[str]):
     val = lambda v, k: means[v][k] if is_number(means[v][k]) else np.nan  # noqa: E731
     ax.bar(x - 0.2, [val(v, "ate_m") for v in order], 0.4, label="end2end ATE")
     ax.bar(x + 0.2, [val(v, "graph_ate_m") for v in order], 0.4, label="graph ATE")
-    ax.set_xticks(x, [f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}" for v in order], rotation=30, ha="right", fontsize=7)
+    ticks = [f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}" for v in order]
+    ax.set_xticks(x, ticks, rotation=30, ha="right", fontsize=7)
     ax.set_ylabel("ATE (m)")
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(fontsize=8)
@@ -467,7 +507,8 @@ def _claim_lines(claims: list[dict]) -> list[str]:
             k, n = c["per_sequence_wins"]
             extra += f"; per sequence {k}/{n}"
         if c.get("significant") is not None:
-            extra += "; the difference exceeds the 95 % intervals" if c["significant"] else "; the difference is within the 95 % intervals (not significant)"
+            extra += ("; the difference exceeds the 95 % intervals" if c["significant"]
+                      else "; the difference is within the 95 % intervals (not significant)")
         lines.append(f"- {c['text']}: **{mark}**{extra}")
     return lines
 
@@ -481,8 +522,9 @@ def _markdown(res: dict, cfg: AblationStudyConfig, per_seq: dict[str, dict[str, 
              f"Wall time {res['wall_s'] / 60:.1f} min ({res['units_trained']} training units trained, "
              f"{len(res['training']) - res['units_trained']} reused; {res['runs_reused']} runs reused).", "",
              "## Table III: the impact of each feature modality and selective fusion", "",
-             "RPE over consecutive network frames (t in m, r in deg) and ATE (m, " + cfg.align + " alignment) of DeepTIO end to end, "
-             "means over the test sequences; graph ATE: the hybrid graph fed with that variant's measurements. Best per column in bold.", "",
+             f"RPE over consecutive network frames (t in m, r in deg) and ATE (m, {cfg.align} alignment) of DeepTIO "
+             "end to end, means over the test sequences; graph ATE: the hybrid graph fed with that variant's "
+             "measurements. Best per column in bold.", "",
              "| Features | SF | weights | t (m) | r (°) | ATE (m) | graph ATE (m) | paper t | paper r | paper ATE |",
              "|---|:---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     best = {k: _column_best(means, k) for k in METRICS3}
@@ -500,56 +542,67 @@ def _markdown(res: dict, cfg: AblationStudyConfig, per_seq: dict[str, dict[str, 
         lines.append(f"| {label} | {'✓' if sf else '-'} | {params[v]:,} | " + " | ".join(cells) + " | "
                      + " | ".join(number_text(p.get(k)) for k in ("rpe_t_m", "rpe_r_deg", "ate_m")) + " |")
     lines += ["", "Paper: hand-held data, 136 M weights with SF and 52 M without (our compact network is smaller; "
-              "variants with one visual encoder pool it over twice the rows, so fused variants keep the fused size).", "",
+              "variants with one visual encoder pool it over twice the rows, so fused variants keep the fused size).",
+              "",
               "### The paper's orderings on our numbers", ""] + _claim_lines(res["claims_table3"])
     gb = res["graph_lower_ate_than_end2end"]
     n_both = sum(1 for v in cfg.variants if is_number(means[v]["graph_ate_m"]) and is_number(means[v]["ate_m"]))
-    lines += [f"- graph fusion lowers ATE against end2end for {len(gb)} of {n_both} variants" + (f" ({', '.join(gb)})" if gb else ""), ""]
+    which = f" ({', '.join(gb)})" if gb else ""
+    lines += [f"- graph fusion lowers ATE against end2end for {len(gb)} of {n_both} variants{which}", ""]
     cells = {(s, f"{VARIANT_LABELS[v][0]}{' SF' if VARIANT_LABELS[v][1] else ''}"):
              tables.Cell(r["ate_m"]) if is_number(r.get("ate_m")) else tables.Cell(status="n/a")
              for v in cfg.variants for s, r in per_seq[v].items()}
-    shape = tables.TableShape("end2end ATE (m) per test sequence and variant", tuple(dict.fromkeys(c for _, c in cells)))
+    columns = tuple(dict.fromkeys(c for _, c in cells))
+    shape = tables.TableShape("end2end ATE (m) per test sequence and variant", columns)
     lines += ["## Per sequence", "", tables.to_markdown(tables.build_table(shape, cells))]
     if cfg.plots:
         lines += ["![ATE per variant](plots/table3_ate.png)", ""]
     t1 = res["table1"]
     if t1 is not None:
         lines += ["## Table I: RPE between VINet and Fake VINet", "",
-                  f"Per-pair errors against the RGB camera's motion over {t1['pairs']} test pairs, {t1['nuc_pairs']} of them touching a "
-                  f"simulated NUC freeze; training data held {res['nuc_freezes_in_training']} NUC freezes. "
-                  "Fake VINet = the teacher with Ψ_V replaced by Ψ_H fed thermal pairs. Mean ± 95 % interval.", "",
-                  "| Model | t (m) | r (°) | t, NUC pairs | r, NUC pairs | paper t | paper r |", "|---|---:|---:|---:|---:|---:|---:|"]
+                  f"Per-pair errors against the RGB camera's motion over {t1['pairs']} test pairs, {t1['nuc_pairs']} "
+                  f"of them touching a simulated NUC freeze; training data held {res['nuc_freezes_in_training']} NUC "
+                  "freezes. Fake VINet = the teacher with Ψ_V replaced by Ψ_H fed thermal pairs. "
+                  "Mean ± 95 % interval.", "",
+                  "| Model | t (m) | r (°) | t, NUC pairs | r, NUC pairs | paper t | paper r |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
         for k, lab in TABLE1_LABELS.items():
             s = t1["models"].get(k)
             if s is None:
                 continue
             a, nz = s["all"], s["nuc"]
-            pm = lambda m, c: f"{number_text(a[m])} ± {number_text(a.get(c))}"  # noqa: E731
             paper = PAPER_TABLE1[k]
+            with_ci = [f"{number_text(a[m])} ± {number_text(a.get(c))}"
+                       for m, c in (("rpe_t_m", "ci95_t_m"), ("rpe_r_deg", "ci95_r_deg"))]
             plain = [number_text(x) for x in (nz["rpe_t_m"], nz["rpe_r_deg"], paper["rpe_t_m"], paper["rpe_r_deg"])]
-            cells_k = [pm("rpe_t_m", "ci95_t_m"), pm("rpe_r_deg", "ci95_r_deg"), *plain]
+            cells_k = [*with_ci, *plain]
             lines.append(f"| {lab} | " + " | ".join(cells_k) + " |")
         vs = t1["visual_sensitivity"]
         if is_number(vs):
             lines += ["", f"Teacher's visual sensitivity (mean |t(RGB) - t(blank images)| / mean |t|): {vs:.2e}"
-                      + (f" (below {BLIND_TEACHER}: the teacher ignores its images, so Table I cannot tell Ψ_V, Ψ_H (L2) and Ψ_H (Huber) apart)."
-                         if vs < BLIND_TEACHER else ".")]
+                      + (f" (below {BLIND_TEACHER}: the teacher ignores its images, so Table I cannot tell Ψ_V, "
+                         "Ψ_H (L2) and Ψ_H (Huber) apart)." if vs < BLIND_TEACHER else ".")]
         lines += ["", "### The paper's statements on our numbers", ""] + _claim_lines(t1["claims"]) + [""]
         if cfg.plots and t1["pairs"]:
             lines += ["![RPE CDFs](plots/table1_rpe_cdf.png)", ""]
     est = res["full_budget_estimate"]
     if est:
-        lines += ["## Cost", "", f"This run: {res['wall_s'] / 60:.1f} min. `--budget full` (ESTIMATE from this run's measured epoch times: "
+        lines += ["## Cost", "", f"This run: {res['wall_s'] / 60:.1f} min. `--budget full` (ESTIMATE from this "
+                  "run's measured epoch times: "
                   f"{est['basis']}): about {est['total_s'] / 3600:.1f} h ({est['train_s'] / 3600:.1f} h training, "
                   f"{est['eval_s'] / 60:.0f} min evaluation) on the same machine.", ""]
     lines += ["## Caveats", "",
-              f"- One training seed and {len(seqs['test'])} test sequence(s): differences of a few per cent are within run-to-run noise; "
-              "the per-sequence win counts are a sign test, and with few sequences even 'all wins' is weak evidence.",
-              f"- Budget `{cfg.budget.name}`: {budget_text(cfg.budget)}. Far from the paper's 200 epochs per stage, so the orderings "
-              "say more about how fast each variant learns than about its converged accuracy.",
-              "- Ψ_H and the teacher are shared by all variants (trained once), as in the paper; the variants without Ψ_H use the same input normalisation.",
-              "- Table I's interval treats pairs as independent; consecutive pairs are correlated, so the true interval is wider.",
-              "- RPE is over consecutive network frames (about 0.2 s) on the estimate after rigid alignment (which leaves relative motion unchanged).",
+              f"- One training seed and {len(seqs['test'])} test sequence(s): differences of a few per cent are within "
+              "run-to-run noise; the per-sequence win counts are a sign test, and with few sequences even 'all wins' "
+              "is weak evidence.",
+              f"- Budget `{cfg.budget.name}`: {budget_text(cfg.budget)}. Far from the paper's 200 epochs per stage, so "
+              "the orderings say more about how fast each variant learns than about its converged accuracy.",
+              "- Ψ_H and the teacher are shared by all variants (trained once), as in the paper; the variants without "
+              "Ψ_H use the same input normalisation.",
+              "- Table I's interval treats pairs as independent; consecutive pairs are correlated, so the true "
+              "interval is wider.",
+              "- RPE is over consecutive network frames (about 0.2 s) on the estimate after rigid alignment (which "
+              "leaves relative motion unchanged).",
               "- Data are simulated; absolute numbers do not transfer to the paper's real sequences."]
     if res["notes"]:
         lines += ["", "## Problems", ""] + [f"- {n}" for n in res["notes"]]

@@ -29,10 +29,21 @@ from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval import metrics, plots
 from hybrid_tio.eval.run_index import load_run
-from hybrid_tio.eval.tables import number_text
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
-from hybrid_tio.eval.studies.training import (BudgetConfig, Log, Platform, TrainLog, budget_text, ensure_trained, no_log, prepare_training,
-                                            shared_unit, training_revision, variant_unit)
+from hybrid_tio.eval.studies.training import (
+    BudgetConfig,
+    Log,
+    Platform,
+    TrainLog,
+    budget_text,
+    ensure_trained,
+    no_log,
+    prepare_training,
+    shared_unit,
+    training_revision,
+    variant_unit,
+)
+from hybrid_tio.eval.tables import number_text
 from hybrid_tio.learned.bundle import BundleConfig
 from hybrid_tio.learned.dataset import frame_stride
 from hybrid_tio.learned.presets import variant
@@ -92,9 +103,11 @@ def gap_bundle(model_dir: Path, gap: int, rate_hz: float, dst: Path) -> Path:
 
 def _ate(run_dir: Path, seq: Sequence, cfg: RateStudyConfig) -> dict:
     run = load_run(run_dir / "run.json")
-    res = metrics.evaluate_result(seq.groundtruth_or_raise(), run.trajectory(), align=cfg.align, max_dt=cfg.max_dt_s, delta=1, delta_unit="frames")
+    res = metrics.evaluate_result(seq.groundtruth_or_raise(), run.trajectory(), align=cfg.align, max_dt=cfg.max_dt_s,
+                                  delta=1, delta_unit="frames")
     s = res.summary()
-    return {"ate_m": s["ate_rmse_m"], "rpe_t_m": s["rpe_trans_m"], "rpe_r_deg": s["rpe_rot_deg"], "poses": s["n_matched"]}
+    return {"ate_m": s["ate_rmse_m"], "rpe_t_m": s["rpe_trans_m"], "rpe_r_deg": s["rpe_rot_deg"],
+            "poses": s["n_matched"]}
 
 
 def rate_findings(curves: dict[str, dict[int, float | None]], nominal: int) -> list[dict]:
@@ -106,24 +119,29 @@ def rate_findings(curves: dict[str, dict[int, float | None]], nominal: int) -> l
     s, m = ok("single"), ok("multi")
     out = []
     best = min(s, key=s.get) if s else None
-    out.append({"id": "single_best_at_training_gap", "text": f"single-rate ATE is lowest at its training gap ({nominal} frames)",
+    out.append({"id": "single_best_at_training_gap",
+                "text": f"single-rate ATE is lowest at its training gap ({nominal} frames)",
                 "holds": None if best is None or nominal not in s else best == nominal, "best_gap": best})
     lo, hi = (min(s), max(s)) if s else (None, None)
-    degrade = None if nominal not in s or lo == nominal or hi == nominal else (s[lo] > s[nominal] and s[hi] > s[nominal])
-    out.append({"id": "single_degrades_off_rate", "text": "single-rate ATE grows at both the smallest and the largest gap",
+    at_edge = nominal not in s or lo == nominal or hi == nominal
+    degrade = None if at_edge else (s[lo] > s[nominal] and s[hi] > s[nominal])
+    out.append({"id": "single_degrades_off_rate",
+                "text": "single-rate ATE grows at both the smallest and the largest gap",
                 "holds": degrade, "values": {str(g): s[g] for g in (lo, nominal, hi) if g in s}})
-    spread = {k: (max(c.values()) / min(c.values()) if c and min(c.values()) > 0 else None) for k, c in (("single", s), ("multi", m))}
+    spread = {k: (max(c.values()) / min(c.values()) if c and min(c.values()) > 0 else None)
+              for k, c in (("single", s), ("multi", m))}
     out.append({"id": "multi_flatter", "text": "multi-rate ATE varies less across gaps (max/min ratio)",
                 "holds": None if None in spread.values() else spread["multi"] < spread["single"], "values": spread})
     off = [g for g in s if g in m and g != nominal]
     wins = sum(m[g] < s[g] for g in off)
-    out.append({"id": "multi_better_off_rate", "text": "multi-rate beats single-rate at most gaps other than the training gap",
+    out.append({"id": "multi_better_off_rate",
+                "text": "multi-rate beats single-rate at most gaps other than the training gap",
                 "holds": None if not off else wins > len(off) / 2, "wins": [wins, len(off)]})
     return out
 
 
-def rate_figure(curves: dict[str, dict[int, float | None]], per_seq: dict[str, dict[str, dict[int, float | None]]], nominal: int,
-                train_gaps: list[int], rate_hz: float):
+def rate_figure(curves: dict[str, dict[int, float | None]], per_seq: dict[str, dict[str, dict[int, float | None]]],
+                nominal: int, train_gaps: list[int], rate_hz: float):
     """ATE (m) against frame gap (frames) for both models: means (thick) and sequences (thin)."""
     fig = plots.figure(6.0, 3.8)
     ax = fig.add_subplot()
@@ -143,8 +161,8 @@ def rate_figure(curves: dict[str, dict[int, float | None]], per_seq: dict[str, d
     return fig
 
 
-def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | None = None, train_cache: str | Path | None = None,
-              log: Log = no_log) -> dict:
+def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | None = None,
+              train_cache: str | Path | None = None, log: Log = no_log) -> dict:
     """Train (cached) the single- and multi-rate models, evaluate ATE at every gap; write ``rate.md``,
     ``rate.json`` and ``plots/rate_ate.png``."""
     cfg = cfg or RateStudyConfig()
@@ -159,12 +177,14 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | 
     record = TrainLog()
     shared_dir = ensure_trained(shared_unit(base), manifest_dir, cache, record, log) if v.halluc else None
     dirs = {"single": ensure_trained(variant_unit(base, cfg.variant, shared_dir), manifest_dir, cache, record, log),
-            "multi": ensure_trained(variant_unit(multi, cfg.variant, shared_dir, f"{cfg.variant}_multirate"), manifest_dir, cache, record, log)}
+            "multi": ensure_trained(variant_unit(multi, cfg.variant, shared_dir, f"{cfg.variant}_multirate"),
+                                    manifest_dir, cache, record, log)}
     seqs = [Sequence.open(p) for p in splits.test]
     rates = sorted({float(s.sensors.thermal.rate_hz) for s in seqs})
     notes: list[str] = []
     if len(rates) > 1:
-        notes.append(f"test sequences have different camera rates {rates} Hz: a gap in frames is a different time on each")
+        notes.append(f"test sequences have different camera rates {rates} Hz: "
+                     "a gap in frames is a different time on each")
     nominal = frame_stride(rates[0], base.data.target_fps)
     train_gaps = sorted({max(1, int(round(nominal * f))) for f in cfg.multi_rate_factors})
     per_seq: dict[str, dict[str, dict[int, dict]]] = {k: {} for k in MODELS}
@@ -193,10 +213,12 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | 
     findings = rate_findings(curves, nominal)
     if cfg.plots:
         plots.save_png(rate_figure(curves, ate_seq, nominal, train_gaps, rates[0]), out_dir / "plots" / "rate_ate.png")
-    result = {"config": to_dict(cfg), "code_revision": code_revision(), "training_revision": training_revision(), "data": str(data_dir),
-              "train_cache": str(cache), "test_sequences": [s.name for s in seqs], "camera_rates_hz": rates, "nominal_gap": nominal,
-              "multi_rate_training_gaps": train_gaps, "ate_vs_gap_m": {k: {str(g): v for g, v in c.items()} for k, c in curves.items()},
-              "per_sequence": {k: {n: {str(g): r for g, r in d.items()} for n, d in per_seq[k].items()} for k in MODELS},
+    result = {"config": to_dict(cfg), "code_revision": code_revision(), "training_revision": training_revision(),
+              "data": str(data_dir), "train_cache": str(cache), "test_sequences": [s.name for s in seqs],
+              "camera_rates_hz": rates, "nominal_gap": nominal, "multi_rate_training_gaps": train_gaps,
+              "ate_vs_gap_m": {k: {str(g): v for g, v in c.items()} for k, c in curves.items()},
+              "per_sequence": {k: {n: {str(g): r for g, r in d.items()} for n, d in per_seq[k].items()}
+                               for k in MODELS},
               "findings": findings, "training": record.units, "units_trained": record.trained, "runs_reused": reused,
               "wall_s": time.perf_counter() - t_start, "notes": notes}
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -211,7 +233,8 @@ def _markdown(res: dict, cfg: RateStudyConfig) -> str:
              f"Budget `{cfg.budget.name}`, variant `{cfg.variant}`, {len(res['test_sequences'])} test sequence(s): "
              f"{', '.join(res['test_sequences'])}; camera {rate:g} Hz, single-rate training gap {nominal} frames "
              f"({rate / nominal:.2f} Hz pairs), multi-rate training gaps {res['multi_rate_training_gaps']}. "
-             f"ATE in m after {cfg.align} alignment, mean over the test sequences. Wall time {res['wall_s'] / 60:.1f} min "
+             f"ATE in m after {cfg.align} alignment, mean over the test sequences. "
+             f"Wall time {res['wall_s'] / 60:.1f} min "
              f"({res['units_trained']} training units trained, {res['runs_reused']} runs reused).", "",
              "| gap (frames) | pair rate (Hz) | single-rate ATE (m) | multi-rate ATE (m) |", "|---:|---:|---:|---:|"]
     for g in cfg.gaps:
@@ -232,10 +255,12 @@ def _markdown(res: dict, cfg: RateStudyConfig) -> str:
     if cfg.plots:
         lines += ["", "![ATE vs gap](plots/rate_ate.png)"]
     lines += ["", "## Caveats", "",
-              "- One seed per model; a mean over few sequences. ATE at small gaps integrates more (noisier) steps over the same path, "
-              "so part of the rise at small gaps is accumulated noise, not only the rate mismatch.",
-              "- Both models share the single-rate teacher and Ψ_H; only the odometry (and finetune) stages see several rates.",
-              f"- Budget `{cfg.budget.name}`: {budget_text(cfg.budget)}; far from converged, so the curves' shape is indicative only.",
+              "- One seed per model; a mean over few sequences. ATE at small gaps integrates more (noisier) steps "
+              "over the same path, so part of the rise at small gaps is accumulated noise, not only the rate mismatch.",
+              "- Both models share the single-rate teacher and Ψ_H; only the odometry (and finetune) stages see "
+              "several rates.",
+              f"- Budget `{cfg.budget.name}`: {budget_text(cfg.budget)}; far from converged, so the curves' shape is "
+              "indicative only.",
               "- Gaps shown as frames of the test camera; the IMU window spans the same gap (dt is a network input)."]
     if res["notes"]:
         lines += ["", "## Problems", ""] + [f"- {n}" for n in res["notes"]]

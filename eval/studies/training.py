@@ -18,9 +18,10 @@ import dataclasses
 import json
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 import torch
@@ -82,16 +83,16 @@ def budget(name: str) -> BudgetConfig:
         p = train_preset("compact")
         return BudgetConfig(name="full", teacher_epochs=p.teacher.epochs, hallucination_epochs=p.hallucination.epochs,
                             odometry_epochs=p.odometry.epochs, finetune_epochs=p.finetune.epochs,
-                            nll_warmup_epochs=p.uncertainty.nll_warmup_epochs, max_cuts_per_epoch=p.max_cuts_per_epoch, max_train_sequences=0,
-                            max_val_sequences=0, max_test_sequences=0)
+                            nll_warmup_epochs=p.uncertainty.nll_warmup_epochs, max_cuts_per_epoch=p.max_cuts_per_epoch,
+                            max_train_sequences=0, max_val_sequences=0, max_test_sequences=0)
     raise ConfigError(f"unknown budget {name!r}; choose quick or full")
 
 
 def budget_text(b: BudgetConfig) -> str:
     """One line describing a budget, for reports."""
     cuts = f"at most {b.max_cuts_per_epoch} cuts per epoch" if b.max_cuts_per_epoch else "every cut each epoch"
-    return (f"{b.teacher_epochs} teacher, {b.hallucination_epochs} Ψ_H, {b.odometry_epochs} odometry and {b.finetune_epochs} finetune "
-            f"epochs, {cuts}")
+    return (f"{b.teacher_epochs} teacher, {b.hallucination_epochs} Ψ_H, {b.odometry_epochs} odometry and "
+            f"{b.finetune_epochs} finetune epochs, {cuts}")
 
 
 STAGE_EPOCHS = {"teacher": "teacher_epochs", "hallucination": "hallucination_epochs", "odometry": "odometry_epochs",
@@ -106,8 +107,8 @@ def without_stages(cfg: TrainConfig, stages: tuple[str, ...]) -> TrainConfig:
 
 def budgeted(cfg: TrainConfig, b: BudgetConfig) -> TrainConfig:
     """``cfg`` with the budget's epochs, NLL warm-up and cut limit."""
-    out = dataclasses.replace(cfg, **{s: dataclasses.replace(getattr(cfg, s), epochs=int(getattr(b, f))) for s, f in STAGE_EPOCHS.items()},
-                              max_cuts_per_epoch=int(b.max_cuts_per_epoch))
+    stages = {s: dataclasses.replace(getattr(cfg, s), epochs=int(getattr(b, f))) for s, f in STAGE_EPOCHS.items()}
+    out = dataclasses.replace(cfg, **stages, max_cuts_per_epoch=int(b.max_cuts_per_epoch))
     out.uncertainty = dataclasses.replace(cfg.uncertainty, nll_warmup_epochs=int(b.nll_warmup_epochs))
     return out
 
@@ -131,7 +132,8 @@ def _limit(paths: list[Path], n: int) -> list[Path]:
 def select_splits(data_dir: Path, platform: Platform, b: BudgetConfig) -> Splits:
     """Manifest splits of ``data_dir`` restricted to ``platform`` and limited by the budget."""
     raw = read_manifest(data_dir)
-    keep = {s: [p for p in raw[s] if platform == "all" or Sequence.open(p).platform == platform] for s in ("train", "val", "test")}
+    keep = {s: [p for p in raw[s] if platform == "all" or Sequence.open(p).platform == platform]
+            for s in ("train", "val", "test")}
     for s in ("train", "test"):
         if not keep[s]:
             raise DataError(Path(data_dir) / "manifest.yaml", f"no {platform} sequence in the {s} split")
@@ -162,7 +164,8 @@ def data_key(manifest_dir: Path) -> str:
     parts = [content_hash(manifest_dir / "manifest.yaml")]
     splits = read_manifest(manifest_dir)
     for p in splits["train"] + splits["val"]:
-        parts += [content_hash(p / f) for f in ("sequence.yaml", "groundtruth.tum", "imu/data.csv", "thermal/data.csv", "rgb/data.csv")]
+        files = ("sequence.yaml", "groundtruth.tum", "imu/data.csv", "thermal/data.csv", "rgb/data.csv")
+        parts += [content_hash(p / f) for f in files]
     return config_hash({}, *parts)
 
 
@@ -213,7 +216,8 @@ class TrainLog:
 
 def unit_key(unit: TrainUnit, data: str) -> str:
     """Cache key of a training unit: its config, stages, starting files, data and training code."""
-    return config_hash(unit.cfg, "train-unit", training_revision(), data, *unit.stages, *(content_hash(p) for p in unit.inputs))
+    inputs = (content_hash(p) for p in unit.inputs)
+    return config_hash(unit.cfg, "train-unit", training_revision(), data, *unit.stages, *inputs)
 
 
 def ensure_trained(unit: TrainUnit, manifest_dir: Path, cache: Path, record: TrainLog, log: Log = no_log) -> Path:
@@ -255,7 +259,8 @@ def transplant_hallucination(src: Path, cfg: TrainConfig, dst: Path) -> None:
     torch.manual_seed(cfg.seed)
     model = build(cfg.model)
     if model.halluc is None or donor.halluc is None:
-        raise ConfigError(f"{src}: both networks need a hallucination encoder ({cfg.model.variant!r}, {donor_cfg.variant!r})")
+        raise ConfigError(f"{src}: both networks need a hallucination encoder "
+                          f"({cfg.model.variant!r}, {donor_cfg.variant!r})")
     model.halluc.load_state_dict(donor.halluc.state_dict())
     checkpoint.save_weights(dst, model, cfg.model, stage="hallucination", transplanted_from=str(src))
 
@@ -270,8 +275,8 @@ def _copier(src: Path, names: tuple[str, ...]) -> Callable[[Path], None]:
 def shared_unit(base: TrainConfig) -> TrainUnit:
     """(Flow pre-training when configured,) teacher and Huber Ψ_H, trained once for every variant
     (network: the three-modality ``all_sf``)."""
-    cfg = dataclasses.replace(without_stages(base, ("odometry", "finetune")), model=dataclasses.replace(base.model, variant="all_sf"),
-                              hallucination_loss="huber")
+    cfg = dataclasses.replace(without_stages(base, ("odometry", "finetune")),
+                              model=dataclasses.replace(base.model, variant="all_sf"), hallucination_loss="huber")
     stages = (("flow",) if cfg.flow.epochs > 0 else ()) + ("teacher", "hallucination")
     return TrainUnit("shared_huber", cfg, stages, "hallucination.safetensors")
 
@@ -279,29 +284,34 @@ def shared_unit(base: TrainConfig) -> TrainUnit:
 def l2_unit(base: TrainConfig, shared_dir: Path) -> TrainUnit:
     """Ψ_H trained with the L2 loss against the shared frozen teacher, from the same initialisation (Table I)."""
     cfg = dataclasses.replace(without_stages(shared_unit(base).cfg, ("teacher",)), hallucination_loss="l2")
-    files = ("teacher.safetensors", "normalisation.json") + (("flow.safetensors",) if (shared_dir / "flow.safetensors").is_file() else ())
-    return TrainUnit("halluc_l2", cfg, ("hallucination",), "hallucination.safetensors", tuple(shared_dir / f for f in files),
-                     _copier(shared_dir, files))
+    flow = ("flow.safetensors",) if (shared_dir / "flow.safetensors").is_file() else ()
+    files = ("teacher.safetensors", "normalisation.json", *flow)
+    return TrainUnit("halluc_l2", cfg, ("hallucination",), "hallucination.safetensors",
+                     tuple(shared_dir / f for f in files), _copier(shared_dir, files))
 
 
 def variant_unit(base: TrainConfig, name: str, shared_dir: Path | None, unit_name: str | None = None) -> TrainUnit:
     """Variant ``name``'s odometry/finetune unit and bundle, started from the shared Ψ_H and input
     normalisation in ``shared_dir`` (None: a variant without Ψ_H computes the same normalisation itself)."""
-    cfg = dataclasses.replace(without_stages(base, ("teacher", "hallucination")), model=dataclasses.replace(base.model, variant=name))
+    cfg = dataclasses.replace(without_stages(base, ("teacher", "hallucination")),
+                              model=dataclasses.replace(base.model, variant=name))
     has_h = variant(name).halluc
     if shared_dir is None:
         if has_h:
             raise ConfigError(f"variant {name!r} needs the shared hallucination encoder")
         return TrainUnit(unit_name or name, cfg, ("all",), "model/config.yaml")
     copies = ["normalisation.json"] + (["flow.safetensors"] if (shared_dir / "flow.safetensors").is_file() else [])
-    inputs = [shared_dir / n for n in copies] + ([shared_dir / "teacher.safetensors", shared_dir / "hallucination.safetensors"] if has_h else [])
+    inputs = [shared_dir / n for n in copies]
+    if has_h:
+        inputs += [shared_dir / "teacher.safetensors", shared_dir / "hallucination.safetensors"]
 
     def prepare(folder: Path) -> None:
         for n in copies:
             shutil.copy2(shared_dir / n, folder / n)
         if has_h:
             shutil.copy2(shared_dir / "teacher.safetensors", folder / "teacher.safetensors")
-            transplant_hallucination(shared_dir / "hallucination.safetensors", cfg, folder / "hallucination.safetensors")
+            name_h = "hallucination.safetensors"
+            transplant_hallucination(shared_dir / name_h, cfg, folder / name_h)
     return TrainUnit(unit_name or name, cfg, ("all",), "model/config.yaml", tuple(inputs), prepare)
 
 
@@ -323,7 +333,8 @@ def cut_counts(paths: list[Path], cfg: TrainConfig) -> tuple[int, int]:
     """(cuts of one training epoch, deterministic validation cuts) over ``paths``."""
     if not paths:
         return 0, 0
-    ds = PairDataset([Sequence.open(p) for p in paths], cfg.model.width, cfg.model.height, cfg.model.imu_samples, cfg.data)
+    m = cfg.model
+    ds = PairDataset([Sequence.open(p) for p in paths], m.width, m.height, m.imu_samples, cfg.data)
     return len(ds.epoch_cuts(np.random.default_rng(0))), len(ds.all_cuts())
 
 
@@ -353,7 +364,8 @@ def full_budget_estimate(cache: Path, units: list[TrainUnit], quick: BudgetConfi
     eval_s = eval_wall_s * len(splits.unlimited["test"]) / n_test
     return {"label": "estimate", "train_s": float(sum(per_unit.values())), "eval_s": float(eval_s),
             "total_s": float(sum(per_unit.values()) + eval_s), "per_unit_s": per_unit, "cut_ratio": float(ratio),
-            "basis": "mean epoch wall time of this run x (full / quick cuts per epoch) x full epochs; evaluation x test sequences"}
+            "basis": "mean epoch wall time of this run x (full / quick cuts per epoch) x full epochs; "
+                     "evaluation x test sequences"}
 
 
 def sized(cfg: TrainConfig, seq_path: Path) -> TrainConfig:

@@ -34,8 +34,8 @@ from hybrid_tio.core.trajectory import Trajectory, read_tum
 from hybrid_tio.eval import metrics, plots, tables
 from hybrid_tio.eval.report import MISALIGNED_S, ReportConfig, _slug, evaluate_run, floor_plan
 from hybrid_tio.eval.run_index import find_sequence_dirs, load_run
-from hybrid_tio.eval.tables import number_text
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
+from hybrid_tio.eval.tables import number_text
 
 
 @dataclass
@@ -64,7 +64,8 @@ def default_methods() -> list[MethodSpec]:
 
 def extra_methods() -> list[MethodSpec]:
     """Cheap extra columns: the graph without its zero-velocity factors, and IMU-only strapdown."""
-    return [MethodSpec("graph, no standstill", "graph", params={"standstill.enabled": False}), MethodSpec("IMU only", "imu")]
+    return [MethodSpec("graph, no standstill", "graph", params={"standstill.enabled": False}),
+            MethodSpec("IMU only", "imu")]
 
 
 @dataclass
@@ -107,7 +108,8 @@ class ZuptStudyConfig:
 
 
 def shape_similarity(target: Trajectory, source: Trajectory, max_dt: float) -> dict:
-    """Shape agreement of ``source`` (e.g. the ZUPT track) with ``target`` (e.g. the graph), both world-frame positions in m.
+    """Shape agreement of ``source`` (e.g. the ZUPT track) with ``target`` (e.g. the graph), both world-frame
+    positions in m.
 
     Poses are associated in time (``metrics.associate``, nearest stamp within ``max_dt`` s, one to one);
     with matched positions ``p_i`` (target) and ``q_i`` (source), i = 1..N:
@@ -124,7 +126,8 @@ def shape_similarity(target: Trajectory, source: Trajectory, max_dt: float) -> d
     """
     i_t, i_s = metrics.associate(target, source, max_dt)
     if len(i_t) < 3:
-        raise metrics.MetricsError(f"only {len(i_t)} time-matched pose(s) within {max_dt} s; the shape comparison needs 3")
+        raise metrics.MetricsError(f"only {len(i_t)} time-matched pose(s) within {max_dt} s; "
+                                   "the shape comparison needs 3")
     p, q = target.positions[i_t], source.positions[i_s]
 
     def rms(A: metrics.Alignment) -> float:
@@ -133,8 +136,9 @@ def shape_similarity(target: Trajectory, source: Trajectory, max_dt: float) -> d
     se3, sim3 = metrics.umeyama(q, p, with_scale=False), metrics.umeyama(q, p, with_scale=True)
     spread = float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1))))
     r_se3, r_sim3 = rms(se3), rms(sim3)
-    return {"n_matched": int(len(i_t)), "rms_se3_m": r_se3, "rms_sim3_m": r_sim3, "scale": float(sim3.s), "spread_m": spread,
-            "similarity": 1.0 - r_sim3 / spread, "disparity": (r_sim3 / spread) ** 2, "rigid_similarity": 1.0 - r_se3 / spread}
+    return {"n_matched": int(len(i_t)), "rms_se3_m": r_se3, "rms_sim3_m": r_sim3, "scale": float(sim3.s),
+            "spread_m": spread, "similarity": 1.0 - r_sim3 / spread, "disparity": (r_sim3 / spread) ** 2,
+            "rigid_similarity": 1.0 - r_se3 / spread}
 
 
 # --- standstill detection ---------------------------------------------------------------------
@@ -192,10 +196,12 @@ def select_sequences(data_dir: Path, cfg: ZuptStudyConfig) -> list[Sequence]:
         paths = list(dict.fromkeys(p for k, ps in lists.items() if key in (None, k) for p in ps))
     else:
         paths = find_sequence_dirs(data_dir)
-    seqs = [s for s in map(Sequence.open, paths) if s.platform == "handheld" and any(in_condition(s, c) for c in cfg.conditions)]
+    seqs = [s for s in map(Sequence.open, paths)
+            if s.platform == "handheld" and any(in_condition(s, c) for c in cfg.conditions)]
     where = f" of split {cfg.split!r}" if cfg.split and manifest.is_file() else ""
     if not seqs:
-        raise DataError(data_dir, f"no hand-held sequence in condition {' or '.join(cfg.conditions)}{where} below this folder")
+        raise DataError(data_dir, f"no hand-held sequence in condition {' or '.join(cfg.conditions)}{where} "
+                                  "below this folder")
     names = [s.name for s in seqs]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -220,7 +226,8 @@ def _span_length(gt: Trajectory, t0: float, t1: float) -> float:
     return float(np.linalg.norm(np.diff(gt.positions[keep], axis=0), axis=1).sum())
 
 
-def _score(run_dir: Path, gt: Trajectory | None, cfg: ZuptStudyConfig) -> tuple[dict, tables.Cell, np.ndarray | None, Trajectory | None]:
+def _score(run_dir: Path, gt: Trajectory | None,
+           cfg: ZuptStudyConfig) -> tuple[dict, tables.Cell, np.ndarray | None, Trajectory | None]:
     """Metrics of one run: (JSON entry, se3 ATE cell, se3-aligned positions for the plot, raw trajectory)."""
     run = load_run(run_dir / "run.json")
     cell, entry, xyz = evaluate_run(run, gt, ReportConfig(align="se3", max_dt_s=cfg.max_dt_s))
@@ -235,7 +242,8 @@ def _score(run_dir: Path, gt: Trajectory | None, cfg: ZuptStudyConfig) -> tuple[
     length = _span_length(gt, float(se3.stamps_s[0]), float(se3.stamps_s[-1]))
     ate = metrics.rmse(se3.ate_errors_m)
     entry.update(ate_se3_m=ate, path_length_m=length, ate_percent=100.0 * ate / length if length > 0 else None,
-                 ate_sim3_m=metrics.rmse(sim3.ate_errors_m), scale_sim3=float(sim3.alignment.s), n_matched=se3.n_matched)
+                 ate_sim3_m=metrics.rmse(sim3.ate_errors_m), scale_sim3=float(sim3.alignment.s),
+                 n_matched=se3.n_matched)
     return entry, cell, xyz, traj
 
 
@@ -251,7 +259,8 @@ def _foot_truth_ate(seq: Sequence, traj: Trajectory, max_dt: float) -> dict | No
     return {"ate_se3_m": s["ate_rmse_m"], "path_length_m": s["path_length_m"]}
 
 
-def _study_sequence(seq: Sequence, methods: list[MethodSpec], cfg: ZuptStudyConfig, model: Path | None, out_dir: Path) -> tuple[dict, int]:
+def _study_sequence(seq: Sequence, methods: list[MethodSpec], cfg: ZuptStudyConfig, model: Path | None,
+                    out_dir: Path) -> tuple[dict, int]:
     """Run (cached) and score every method on one sequence; returns (JSON entry, runs reused)."""
     gt = seq.groundtruth
     entry: dict[str, Any] = {"sequence": seq.name, "condition": condition_of(seq), "path": str(seq.root),
@@ -266,13 +275,15 @@ def _study_sequence(seq: Sequence, methods: list[MethodSpec], cfg: ZuptStudyConf
             reused += cached_run(m.mode, seq.root, rdir, _options(m, cfg, model, seq.name))[1]
         except Exception as exc:  # the runner recorded status "failed" in run.json; the study goes on
             error = f"{type(exc).__name__}: {exc}"
-            e, cell, xyz, traj = {"status": "failed", "error": error}, tables.Cell(status="failed", note=error), None, None
+            e, cell = {"status": "failed", "error": error}, tables.Cell(status="failed", note=error)
+            xyz, traj = None, None
         else:
             e, cell, xyz, traj = _score(rdir, gt, cfg)
         e.update(mode=m.mode, folder=str(rdir))
         entry["methods"][m.name], entry["cells"][m.name] = e, cell
         status = e.get("status", "failed")
-        positions[m.name if status == "ok" else f"{m.name} ({status})"] = xyz if xyz is not None else np.zeros((0, 3))  # in the legend even without a track
+        label = m.name if status == "ok" else f"{m.name} ({status})"
+        positions[label] = xyz if xyz is not None else np.zeros((0, 3))  # in the legend even without a track
         if traj is not None:
             trajs[m.name] = traj
     entry["shape"] = _shapes(trajs, gt, entry["methods"], cfg)
@@ -326,7 +337,8 @@ def _standstill(seq: Sequence, scored: dict[str, dict], methods: list[MethodSpec
 # --- the study ------------------------------------------------------------------------------------
 
 
-def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path, cfg: ZuptStudyConfig | None = None) -> dict:
+def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path,
+              cfg: ZuptStudyConfig | None = None) -> dict:
     """Run (cached) every method on every selected sequence; write ``zupt.md``, ``zupt.json`` and
     ``plots/traj_<sequence>.png`` into ``out_dir``. Returns the JSON dict."""
     cfg = cfg or ZuptStudyConfig()
@@ -342,7 +354,8 @@ def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str |
     names = [m.name for m in methods]
     rows = [f"{e['sequence']} ({e['condition']})" for e in per_seq]
     tabs = {key: _cross_table(title, key, per_seq, rows, names) for key, title in _CROSS_TABLES.items()}
-    result = {"config": to_dict(cfg), "code_revision": code_revision(), "model": str(model) if model else "shipped (models/compact)",
+    result = {"config": to_dict(cfg), "code_revision": code_revision(),
+              "model": str(model) if model else "shipped (models/compact)",
               "data": str(data_dir), "sequences": [{k: v for k, v in e.items() if k != "cells"} for e in per_seq],
               "tables": {k: tables.to_dict(t) for k, t in tabs.items()},
               "runs_total": len(seqs) * len(methods), "runs_reused": int(reused)}
@@ -353,7 +366,8 @@ def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str |
     return result
 
 
-_CROSS_TABLES = {"ate_se3_m": "ATE (m), se3 alignment", "ate_percent": "ATE (% of ground-truth path length), se3 alignment",
+_CROSS_TABLES = {"ate_se3_m": "ATE (m), se3 alignment",
+                 "ate_percent": "ATE (% of ground-truth path length), se3 alignment",
                  "ate_sim3_m": "ATE (m), sim3 alignment"}
 
 
@@ -381,8 +395,8 @@ def _sequence_table(e: dict, names: list[str]) -> list[str]:
     """Rows = metrics, columns = methods, for one sequence."""
     ms = e["methods"]
     rows = [("status", None, None), ("ATE se3 (m)", "ate_se3_m", ".4f"), ("ATE (% of distance)", "ate_percent", ".2f"),
-            ("ATE sim3 (m)", "ate_sim3_m", ".4f"), ("sim3 scale", "scale_sim3", ".3f"), ("matched poses", "n_matched", "d"),
-            ("run time (s)", "wall_s", ".1f")]
+            ("ATE sim3 (m)", "ate_sim3_m", ".4f"), ("sim3 scale", "scale_sim3", ".3f"),
+            ("matched poses", "n_matched", "d"), ("run time (s)", "wall_s", ".1f")]
     lines = ["| | " + " | ".join(names) + " |", "|---|" + "|".join(":---:" for _ in names) + "|"]
     for label, key, spec in rows:
         if key is None:
@@ -397,7 +411,8 @@ def _sequence_table(e: dict, names: list[str]) -> list[str]:
 
 def _shape_table(e: dict, ref: str) -> list[str]:
     lines = [f"Shape of **{ref}** aligned onto each trajectory:", "",
-             "| target | matched | RMS se3 (m) | RMS sim3 (m) | sim3 scale | spread (m) | similarity | rigid similarity |",
+             "| target | matched | RMS se3 (m) | RMS sim3 (m) | sim3 scale | spread (m) | similarity | rigid "
+             "similarity |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, s in e["shape"].items():
         if s["status"] != "ok":
@@ -408,20 +423,23 @@ def _shape_table(e: dict, ref: str) -> list[str]:
     return lines + [""]
 
 
-def _markdown(per_seq: list[dict], tabs: dict[str, tables.Table], methods: list[MethodSpec], cfg: ZuptStudyConfig, data: Path) -> str:
+def _markdown(per_seq: list[dict], tabs: dict[str, tables.Table], methods: list[MethodSpec], cfg: ZuptStudyConfig,
+              data: Path) -> str:
     names = [m.name for m in methods]
     n = len(per_seq)
     conds = sorted({e["condition"] for e in per_seq})
     split = ("" if not (data / "manifest.yaml").is_file() else
              "; from the suite manifest, " + ("all splits" if cfg.split is None else f"split {cfg.split}"))
     lines = ["# ZUPT study: DeepTIO Fig. 7(d) against ground truth", "",
-             f"{n} hand-held sequence(s) of `{data}` in condition {' or '.join(cfg.conditions)} (simulator truth or tag){split}. "
+             f"{n} hand-held sequence(s) of `{data}` in condition {' or '.join(cfg.conditions)} (simulator truth or "
+             f"tag){split}. "
              f"Graph measurements: {'oracle ' + cfg.oracle if cfg.oracle else 'the network'}. Methods: "
              + ", ".join(f"{m.name} (`{m.mode}`{', camera ' + m.camera if m.mode == 'vio' else ''}"
                          f"{' ' + json.dumps(m.params) if m.params else ''})" for m in methods) + ".", "",
              "Definitions: ATE = RMSE of the position error (m) after aligning the estimate onto the ground truth "
-             f"(Umeyama; poses associated within {cfg.max_dt_s} s); **se3** = rotation + translation, **sim3** also a scale "
-             "s (s > 1: the estimate was too small). % of distance = se3 ATE / ground-truth path length over the matched span "
+             f"(Umeyama; poses associated within {cfg.max_dt_s} s); **se3** = rotation + translation, **sim3** also a "
+             "scale s (s > 1: the estimate was too small). % of distance = se3 ATE / ground-truth path length over "
+             "the matched span "
              "(first to last matched stamp, at the truth's full rate) x 100.", ""]
     for key in _CROSS_TABLES:
         lines += [tables.to_markdown(tabs[key], 2 if key == "ate_percent" else 4)]
@@ -437,8 +455,9 @@ def _markdown(per_seq: list[dict], tabs: dict[str, tables.Table], methods: list[
                       f"(vs the body truth above: the difference is the foot-to-body offset).", ""]
         d = e.get("standstill_detection")
         if d and "precision" in d:
-            lines += [f"Standstill detection of {d['method']} vs the true stationary intervals: true {d['truth_s']:.1f} s, "
-                      f"detected {d['detected_s']:.1f} s, precision {number_text(d['precision'], '.2f')}, "
+            lines += [f"Standstill detection of {d['method']} vs the true stationary intervals: "
+                      f"true {d['truth_s']:.1f} s, detected {d['detected_s']:.1f} s, "
+                      f"precision {number_text(d['precision'], '.2f')}, "
                       f"recall {number_text(d['recall'], '.2f')}, F1 {number_text(d['f1'], '.2f')} (time overlap).", ""]
         if "plot" in e:
             lines += [f"![{e['sequence']}]({e['plot']})", ""]
@@ -447,31 +466,35 @@ def _markdown(per_seq: list[dict], tabs: dict[str, tables.Table], methods: list[
     if problems:
         lines += ["## Failed, lost or unscored runs", ""] + problems + [""]
     lines += ["## Shape similarity", "",
-              f"Poses of the target trajectory (p_i) and of {cfg.shape_reference} (q_i) are matched by nearest stamp within "
-              f"{cfg.max_dt_s} s (one to one). RMS se3 = min over R, t of sqrt(mean |p_i - (R q_i + t)|²); RMS sim3 the same with "
-              "s R q_i + t, and *sim3 scale* that s; spread = sqrt(mean |p_i - mean p|²). **similarity = 1 - RMS sim3 / spread** "
-              "(0..1: 1 = the same shape up to scale, 0 = no better than a single point; (RMS sim3 / spread)² is the Procrustes "
-              "disparity, `disparity` in zupt.json); **rigid similarity = 1 - RMS se3 / spread** (also penalises a scale error; "
-              "negative when the rigid fit is worse than a point). The *ground truth* row is what a perfect body trajectory "
+              f"Poses of the target trajectory (p_i) and of {cfg.shape_reference} (q_i) are matched by nearest stamp "
+              f"within {cfg.max_dt_s} s (one to one). RMS se3 = min over R, t of sqrt(mean |p_i - (R q_i + t)|²); RMS "
+              "sim3 the same with s R q_i + t, and *sim3 scale* that s; spread = sqrt(mean |p_i - mean p|²). "
+              "**similarity = 1 - RMS sim3 / spread** (0..1: 1 = the same shape up to scale, 0 = no better than a "
+              "single point; (RMS sim3 / spread)² is the Procrustes "
+              "disparity, `disparity` in zupt.json); **rigid similarity = 1 - RMS se3 / spread** (also penalises a "
+              "scale error; negative when the rigid fit is worse than a point). The *ground truth* row is what a "
+              "perfect body trajectory "
               "scores against the foot track: the foot-offset floor of this measure.", "",
               "## Caveats", "",
-              f"- {n} sequence(s), one run per method and sequence, no seed spread: no confidence interval can be given, and "
-              "differences of a few centimetres or a few tenths of a percent are not significant. Means over conditions "
-              f"({', '.join(conds)}) average very few numbers.",
-              f"- {ZUPT_NAME} tracks the **foot** IMU, 0.1–0.3 m from the hand-held body, swinging with each step: its ATE against "
-              "the body's ground truth and its shape distance to every body trajectory have a floor of that size (see its ATE "
-              "against the foot truth and the *ground truth* shape row).",
-              "- The graph's standstill detector sees the hand-held body IMU, which is rarely still while walking; the ZUPT "
-              "INS sees the foot's stance phases: the two use different zero-velocity information.",
-              "- sim3 alignment absorbs a wrong scale and flatters the methods whose scale is off; the se3 numbers are the "
-              "paper's ATE. A sim3 scale is only meaningful for a method whose se3 ATE is small against the path length.",
+              f"- {n} sequence(s), one run per method and sequence, no seed spread: no confidence interval can be "
+              "given, and differences of a few centimetres or a few tenths of a percent are not significant. Means "
+              f"over conditions ({', '.join(conds)}) average very few numbers.",
+              f"- {ZUPT_NAME} tracks the **foot** IMU, 0.1–0.3 m from the hand-held body, swinging with each step: its "
+              "ATE against the body's ground truth and its shape distance to every body trajectory have a floor of "
+              "that size (see its ATE against the foot truth and the *ground truth* shape row).",
+              "- The graph's standstill detector sees the hand-held body IMU, which is rarely still while walking; "
+              "the ZUPT INS sees the foot's stance phases: the two use different zero-velocity information.",
+              "- sim3 alignment absorbs a wrong scale and flatters the methods whose scale is off; the se3 numbers "
+              "are the paper's ATE. A sim3 scale is only meaningful for a method whose se3 ATE is small against the "
+              "path length.",
               "- A lost run (†) is scored on the poses it output; its % of distance uses the path over that span only.",
               "- The yaw of the inertial methods is unobservable and drifts; alignment removes only its initial value.",
-              "- Smoke is simulated (the RGB image fades, LWIR is barely attenuated); real smoke also carries heat and moves, "
-              "and the real Fig. 7(d) had no ground truth at all.",
+              "- Smoke is simulated (the RGB image fades, LWIR is barely attenuated); real smoke also carries heat "
+              "and moves, and the real Fig. 7(d) had no ground truth at all.",
               "- Runs are cached by mode, options, model, sequence files and code revision: any code edit reruns them."]
     off = [e for e in per_seq if abs(float(e.get("time_offset_imu_s") or 0.0)) > MISALIGNED_S]
     if off:
-        lines.append("- IMU clock offset (simulator truth) on " + ", ".join(f"{e['sequence']} ({e['time_offset_imu_s']:+.3f} s)" for e in off)
-                     + ": the inertial-only methods are stamped on the IMU clock, so their errors include that offset.")
+        stamps = ", ".join(f"{e['sequence']} ({e['time_offset_imu_s']:+.3f} s)" for e in off)
+        lines.append(f"- IMU clock offset (simulator truth) on {stamps}: the inertial-only methods are stamped on the "
+                     "IMU clock, so their errors include that offset.")
     return "\n".join(lines) + "\n"
