@@ -20,6 +20,7 @@ import numpy as np
 from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import save_yaml, to_dict
+from hybrid_tio.core.covariance_file import read_covariance_csv
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.nees import positive_definite
 from hybrid_tio.core.relpose import RelativePose, read_measurements, write_measurements
@@ -27,7 +28,6 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval import calibration as cal
 from hybrid_tio.eval import plots
-from hybrid_tio.core.covariance_file import read_covariance_csv
 from hybrid_tio.eval.run_index import find_sequence_dirs
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
 
@@ -110,7 +110,8 @@ def goal_check(summary: dict, cfg: CalibrationStudyConfig) -> dict:
     return {"anees_ok": ok_a, "coverage95_ok": ok_c, "met": ok_a and ok_c}
 
 
-def analyze(val: list[SequenceSamples], test: list[SequenceSamples], cfg: CalibrationStudyConfig) -> tuple[dict, dict[str, cal.Recalibration]]:
+def analyze(val: list[SequenceSamples], test: list[SequenceSamples],
+            cfg: CalibrationStudyConfig) -> tuple[dict, dict[str, cal.Recalibration]]:
     """Fit every recalibration on the pooled independent validation samples, apply to the test split.
 
     Returns the JSON-ready measurement part of the study and the fitted recalibrations.
@@ -120,7 +121,8 @@ def analyze(val: list[SequenceSamples], test: list[SequenceSamples], cfg: Calibr
     ve, vc = _stack(val)
     te, tc = _stack(test)
     if len(ve) < 2:
-        raise DataError(val[0].name if val else "validation split", f"only {len(ve)} independent validation samples: cannot fit a recalibration")
+        raise DataError(val[0].name if val else "validation split",
+                        f"only {len(ve)} independent validation samples: cannot fit a recalibration")
     if len(te) == 0:
         raise DataError(test[0].name if test else "test split", "no test samples inside the ground truth")
     summ = lambda e, c: cal.summarize(e, c, cfg.confidence, cfg.reliability_bins)  # noqa: E731
@@ -132,14 +134,16 @@ def analyze(val: list[SequenceSamples], test: list[SequenceSamples], cfg: Calibr
         "val_fitted": {k: summ(ve, r.apply(vc)) for k, r in fits.items()},
         "test_recalibrated": {k: summ(te, r.apply(tc)) for k, r in fits.items()},
         "per_sequence": {},
-        "counts": {s.name: {"all": int(len(s.errors)), "independent": int(len(s.independent)), "skipped_rows": len(s.skipped)} for s in val + test},
+        "counts": {s.name: {"all": int(len(s.errors)), "independent": int(len(s.independent)),
+                            "skipped_rows": len(s.skipped)} for s in val + test},
     }
     prim = fits[cfg.primary]
     for s in test:
         if len(s.independent):
             out["per_sequence"][s.name] = {"raw": summ(s.ind_errors, s.ind_covs),
                                            cfg.primary: summ(s.ind_errors, prim.apply(s.ind_covs))}
-    out["goal"] = {"raw": goal_check(out["test_raw"], cfg), cfg.primary: goal_check(out["test_recalibrated"][cfg.primary], cfg)}
+    out["goal"] = {"raw": goal_check(out["test_raw"], cfg),
+                   cfg.primary: goal_check(out["test_recalibrated"][cfg.primary], cfg)}
     return out, fits
 
 
@@ -200,7 +204,8 @@ def split_sequences(data_dir: Path, cfg: CalibrationStudyConfig) -> dict[str, li
     return out
 
 
-def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path, cfg: CalibrationStudyConfig | None = None) -> dict:
+def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path,
+              cfg: CalibrationStudyConfig | None = None) -> dict:
     """The whole study: runs, analysis, ``calibration.md``, ``calibration.json`` and plots.
 
     Runs are cached (``studies.cache``): a rerun with the same code, model and sequences only redoes
@@ -236,7 +241,8 @@ def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str |
                     "fused": {}, "notes": notes}
     if cfg.fused:
         for s in samples[cfg.test_split]:
-            result["fused"][s.name], hits = _fused_for(seqs[s.name], runs_dir / cfg.test_split / s.name, model, fits[cfg.primary], cfg, notes)
+            result["fused"][s.name], hits = _fused_for(seqs[s.name], runs_dir / cfg.test_split / s.name, model,
+                                                       fits[cfg.primary], cfg, notes)
             reused += hits
     result["runs_reused"] = int(reused)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -277,27 +283,35 @@ def _fused_for(seq: Sequence, sdir: Path, model: Path | None, recal: cal.Recalib
             notes.append(f"graph ({variant}) on {seq.name} wrote no covariance.csv")
             continue
         stamps, P, _ = read_covariance_csv(rdir / "covariance.csv")
-        out[variant] = fused_nees(read_tum(rdir / "trajectory.tum"), seq.groundtruth_or_raise(), stamps, P, cfg.fused_align)
+        out[variant] = fused_nees(read_tum(rdir / "trajectory.tum"), seq.groundtruth_or_raise(), stamps, P,
+                                  cfg.fused_align)
         if out[variant]["not_positive_definite"]:
-            notes.append(f"graph ({variant}) on {seq.name}: {out[variant]['not_positive_definite']} keyframe marginals not positive definite, left out")
+            notes.append(f"graph ({variant}) on {seq.name}: {out[variant]['not_positive_definite']} keyframe "
+                         "marginals not positive definite, left out")
     return out, hits
 
 
-def _write_plots(result: dict, test: list[SequenceSamples], fits: dict[str, cal.Recalibration], cfg: CalibrationStudyConfig, out_dir: Path) -> None:
+def _write_plots(result: dict, test: list[SequenceSamples], fits: dict[str, cal.Recalibration],
+                 cfg: CalibrationStudyConfig, out_dir: Path) -> None:
     m = result["measurements"]
     curves = {"raw": (np.array(m["test_raw"]["reliability"]["p"]), np.array(m["test_raw"]["reliability"]["empirical"]))}
     for k, s in m["test_recalibrated"].items():
         curves[k] = (np.array(s["reliability"]["p"]), np.array(s["reliability"]["empirical"]))
-    plots.save_png(plots.reliability_figure(curves, "Reliability, test split (NEES, d = 6)"), out_dir / "plots" / "reliability_test.png")
+    plot_dir = out_dir / "plots"
+    plots.save_png(plots.reliability_figure(curves, "Reliability, test split (NEES, d = 6)"),
+                   plot_dir / "reliability_test.png")
     te, tc = _stack(test)
-    plots.save_png(plots.z_histogram_figure(cal.per_axis_z(te, tc), cal.AXES, "Per-axis z, test split, raw"), out_dir / "plots" / "z_test_raw.png")
+    plots.save_png(plots.z_histogram_figure(cal.per_axis_z(te, tc), cal.AXES, "Per-axis z, test split, raw"),
+                   plot_dir / "z_test_raw.png")
     prim = fits[cfg.primary].apply(tc)
-    plots.save_png(plots.z_histogram_figure(cal.per_axis_z(te, prim), cal.AXES, f"Per-axis z, test split, {cfg.primary}"), out_dir / "plots" / f"z_test_{cfg.primary}.png")
+    z_prim = plots.z_histogram_figure(cal.per_axis_z(te, prim), cal.AXES, f"Per-axis z, test split, {cfg.primary}")
+    plots.save_png(z_prim, plot_dir / f"z_test_{cfg.primary}.png")
     for name, variants in result["fused"].items():
         for variant, f in variants.items():
             if f.get("n"):
-                fig = plots.nees_time_figure(np.array(f["t_s"]), np.array(f["pose"]["nees"]), 6, f"Fused pose NEES, {name} ({variant})")
-                plots.save_png(fig, out_dir / "plots" / f"fused_nees_{name}_{variant}.png")
+                fig = plots.nees_time_figure(np.array(f["t_s"]), np.array(f["pose"]["nees"]), 6,
+                                             f"Fused pose NEES, {name} ({variant})")
+                plots.save_png(fig, plot_dir / f"fused_nees_{name}_{variant}.png")
 
 
 def _json_safe(x):
@@ -317,28 +331,33 @@ def _row(label: str, s: dict) -> str:
     d = s["d"]
     c = s["coverage"]
     bs = s["block_sharpness"]
-    return (f"| {label} | {s['n']} | {s['anees_over_d']:.3f} | [{lo / d:.3f}, {hi / d:.3f}] | {c['0.68']:.3f} | {c['0.95']:.3f} | "
-            f"{c['0.99']:.3f} | {s['miscalibration_area']:.3f} | {bs['rot_rad']:.2e} / {bs['trans_m']:.2e} |")
+    return (f"| {label} | {s['n']} | {s['anees_over_d']:.3f} | [{lo / d:.3f}, {hi / d:.3f}] | {c['0.68']:.3f} | "
+            f"{c['0.95']:.3f} | {c['0.99']:.3f} | {s['miscalibration_area']:.3f} | "
+            f"{bs['rot_rad']:.2e} / {bs['trans_m']:.2e} |")
 
 
 def to_markdown(result: dict, cfg: CalibrationStudyConfig) -> str:
     """The study's Markdown: measurement table, goal verdict, per-sequence and fused-state tables, caveats."""
     m = result["measurements"]
-    head = ("| samples | N | ANEES/d | 95 % bounds /d | cov 68 % | cov 95 % | cov 99 % | miscal. area | sharpness rot (rad) / trans (m) |\n"
+    head = ("| samples | N | ANEES/d | 95 % bounds /d | cov 68 % | cov 95 % | cov 99 % | miscal. area | "
+            "sharpness rot (rad) / trans (m) |\n"
             "|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     source = f"oracle ({cfg.oracle})" if cfg.oracle else f"network, model `{result['model']}`"
     lines = ["# Calibration study: relative-pose covariance", "",
-             f"Measurements: {source}, code revision `{result['code_revision']}`. Validation: {len(result['splits'][cfg.val_split])} "
-             f"sequences, test: {len(result['splits'][cfg.test_split])}. Recalibrations are fitted on validation only.", "",
+             f"Measurements: {source}, code revision `{result['code_revision']}`. Validation: "
+             f"{len(result['splits'][cfg.val_split])} sequences, test: {len(result['splits'][cfg.test_split])}. "
+             "Recalibrations are fitted on validation only.", "",
              "## Per measurement (independent, non-overlapping pairs)", "", head,
              _row("validation, raw", m["val_raw"]), _row("test, raw", m["test_raw"])]
     lines += [_row(f"test, {k} (fit on val)", s) for k, s in m["test_recalibrated"].items()]
-    lines += ["", "Fitted recalibrations: " + "; ".join(f"{k} {json.dumps(v['params'])}" for k, v in m["fits"].items()), ""]
+    fits = "; ".join(f"{k} {json.dumps(v['params'])}" for k, v in m["fits"].items())
+    lines += ["", f"Fitted recalibrations: {fits}", ""]
     g = m["goal"][cfg.primary]
     s = m["test_recalibrated"][cfg.primary]
     verdict = "met" if g["met"] else "NOT met"
-    lines += [f"**Goal ({cfg.primary}, test split): {verdict}.** ANEES/d = {s['anees_over_d']:.3f} (goal {list(cfg.anees_goal)}, "
-              f"{'ok' if g['anees_ok'] else 'outside'}); 95 % coverage = {s['coverage']['0.95']:.3f} (goal {list(cfg.coverage95_goal)}, "
+    lines += [f"**Goal ({cfg.primary}, test split): {verdict}.** ANEES/d = {s['anees_over_d']:.3f} "
+              f"(goal {list(cfg.anees_goal)}, {'ok' if g['anees_ok'] else 'outside'}); "
+              f"95 % coverage = {s['coverage']['0.95']:.3f} (goal {list(cfg.coverage95_goal)}, "
               f"{'ok' if g['coverage95_ok'] else 'outside'}).", ""]
     if m["per_sequence"]:
         lines += ["### Test sequences", "", head.replace("| samples |", "| sequence |")]
@@ -350,26 +369,30 @@ def to_markdown(result: dict, cfg: CalibrationStudyConfig) -> str:
                   f"![z recalibrated](plots/z_test_{cfg.primary}.png)", ""]
     if result["fused"]:
         lines += ["## Fused state (graph keyframe marginals vs ground truth)", "",
-                  "| sequence | measurements | keyframes | pose ANEES/d | pose cov 95 % | rot ANEES/3 | pos ANEES/3 | pos cov 95 % |",
+                  "| sequence | measurements | keyframes | pose ANEES/d | pose cov 95 % | rot ANEES/3 | pos ANEES/3 | "
+                  "pos cov 95 % |",
                   "|---|---|---:|---:|---:|---:|---:|---:|"]
         for name, variants in result["fused"].items():
             for variant, f in variants.items():
                 if not f.get("n"):
                     lines.append(f"| {name} | {variant} | 0 | – | – | – | – | – |")
                     continue
-                lines.append(f"| {name} | {variant} | {f['n']} | {f['pose']['anees_over_d']:.3f} | {f['pose']['coverage']['0.95']:.3f} | "
-                             f"{f['rot']['anees_over_d']:.3f} | {f['pos']['anees_over_d']:.3f} | {f['pos']['coverage']['0.95']:.3f} |")
+                lines.append(f"| {name} | {variant} | {f['n']} | {f['pose']['anees_over_d']:.3f} | "
+                             f"{f['pose']['coverage']['0.95']:.3f} | "
+                             f"{f['rot']['anees_over_d']:.3f} | {f['pos']['anees_over_d']:.3f} | "
+                             f"{f['pos']['coverage']['0.95']:.3f} |")
         lines.append("")
     lines += ["## Caveats", "",
-              "- ANEES bounds assume independent samples: only non-overlapping measurement intervals are used; errors of "
-              "adjacent pairs still share a frame, so the bounds are optimistic if the network's errors are correlated in time.",
-              "- Recalibration is fitted on the validation split and applied unchanged to the test split; a domain shift "
-              "between them (scenario, smoke, motion) shows as a remaining miscalibration.",
+              "- ANEES bounds assume independent samples: only non-overlapping measurement intervals are used; errors "
+              "of adjacent pairs still share a frame, so the bounds are optimistic if the network's errors are "
+              "correlated in time.",
+              "- Recalibration is fitted on the validation split and applied unchanged to the test split; a domain "
+              "shift between them (scenario, smoke, motion) shows as a remaining miscalibration.",
               "- Sharpness mixes units for the full pose; the per-block values (rad, m) are the ones to compare.",
-              "- Fused-state NEES uses consecutive keyframes, which are strongly correlated: no chi-square bound applies; "
-              f"the estimate is first corrected in {cfg.fused_align} at its first keyframe (unobservable gauge). "
-              "The IMU feeds both the network and the preintegration, so the fused state can be overconfident even "
-              "with calibrated measurements.",
+              "- Fused-state NEES uses consecutive keyframes, which are strongly correlated: no chi-square bound "
+              f"applies; the estimate is first corrected in {cfg.fused_align} at its first keyframe (unobservable "
+              "gauge). The IMU feeds both the network and the preintegration, so the fused state can be overconfident "
+              "even with calibrated measurements.",
               "- Simulated data: the numbers describe the simulator's noise, not a real camera's."]
     if result["notes"]:
         lines += ["", "## Problems", ""] + [f"- {n}" for n in result["notes"]]
