@@ -151,35 +151,9 @@ class VioBackend:
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         c = self.cfg
         if k == 0:
-            pose = gtsam.Pose3(gtsam.Rot3(R0), np.zeros(3))
-            self.bias = gtsam.imuBias.ConstantBias(np.zeros(3), bg0)
-            self.state = gtsam.NavState(pose, np.zeros(3))
-            graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Isotropic.Sigma(6, c.prior_sigma_pose)))
-            v_noise = gtsam.noiseModel.Isotropic.Sigma(3, c.prior_sigma_velocity)
-            graph.add(gtsam.PriorFactorVector(V(0), np.zeros(3), v_noise))
-            bias_noise = bias_prior_noise(c.prior_sigma_accel_bias, c.prior_sigma_gyro_bias)
-            graph.add(gtsam.PriorFactorConstantBias(B(0), self.bias, bias_noise))
+            self._first_key(graph, R0, bg0)
         else:
-            pim = gtsam.PreintegratedCombinedMeasurements(self.params, self.bias)
-            try:
-                integrate_window(pim, self.seq.imu, self.kf_ns[k - 1], t_ns, params=self.params,
-                                 rate_hz=self.seq.sensors.imu.rate_hz)
-                imu_factor = gtsam.CombinedImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(k - 1), B(k), pim)
-                graph.add(imu_factor)
-                self.imu_factors[k] = imu_factor
-                self.state = pim.predict(self.state, self.bias)
-            except LongImuGap as gap:
-                self.events.append(event(EventType.IMU_GAP_CUT, ns_to_s(gap.t_before_ns), ns_to_s(gap.t_after_ns),
-                                         str(gap)))
-                weak = gtsam.noiseModel.Isotropic.Sigma(6, LOST_GAP_POSE_SIGMA)
-                graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), weak))
-                graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
-                graph.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), gtsam.imuBias.ConstantBias(),
-                                                          bias_prior_noise(0.1, 0.01)))
-            edges = np.array(self.kf_ns[-2:], np.int64)
-            if c.standstill.enabled and still_intervals(edges, self.seq.imu, self.still_mask, c.standstill)[0]:
-                for f in standstill_factors(X(k - 1), X(k), V(k), c.standstill):
-                    graph.add(f)
+            self._imu_link(graph, k, t_ns)
         values.insert(X(k), self.state.pose())
         values.insert(V(k), self.state.velocity())
         values.insert(B(k), self.bias)
@@ -205,6 +179,43 @@ class VioBackend:
                 self.tracks[tid].slot = int(new_idx[first + j])
         self._record(k)
         return True
+
+    def _first_key(self, graph: gtsam.NonlinearFactorGraph, R0: np.ndarray, bg0: np.ndarray) -> None:
+        """State and priors of key 0: attitude ``R0`` (world from body), at rest, gyro bias ``bg0``."""
+        c = self.cfg
+        pose = gtsam.Pose3(gtsam.Rot3(R0), np.zeros(3))
+        self.bias = gtsam.imuBias.ConstantBias(np.zeros(3), bg0)
+        self.state = gtsam.NavState(pose, np.zeros(3))
+        graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Isotropic.Sigma(6, c.prior_sigma_pose)))
+        v_noise = gtsam.noiseModel.Isotropic.Sigma(3, c.prior_sigma_velocity)
+        graph.add(gtsam.PriorFactorVector(V(0), np.zeros(3), v_noise))
+        bias_noise = bias_prior_noise(c.prior_sigma_accel_bias, c.prior_sigma_gyro_bias)
+        graph.add(gtsam.PriorFactorConstantBias(B(0), self.bias, bias_noise))
+
+    def _imu_link(self, graph: gtsam.NonlinearFactorGraph, k: int, t_ns: int) -> None:
+        """Join key ``k`` to key ``k-1``: the IMU factor (and the IMU prediction as ``self.state``), or across
+        a gap too long to preintegrate a weak pose link; standstill factors on a still interval."""
+        c = self.cfg
+        pim = gtsam.PreintegratedCombinedMeasurements(self.params, self.bias)
+        try:
+            integrate_window(pim, self.seq.imu, self.kf_ns[k - 1], t_ns, params=self.params,
+                             rate_hz=self.seq.sensors.imu.rate_hz)
+            imu_factor = gtsam.CombinedImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(k - 1), B(k), pim)
+            graph.add(imu_factor)
+            self.imu_factors[k] = imu_factor
+            self.state = pim.predict(self.state, self.bias)
+        except LongImuGap as gap:
+            span = (ns_to_s(gap.t_before_ns), ns_to_s(gap.t_after_ns))
+            self.events.append(event(EventType.IMU_GAP_CUT, *span, str(gap)))
+            weak = gtsam.noiseModel.Isotropic.Sigma(6, LOST_GAP_POSE_SIGMA)
+            graph.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(), weak))
+            graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
+            graph.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), gtsam.imuBias.ConstantBias(),
+                                                      bias_prior_noise(0.1, 0.01)))
+        edges = np.array(self.kf_ns[-2:], np.int64)
+        if c.standstill.enabled and still_intervals(edges, self.seq.imu, self.still_mask, c.standstill)[0]:
+            for f in standstill_factors(X(k - 1), X(k), V(k), c.standstill):
+                graph.add(f)
 
     def _imu_error(self, k: int, est: gtsam.Values) -> float:
         """Largest error of the newest ``consistency_keyframes`` IMU factors still in the window."""
