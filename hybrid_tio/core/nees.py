@@ -7,7 +7,7 @@ NEES is dimensionless.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy import stats
