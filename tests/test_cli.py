@@ -103,6 +103,26 @@ def test_show_config_prints_the_resolved_tree_with_its_docs(capsys):
     assert yaml.safe_load(out) == expected  # the docs are comments: the text is the tree itself
 
 
+def test_every_mode_but_the_learned_ones_has_a_config_tree_to_show():
+    from hybrid_tio.app.commands.run import CONFIG_TREES
+    from hybrid_tio.app.runner import MODES
+
+    assert set(CONFIG_TREES) == set(MODES) - {"end2end", "vinet"}
+
+
+@pytest.mark.parametrize("mode, override", [("graph", "smoother.lag_s=3"), ("imu", "output_rate_hz=20")])
+def test_show_config_is_what_the_run_records(mode, override, tmp_path, capsys):
+    """The tree --show-config prints is the one the estimator ran with (config.yaml and run.json's config)."""
+    seq = write_tiny_sequence(tmp_path / "seq")
+    code, shown, _ = run_cli(["run", "--show-config", mode, "--set", override], capsys)
+    assert code == 0
+    code, _, _ = run_cli(["run", "--mode", mode, "--oracle", "0.002,0.005", "--sequence", str(seq),
+                          "--out", str(tmp_path / "out"), "--set", override], capsys)
+    assert code == 0
+    recorded = yaml.safe_load((tmp_path / "out" / "config.yaml").read_text())
+    assert recorded == yaml.safe_load(shown) == json.loads((tmp_path / "out" / "run.json").read_text())["config"]
+
+
 def test_project_errors_and_os_errors_exit_2_other_exceptions_keep_their_traceback(monkeypatch, capsys):
     from hybrid_tio.core.errors import EstimationError
 
