@@ -124,10 +124,19 @@ def test_a_rerun_on_an_unreadable_sequence_replaces_the_earlier_record(tmp_path,
 
 def test_a_byte_order_mark_is_read_as_utf8(tmp_path, capsys):
     seq = write_tiny_sequence(tmp_path / "seq")
-    for f in (imu(seq), thermal(seq), seq / "sequence.yaml"):
+    for f in (imu(seq), thermal(seq), seq / "sequence.yaml", seq / "groundtruth.tum"):
         f.write_bytes(b"\xef\xbb\xbf" + f.read_bytes())
     code, out, err = run_cli(["validate", str(seq)], capsys)
     assert code == 0 and err == "" and "0 error(s), 0 warning(s), 0 repair(s): OK" in out
+
+
+def test_an_import_stamps_file_with_a_byte_order_mark_is_read_as_utf8(tmp_path):
+    from hybrid_tio.importers.folder import read_stamps
+
+    stamps = tmp_path / "stamps.txt"
+    stamps.write_bytes(b"\xef\xbb\xbf1600000000.5 a.png\n1600000000.6 b.png\n")
+    t, names, _ = read_stamps(stamps, "auto")
+    assert t.tolist() == [1600000000500000000, 1600000000600000000] and names == ["a.png", "b.png"]
 
 
 def run_imu(seq: Path, out: Path, capsys) -> dict:

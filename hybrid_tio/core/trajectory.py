@@ -54,7 +54,7 @@ def read_tum(path: str | Path) -> Trajectory:
     if not path.is_file():
         raise DataError(path, "file not found")
     stamps, poses = [], []
-    for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, raw in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), start=1):
         line = raw.strip()
         if not line or line.startswith("#"):
             continue

@@ -68,7 +68,7 @@ def load_sensor_overrides(path: Path | None) -> dict:
     if not path.is_file():
         raise DataError(path, "file not found")
     try:
-        d = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        d = yaml.safe_load(path.read_text(encoding="utf-8-sig")) or {}
     except yaml.YAMLError as exc:
         raise DataError(path, f"invalid YAML: {exc}") from None
     if not isinstance(d, dict):

@@ -48,7 +48,7 @@ def read_euroc_yaml(path: Path) -> dict:
     """A EuRoC ``sensor.yaml`` (its OpenCV ``%YAML:1.0`` directive line is skipped)."""
     if not path.is_file():
         return {}
-    text = "\n".join(line for line in path.read_text(encoding="utf-8").splitlines() if not line.startswith("%"))
+    text = "\n".join(line for line in path.read_text(encoding="utf-8-sig").splitlines() if not line.startswith("%"))
     try:
         d = yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:
@@ -91,7 +91,7 @@ def read_groundtruth(path: Path) -> Trajectory:
     """TUM (whitespace, 8 columns, s) or EuRoC CSV (commas, ns, w-first quaternion), by content."""
     if not path.is_file():
         raise DataError(path, "file not found")
-    first = next((ln for ln in path.read_text(encoding="utf-8", errors="replace").splitlines()
+    first = next((ln for ln in path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
                   if ln.strip() and not ln.lstrip().startswith("#")), "")
     return read_euroc_groundtruth(path) if "," in first and len(first.split(",")) >= 8 else read_tum(path)
 
@@ -103,7 +103,7 @@ def read_stamps(path: Path, unit: StampUnit) -> tuple[np.ndarray, list[str] | No
     if not path.is_file():
         raise DataError(path, "file not found")
     raw, names, lines = [], [], []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+    for lineno, line in enumerate(path.read_text(encoding="utf-8-sig", errors="replace").splitlines(), start=1):
         s = line.strip()
         if not s or s.startswith("#"):
             continue
