@@ -90,7 +90,8 @@ class SimConfig:
     foot_imu_time_offset_s: float | None = None
     """Clock offset of the foot IMU, s: recorded foot-IMU stamp = true time + this (a shoe-mounted IMU logs on its
     own clock, e.g. its own logger or a wireless link); None: the body IMU's ``time_offset_imu_s``. Recorded in
-    ``truth.foot_imu.time_offset_s``."""
+    ``truth.foot_imu.time_offset_s``. Figure: ``python benchmarks/sim_fidelity.py`` writes
+    ``runs/sim_fidelity/foot_clock_offset.png`` (the offset recovered by correlation)."""
     imu_margin_s: float = 1.0
     """Extra IMU coverage before and after the camera span (beyond the time offset), s."""
     smoke_density_per_m: float = 2.5

@@ -32,7 +32,8 @@ small effects are added on top (both C2, so the IMU stays exactly consistent wit
   stance: ``stance`` intervals are the foot-flat phases, shock included, as a hand-labelled data set would
   have them.
 
-Setting ``stance_sway_m``, ``stance_roll_deg`` and ``heel_strike_g`` to 0 gives the exactly still stance.
+Setting ``stance_sway_m``, ``stance_roll_deg`` and ``heel_strike_g`` to 0 gives the exactly still stance. Figure:
+``python benchmarks/sim_fidelity.py`` writes ``runs/sim_fidelity/stance.png`` (and the peaks, speeds and offsets).
 """
 from __future__ import annotations
 
@@ -217,7 +218,8 @@ class FootTrajectory(SmoothTrajectory):
         return p, v, a, rpy, drpy, ddrpy
 
 
-def simulate_gait(ground: SmoothTrajectory, cfg: GaitConfig, rng: np.random.Generator, grid_hz: float = 100.0) -> FootTrajectory:
+def simulate_gait(ground: SmoothTrajectory, cfg: GaitConfig, rng: np.random.Generator,
+                  grid_hz: float = 100.0) -> FootTrajectory:
     """Right-foot gait along the floor track ``ground`` over its whole time span (see module doc)."""
     if not 0.0 < cfg.stance_fraction < 1.0 or not 0.0 < cfg.ramp_fraction <= 0.5:
         raise ValueError("stance_fraction must be in (0, 1) and ramp_fraction in (0, 0.5]")
@@ -234,7 +236,8 @@ def simulate_gait(ground: SmoothTrajectory, cfg: GaitConfig, rng: np.random.Gene
         yaw = float(np.interp(t, tg, yaw_track))
         right = np.array([np.sin(yaw), -np.cos(yaw)])
         xy = xy + right * cfg.lateral_offset_m + rng.standard_normal(2) * cfg.placement_noise_m
-        return np.array([xy[0], xy[1], cfg.ankle_height_m]), yaw + np.deg2rad(cfg.placement_yaw_deg) * rng.standard_normal()
+        yaw_error = np.deg2rad(cfg.placement_yaw_deg) * rng.standard_normal()
+        return np.array([xy[0], xy[1], cfg.ankle_height_m]), yaw + yaw_error
 
     moving = speed >= cfg.stop_speed_mps
     prints, yaws, swings = [], [], []

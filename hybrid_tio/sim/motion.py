@@ -349,7 +349,8 @@ class Vibration:
     rad s^-1 while driving, 10-25 times the accelerometer's and gyro's white noise per sample at 200 Hz (about
     8e-3 m s^-2 and 1.7e-3 rad s^-1), as in the IMU logs of small indoor robots. The displacement is
     micrometres. The amplitude follows the speed envelope (0 at rest, 1 from ``vibration_speed_mps``), a quintic
-    B-spline with the pose spline's knots, so standing pauses stay exactly still.
+    B-spline with the pose spline's knots, so standing pauses stay exactly still. Figure:
+    ``python benchmarks/sim_fidelity.py`` writes ``runs/sim_fidelity/robot_vibration.png``.
     """
 
     def __init__(self, t: np.ndarray, speed: np.ndarray, cfg: RobotConfig, rng: np.random.Generator) -> None:

@@ -13,7 +13,8 @@ camera's orientation over the frame (``rotation_at``), ``render`` integrates tha
 sub-frame bins of the kernel (within ``4 tau`` of the frame time; the rest of the frame interval goes into the last
 bin), taking each bin's image as the frame's own, warped by the rotation since (the homography K R_a^T R_b K^-1:
 rotation dominates the image motion over milliseconds; translation parallax is ignored). Without ``rotation_at``
-the update is the discrete first-order step, as from a still camera.
+the update is the discrete first-order step, as from a still camera. Figure: ``python benchmarks/sim_fidelity.py``
+writes ``runs/sim_fidelity/bolometer_smear.png`` (measured mean shift against omega tau f).
 
 NUC (flat-field correction): every ``nuc_interval_s`` (uniform range, between consecutive NUC starts) the shutter
 closes for ``nuc_freeze_s``; frames inside the freeze repeat the last frame bit-identically; afterwards the drift
