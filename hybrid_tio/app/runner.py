@@ -6,11 +6,12 @@ never write files.
 The folder always describes one run: the sequence is opened and the folder checked for writing
 before any work, an earlier run's files are removed before the estimate starts, and a failed or
 interrupted run leaves its ``run.json`` (status ``failed``) and nothing else of its own. A folder
-without ``run.json`` holds no finished run. Every run's events start with the sequence's input
-repairs (``Sequence.input_events``), the same for every mode.
+without ``run.json`` holds no finished run. Every run's events include the sequence's input
+repairs (``Sequence.input_events``), the same for every mode, merged in time order.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import time
@@ -73,8 +74,9 @@ def run(mode: str, sequence: str | Path, out: str | Path, options: RunOptions | 
         seq = Sequence.open(sequence)
     except BaseException as exc:
         if (out / "run.json").is_file():  # an earlier run's record must not pass for this one's
-            prepare_output(out)
-            _record_failure(out, record, [], exc, t_start)
+            with contextlib.suppress(ConfigError, OSError):  # the input's error is the one to report
+                prepare_output(out)
+                _record_failure(out, record, [], exc, t_start)
         raise
     prepare_output(out)
     inputs = seq.input_events()
