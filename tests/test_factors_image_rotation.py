@@ -4,8 +4,8 @@ import pytest
 
 from hybrid_tio.core.conventions import so3_log
 from hybrid_tio.core.sensors import CameraSensor
-from hybrid_tio.core.writer import SequenceWriter
 from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.writer import SequenceWriter
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.image_rotation import image_rotations
 from hybrid_tio.factors.time_offset import estimate_time_offset
@@ -22,7 +22,8 @@ def test_known_image_shift_gives_the_rotation_about_the_camera_y_axis(tmp_path):
     fpn = 100 * rng.standard_normal((48, 64))
     w = SequenceWriter(tmp_path / "shift", name="shift", platform="handheld", sensors=seq.sensors)
     for k in range(20):
-        w.add_frame("thermal", 1_000_000_000 + k * 100_000_000, (16384 + scene[:, 3 * k:3 * k + 64] + fpn).astype(np.uint16))
+        w.add_frame("thermal", 1_000_000_000 + k * 100_000_000,
+                    (16384 + scene[:, 3 * k:3 * k + 64] + fpn).astype(np.uint16))
     w.write_imu("imu", seq.imu.stamps_ns, seq.imu.gyro, seq.imu.accel)
     shifted = Sequence.open(w.close())
     cam: CameraSensor = shifted.sensors.thermal
@@ -40,14 +41,16 @@ def misaligned_walk(tmp_path_factory):
     from hybrid_tio.sim.simulate import simulate_sequence
 
     out = tmp_path_factory.mktemp("walk") / "walk"
-    return simulate_sequence(SimConfig(scenario="office", duration_s=25.0, seed=3, time_offset_imu_s=1.3), out, progress=False)
+    return simulate_sequence(SimConfig(scenario="office", duration_s=25.0, seed=3, time_offset_imu_s=1.3), out,
+                             progress=False)
 
 
 @pytest.mark.slow
 def test_offset_from_images_on_a_misaligned_simulated_walk(misaligned_walk):
     seq = Sequence.open(misaligned_walk)
     cfg = TimeOffsetConfig()
-    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg, min_turning=cfg.min_turning_windows)
+    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
+                               min_turning=cfg.min_turning_windows)
     assert est.observable
     assert est.offset_s == pytest.approx(1.3, abs=0.02)
 
@@ -83,7 +86,9 @@ def test_weak_image_evidence_is_not_an_estimate(tmp_path):
     from hybrid_tio.sim.config import SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
-    seq = Sequence.open(simulate_sequence(SimConfig(scenario="corridor", duration_s=6.0, seed=7), tmp_path / "short", progress=False))
+    seq = Sequence.open(simulate_sequence(SimConfig(scenario="corridor", duration_s=6.0, seed=7), tmp_path / "short",
+                                          progress=False))
     cfg = TimeOffsetConfig()
-    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg, min_turning=cfg.min_turning_windows)
+    est = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
+                               min_turning=cfg.min_turning_windows)
     assert not est.observable and est.offset_s == 0.0

@@ -9,8 +9,8 @@ from hybrid_tio.core.conventions import R_from_euler, euler_from_R, inv_T, s_to_
 from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.eval.calibration import state_errors
-from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig
 from hybrid_tio.factors.graph.fusion import fuse
+from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig
 from hybrid_tio.factors.oracle import oracle_relative_poses
 from hybrid_tio.factors.smoother import KeyframeSmoother
 from hybrid_tio.factors.time_offset import estimate_time_offset, shift_imu
@@ -64,11 +64,12 @@ def test_static_sequence_keeps_velocity_zero():
     err = gauge_errors(res.states, gt)
     assert np.abs(err[:, 3:]).max() < 5e-3
     zupt = [e for e in res.events if e.type == "zupt"]
-    assert len(zupt) == 1 and zupt[0].t_s == pytest.approx(gt.stamps_s[0]) and zupt[0].t_end_s == pytest.approx(gt.stamps_s[-1])
+    assert len(zupt) == 1
+    assert zupt[0].t_s == pytest.approx(gt.stamps_s[0]) and zupt[0].t_end_s == pytest.approx(gt.stamps_s[-1])
 
 
 def test_standstill_does_not_stick_at_motion_start():
-    imu, sensor, gt, spl, rng = scenario(1, duration_s=8.0, hold_s=4.0)  # long pause, then motion
+    imu, sensor, gt, spl, _ = scenario(1, duration_s=8.0, hold_s=4.0)  # long pause, then motion
     cfg = GraphConfig()
     res = fuse(imu, sensor, [], cfg)  # IMU only: nothing but the detector can release the standstill
     zupt = [e for e in res.events if e.type == "zupt"]
@@ -136,7 +137,7 @@ def test_forced_smoother_exception_recovers_and_run_continues(monkeypatch):
 
 
 def test_time_offset_within_20ms():
-    imu, sensor, gt, _, rng = scenario(4, duration_s=12.0, offset_s=1.5, motion=1.5)
+    imu, _, gt, _, rng = scenario(4, duration_s=12.0, offset_s=1.5, motion=1.5)
     est = estimate_time_offset(oracle(gt, rng, s_rot=0.003), imu, TimeOffsetConfig())
     assert est.observable
     assert est.offset_s == pytest.approx(1.5, abs=0.02)

@@ -13,9 +13,9 @@ from hybrid_tio.importers.rosbag import decode_image, import_rosbag
 from tests.support.cli import run_cli
 
 pytest.importorskip("rosbags")
-from rosbags.rosbag1 import Writer as Writer1  # noqa: E402
-from rosbags.rosbag2 import Writer as Writer2  # noqa: E402
-from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys import Stores, get_typestore
 
 H, W = 6, 8
 T0 = 1_600_000_000_000_000_000  # header stamps, ns
@@ -65,30 +65,37 @@ class BagBuilder:
         ocov = cov.copy()
         ocov[0] = -1.0  # no orientation
         return self.T["sensor_msgs/msg/Imu"](header=self.header(t_ns, k), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0),
-                                             orientation_covariance=ocov, angular_velocity=V(x=0.001 * k, y=0.0, z=-0.5),
-                                             angular_velocity_covariance=cov, linear_acceleration=V(x=0.0, y=0.1, z=9.8 + 1e-3 * k),
+                                             orientation_covariance=ocov,
+                                             angular_velocity=V(x=0.001 * k, y=0.0, z=-0.5),
+                                             angular_velocity_covariance=cov,
+                                             linear_acceleration=V(x=0.0, y=0.1, z=9.8 + 1e-3 * k),
                                              linear_acceleration_covariance=cov)
 
     def odom(self, t_ns, k):
         T = gt_pose(k)
         q = quat_xyzw_from_R(T[:3, :3])
-        P, Pt, Q = self.T["geometry_msgs/msg/Pose"], self.T["geometry_msgs/msg/Point"], self.T["geometry_msgs/msg/Quaternion"]
+        P, Pt, Q = (self.T[f"geometry_msgs/msg/{name}"] for name in ("Pose", "Point", "Quaternion"))
         pose = P(position=Pt(x=T[0, 3], y=T[1, 3], z=T[2, 3]), orientation=Q(x=q[0], y=q[1], z=q[2], w=q[3]))
         V, Tw = self.T["geometry_msgs/msg/Vector3"], self.T["geometry_msgs/msg/Twist"]
         return self.T["nav_msgs/msg/Odometry"](
             header=self.header(t_ns, k), child_frame_id="base",
             pose=self.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
-            twist=self.T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw(linear=V(x=0.0, y=0.0, z=0.0), angular=V(x=0.0, y=0.0, z=0.0)), covariance=np.zeros(36)))
+            twist=self.T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw(linear=V(x=0.0, y=0.0, z=0.0),
+                                                                           angular=V(x=0.0, y=0.0, z=0.0)),
+                                                                  covariance=np.zeros(36)))
 
-    def write(self, path, *, n_frames=5, bigendian=False, pad=4, thermal_encoding="mono16", gt=True, rgb=True, disorder=False):
+    def write(self, path, *, n_frames=5, bigendian=False, pad=4, thermal_encoding="mono16", gt=True, rgb=True,
+              disorder=False):
         """``disorder``: frame 2 is sent twice and IMU samples 10 and 11 arrive in swapped order."""
         msgs = []  # (topic, type, recv_ns, msg)
         for k in range(n_frames):
             t = T0 + k * 100_000_000
             img = thermal_frame(k) if thermal_encoding == "mono16" else (thermal_frame(k) % 256).astype(np.uint8)
-            msgs.append(("/flir_boson/image_raw", "sensor_msgs/msg/Image", t, self.image(t, k, img, thermal_encoding, bigendian, pad)))
+            msgs.append(("/flir_boson/image_raw", "sensor_msgs/msg/Image", t,
+                         self.image(t, k, img, thermal_encoding, bigendian, pad)))
             if rgb:
-                msgs.append(("/camera/color/image_raw", "sensor_msgs/msg/Image", t, self.image(t, k, rgb_frame(k), "bgr8", False, 3)))
+                msgs.append(("/camera/color/image_raw", "sensor_msgs/msg/Image", t,
+                             self.image(t, k, rgb_frame(k), "bgr8", False, 3)))
             if gt:
                 msgs.append(("/odom", "nav_msgs/msg/Odometry", t, self.odom(t, k)))
         for k in range(n_frames * 10):
@@ -100,7 +107,7 @@ class BagBuilder:
             msgs.append((dup[0], dup[1], T0 + 250_000_000, dup[3]))
             i10 = next(i for i, m in enumerate(msgs) if m[0] == "/imu/data" and m[2] == T0 + 80_000_000)
             i11 = next(i for i, m in enumerate(msgs) if m[0] == "/imu/data" and m[2] == T0 + 90_000_000)
-            msgs[i10], msgs[i11] = (msgs[i10][0], msgs[i10][1], msgs[i10][2], msgs[i11][3]), (msgs[i11][0], msgs[i11][1], msgs[i11][2], msgs[i10][3])
+            msgs[i10], msgs[i11] = (*msgs[i10][:3], msgs[i11][3]), (*msgs[i11][:3], msgs[i10][3])
             msgs.sort(key=lambda m: m[2])
         if self.ros == 1:
             writer, ser = Writer1(path), self.ts.serialize_ros1
@@ -132,7 +139,8 @@ def test_rosbag_round_trip(tmp_path, ros, bigendian):
     assert s.sensors.thermal.rate_hz == 10.0 and s.sensors.imu.rate_hz == 100.0
     assert (s.sensors.thermal.width, s.sensors.thermal.height) == (W, H)
     np.testing.assert_allclose(s.groundtruth.poses, np.array([gt_pose(k) for k in range(5)]), atol=1e-6)
-    np.testing.assert_allclose(s.groundtruth.stamps_s, [(T0 + k * 100_000_000) / 1e9 for k in range(5)], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(s.groundtruth.stamps_s, [(T0 + k * 100_000_000) / 1e9 for k in range(5)], rtol=0,
+                               atol=1e-6)
 
 
 def test_rosbag_repairs_are_reported(tmp_path):
@@ -199,7 +207,8 @@ def test_a_corrupt_bag_names_the_last_header_stamp_read(tmp_path):
     raw = bytearray(bag.read_bytes())
     raw[len(raw) // 2: len(raw) // 2 + 2000] = bytes(2000)  # the index is intact, a chunk is not
     bag.write_bytes(bytes(raw))
-    with pytest.raises(DataError, match=r"cannot read bag \(truncated or corrupt\?\) after header stamp 1600000000\d{9} ns"):
+    with pytest.raises(DataError,
+                       match=r"cannot read bag \(truncated or corrupt\?\) after header stamp 1600000000\d{9} ns"):
         import_rosbag(bag, tmp_path / "seq")
 
 
@@ -239,11 +248,13 @@ def test_an_import_replaces_a_non_empty_folder_only_with_force(tmp_path, capsys)
 
 def test_missing_topic_and_wrong_type(tmp_path, capsys):
     bag = BagBuilder(1).write(tmp_path / "in.bag")
-    with pytest.raises(DataError, match=r"thermal topic '/thermal/image_raw' not in the bag; topics: .*/flir_boson/image_raw \[sensor_msgs/msg/Image\]"):
+    with pytest.raises(DataError, match=r"thermal topic '/thermal/image_raw' not in the bag; "
+                                        r"topics: .*/flir_boson/image_raw \[sensor_msgs/msg/Image\]"):
         import_rosbag(bag, tmp_path / "seq", thermal_topic="/thermal/image_raw")
     with pytest.raises(DataError, match="imu topic '/odom' has type nav_msgs/msg/Odometry"):
         import_rosbag(bag, tmp_path / "seq", imu_topic="/odom")
-    code, out, err = run_cli(["import", "rosbag", str(bag), "--out", str(tmp_path / "ok"), "--rgb-topic", "none"], capsys)
+    code, out, err = run_cli(["import", "rosbag", str(bag), "--out", str(tmp_path / "ok"), "--rgb-topic", "none"],
+                             capsys)
     assert code == 0 and "thermal 5" in out and "warning:" in err
     assert Sequence.open(tmp_path / "ok").rgb is None
 
@@ -260,7 +271,8 @@ def _sensor_yaml(path, body: dict, T_BS: np.ndarray | None = None):
 
 
 def _imu_csv(path, n=60, t0=T0 - 20_000_000):
-    rows = ["#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"]
+    rows = ["#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+            "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"]
     rows += [f"{t0 + k * 5_000_000},{0.001 * k},0,-0.5,0,0.1,{9.8 + 1e-3 * k}" for k in range(n)]
     path.write_text("\n".join(rows) + "\n")
 
@@ -280,13 +292,17 @@ def _euroc(root):
             rows.append(f"{t},{t}.png")
         (mav / cam / "data.csv").write_text("\n".join(rows) + "\n")
         _sensor_yaml(mav / cam / "sensor.yaml", {"sensor_type": "camera", "rate_hz": 20, "resolution": [W, H],
-                                                 "intrinsics": [5.0, 5.5, 4.0, 3.0], "distortion_coefficients": [0.0, 0, 0, 0]}, T_B_CAM)
+                                                 "intrinsics": [5.0, 5.5, 4.0, 3.0],
+                                                 "distortion_coefficients": [0.0, 0, 0, 0]}, T_B_CAM)
     (mav / "imu0").mkdir()
     _imu_csv(mav / "imu0" / "data.csv")
-    _sensor_yaml(mav / "imu0" / "sensor.yaml", {"rate_hz": 200, "gyroscope_noise_density": 1.6968e-04, "gyroscope_random_walk": 1.9393e-05,
-                                                "accelerometer_noise_density": 2.0e-3, "accelerometer_random_walk": 3.0e-3}, np.eye(4))
+    _sensor_yaml(mav / "imu0" / "sensor.yaml", {"rate_hz": 200, "gyroscope_noise_density": 1.6968e-04,
+                                                "gyroscope_random_walk": 1.9393e-05,
+                                                "accelerometer_noise_density": 2.0e-3,
+                                                "accelerometer_random_walk": 3.0e-3}, np.eye(4))
     (mav / "state_groundtruth_estimate0").mkdir()
-    rows = ["#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_x, v_y, v_z"]
+    rows = ["#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], "
+            "v_x, v_y, v_z"]
     for k in range(5):
         T = gt_pose(k)
         q = quat_xyzw_from_R(T[:3, :3])
@@ -329,7 +345,8 @@ def test_png_folder_with_stamps_and_tum_gt(tmp_path):
     _imu_csv(tmp_path / "imu.csv", n=200)
     gt = tmp_path / "gt.tum"
     from hybrid_tio.core.trajectory import Trajectory, write_tum
-    write_tum(gt, Trajectory(np.array([(T0 + k * 125_000_000) / 1e9 for k in range(6)]), np.array([gt_pose(k) for k in range(6)])))
+    gt_stamps = np.array([(T0 + k * 125_000_000) / 1e9 for k in range(6)])
+    write_tum(gt, Trajectory(gt_stamps, np.array([gt_pose(k) for k in range(6)])))
     rep = import_folder(src, tmp_path / "seq", stamps=tmp_path / "timestamps.txt", imu_csv=tmp_path / "imu.csv", gt=gt)
     assert rep.counts == {"thermal": 6, "imu": 200, "groundtruth": 6}
     assert any("T_gt_body" in w for w in rep.warnings)
@@ -351,11 +368,12 @@ def test_read_stamps_units(tmp_path):
     p = tmp_path / "s.txt"
     p.write_text("1600000000123456 a.png\n1600000000223456 b.png\n")
     t, names, lines = read_stamps(p, "auto")
-    assert t.tolist() == [1600000000123456000, 1600000000223456000] and names == ["a.png", "b.png"] and lines.tolist() == [1, 2]
+    assert t.tolist() == [1600000000123456000, 1600000000223456000]
+    assert names == ["a.png", "b.png"] and lines.tolist() == [1, 2]
     p.write_text("0\n100\n")
     assert read_stamps(p, "ns")[0].tolist() == [0, 100] and read_stamps(p, "auto")[0].tolist() == [0, 100_000_000_000]
     p.write_text("1.5,x.png\nabc\n")
-    with pytest.raises(DataError, match="s.txt:2: bad timestamp 'abc'"):
+    with pytest.raises(DataError, match=r"s\.txt:2: bad timestamp 'abc'"):
         read_stamps(p, "auto")
 
 

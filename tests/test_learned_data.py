@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.learned.dataset import DataConfig, PairDataset, frame_stride, imu_window
 from hybrid_tio.learned.encoders import conv_output_size
 from hybrid_tio.learned.normalisation import compute
@@ -73,6 +73,7 @@ def test_manifest_reading(tmp_path):
 
 def test_conv_output_size_matches_network():
     import torch
+
     from hybrid_tio.learned.encoders import FlowNetSEncoder
     enc = FlowNetSEncoder([2] * 9)
     for w, h in [(128, 96), (464, 348), (64, 48)]:
@@ -119,7 +120,7 @@ def test_normalisation_known_values_and_bad_file(tmp_path):
     normalisation.save(tmp_path / "n.json", n)
     assert normalisation.load(tmp_path / "n.json") == n
     (tmp_path / "bad.json").write_text('{"thermal_mean": 1}')
-    with pytest.raises(DataError, match="bad.json: malformed normalisation statistics"):
+    with pytest.raises(DataError, match=r"bad\.json: malformed normalisation statistics"):
         normalisation.load(tmp_path / "bad.json")
 
 

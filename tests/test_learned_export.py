@@ -1,7 +1,6 @@
 """ONNX export: onnxruntime reproduces the PyTorch outputs, including the carried LSTM state."""
 from __future__ import annotations
 
-
 import numpy as np
 import torch
 from click.testing import CliRunner
@@ -32,12 +31,14 @@ def test_onnx_matches_torch(tmp_path):
 
 def test_export_cli(tmp_path):
     from hybrid_tio.app.cli import cli
-    from hybrid_tio.learned.bundle import save_bundle, BundleConfig
+    from hybrid_tio.learned.bundle import BundleConfig, save_bundle
     from hybrid_tio.learned.normalisation import Normalisation
 
     cfg = tiny_model_config()
-    save_bundle(tmp_path / "model", BundleConfig(model=cfg), DeepTIO(cfg), Normalisation(0.0, 1.0, [0.0] * 3, [1.0] * 3, [0.0] * 7, [1.0] * 7))
-    res = CliRunner().invoke(cli, ["export", "onnx", "--model", str(tmp_path / "model"), "--pairs", "2", "--out", str(tmp_path / "x.onnx")])
+    save_bundle(tmp_path / "model", BundleConfig(model=cfg), DeepTIO(cfg),
+                Normalisation(0.0, 1.0, [0.0] * 3, [1.0] * 3, [0.0] * 7, [1.0] * 7))
+    args = ["--model", str(tmp_path / "model"), "--pairs", "2", "--out", str(tmp_path / "x.onnx")]
+    res = CliRunner().invoke(cli, ["export", "onnx", *args])
     assert res.exit_code == 0, res.output
     import onnx
     m = onnx.load(str(tmp_path / "x.onnx"))

@@ -145,5 +145,6 @@ def test_evaluate_model_on_a_split(bundle, tmp_path):
     assert np.isfinite(row["ate_rmse_m"]) and 0.0 <= row["coverage95"] <= 1.0 and row["anees_over_d"] > 0
     assert (tmp_path / "runs" / "c" / "trajectory.tum").is_file()
     # the rigged network outputs constants: shuffling its frames changes nothing
-    assert row["image_dependence"] == pytest.approx(1.0, abs=1e-9) and res["image_dependence"] == pytest.approx(1.0, abs=1e-9)
+    assert row["image_dependence"] == pytest.approx(1.0, abs=1e-9)
+    assert res["image_dependence"] == pytest.approx(1.0, abs=1e-9)
     assert row["ate_shuffled_m"] == pytest.approx(row["ate_rmse_m"], rel=1e-9)

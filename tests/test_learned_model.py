@@ -1,7 +1,6 @@
 """Network structure: paper parameter counts, capacity-matched variants, shapes, stateful LSTM, bounded covariance."""
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import torch
@@ -53,7 +52,8 @@ def test_every_variant_runs_and_has_its_modalities():
         m = DeepTIO(tiny_model_config(name, 128, 96)).eval()
         out = m(torch.randn(2, 3, 2, 96, 128), torch.randn(2, 3, 5, 7))
         assert out["t"].shape == (2, 3, 3) and out["r"].shape == (2, 3, 3) and out["L"].shape == (2, 3, 6, 6)
-        assert (m.thermal is not None) == v.thermal and (m.halluc is not None) == v.halluc and (m.imu is not None) == v.imu
+        assert (m.thermal is not None) == v.thermal and (m.halluc is not None) == v.halluc
+        assert (m.imu is not None) == v.imu
         masks = out["masks"]
         if v.selective:
             assert torch.all((masks > 0) & (masks < 1))
@@ -82,7 +82,8 @@ def test_covariance_is_bounded_and_lower_triangular():
     d = torch.diagonal(L[0])
     assert torch.all(d >= np.exp(cfg.log_sigma_min) - 1e-12) and torch.all(d <= np.exp(cfg.log_sigma_max) + 1e-9)
     torch.testing.assert_close(torch.log(d), ld[0])
-    assert L[0, 1, 0] == 0.0 and L[0, 2, 0] == 1.0 and L[0, 2, 1] == 2.0 and L[0, 5, 4] == 14.0  # row-major strict lower triangle
+    # row-major strict lower triangle
+    assert L[0, 1, 0] == 0.0 and L[0, 2, 0] == 1.0 and L[0, 2, 1] == 2.0 and L[0, 5, 4] == 14.0
     sign, logdet = torch.linalg.slogdet(L[0])  # |Sigma| = prod(L_ii)^2 > 0 and finite
     assert sign == 1 and torch.isfinite(logdet)
     torch.testing.assert_close(logdet, ld[0].sum())
@@ -105,7 +106,8 @@ def test_wrong_input_size_is_a_clear_error():
 def test_grid_pool_equals_adaptive_avg_pool():
     x = torch.randn(2, 3, 6, 8)
     for rows, cols in [(1, 2), (2, 2), (3, 3)]:
-        torch.testing.assert_close(GridPool(8, 6, rows, cols)(x), torch.nn.functional.adaptive_avg_pool2d(x, (rows, cols)).flatten(1))
+        torch.testing.assert_close(GridPool(8, 6, rows, cols)(x),
+                                   torch.nn.functional.adaptive_avg_pool2d(x, (rows, cols)).flatten(1))
 
 
 def test_encoder_rejects_wrong_depth():
@@ -123,5 +125,6 @@ def test_gradients_reach_the_encoders_even_with_large_activations():
             conv.weight.mul_(8.0)
     out = m(torch.randn(2, 3, 2, 48, 64), torch.randn(2, 3, 5, 7))
     (out["t"].sum() + out["r"].sum()).backward()
-    for p in (m.thermal.encoder.net[0].weight, m.imu.lstm.weight_ih_l0, m.regressor.lstm.weight_ih_l0, m.fusion.masks.weight):
+    for p in (m.thermal.encoder.net[0].weight, m.imu.lstm.weight_ih_l0, m.regressor.lstm.weight_ih_l0,
+              m.fusion.masks.weight):
         assert p.grad is not None and float(p.grad.abs().sum()) > 1e-6

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hybrid_tio.learned import perturb
 
 from hybrid_tio.core.sequence import ImuData, Sequence
+from hybrid_tio.learned import perturb
 from tests.support.sequences import write_moving_sequence
 
 
@@ -29,7 +29,8 @@ def test_shuffled_stream_has_the_same_pixels_in_another_order(seq, name):
     np.testing.assert_array_equal(shuf, real[order])
     assert sorted(map(bytes, shuf)) == sorted(map(bytes, real))  # the same frames, as a multiset
     np.testing.assert_array_equal(getattr(view, name).stamps_ns, getattr(seq, name).stamps_ns)
-    assert view.imu is seq.imu and getattr(seq, name).load(0).tobytes() == real[0].tobytes()  # the original is untouched
+    # the original is untouched
+    assert view.imu is seq.imu and getattr(seq, name).load(0).tobytes() == real[0].tobytes()
 
 
 @pytest.mark.parametrize("name, noise", [("thermal", perturb.THERMAL_NOISE_COUNTS), ("rgb", perturb.RGB_NOISE_LEVELS)])

@@ -13,8 +13,17 @@ import torch
 
 from hybrid_tio.core.conventions import R_from_euler
 from hybrid_tio.core.errors import ConfigError, DataError
-from hybrid_tio.eval.studies.ablation import (CLAIMS_TABLE1, CLAIMS_TABLE3, PAPER_TABLE1, PAPER_TABLE3, AblationStudyConfig, check_claims,
-                                            pair_errors, run_study, summarise_errors)
+from hybrid_tio.eval.studies.ablation import (
+    CLAIMS_TABLE1,
+    CLAIMS_TABLE3,
+    PAPER_TABLE1,
+    PAPER_TABLE3,
+    AblationStudyConfig,
+    check_claims,
+    pair_errors,
+    run_study,
+    summarise_errors,
+)
 from hybrid_tio.eval.studies.training import BudgetConfig, budget, budgeted, select_splits, transplant_hallucination
 from hybrid_tio.learned import checkpoint
 from hybrid_tio.learned.model import build, count_params
@@ -37,7 +46,8 @@ def _by_id(results: list[dict]) -> dict[str, dict]:
 def test_every_paper_ordering_holds_on_the_papers_own_numbers():
     res = _by_id(check_claims(PAPER_TABLE3, CLAIMS_TABLE3))
     assert res["all_sf_best_graph"]["holds"] is None  # the paper has no graph mode
-    assert all(r["holds"] is True for k, r in res.items() if k != "all_sf_best_graph"), [k for k, r in res.items() if r["holds"] is not True]
+    failing = [k for k, r in res.items() if r["holds"] is not True]
+    assert all(r["holds"] is True for k, r in res.items() if k != "all_sf_best_graph"), failing
     assert res["thermal_worst_ate"]["values"]["thermal"] == 6.8347 and res["all_sf_best_ate"]["leader"] == "all_sf"
     t1 = _by_id(check_claims(PAPER_TABLE1, CLAIMS_TABLE1))
     assert all(r["holds"] for r in t1.values())
@@ -65,7 +75,8 @@ def test_ties_missing_rows_and_per_sequence_wins():
     assert res["sf_always_helps"]["holds"] is None
     per_seq = {"imu": {"a": {"ate_m": 1.0}, "b": {"ate_m": 3.0}, "c": {"ate_m": 1.0}},
                "thermal": {"a": {"ate_m": 2.0}, "b": {"ate_m": 2.0}, "c": {"ate_m": None}}}
-    r = _by_id(check_claims({"imu": {"ate_m": 1.5}, "thermal": {"ate_m": 2.0}}, CLAIMS_TABLE3, per_seq))["imu_beats_thermal"]
+    means = {"imu": {"ate_m": 1.5}, "thermal": {"ate_m": 2.0}}
+    r = _by_id(check_claims(means, CLAIMS_TABLE3, per_seq))["imu_beats_thermal"]
     assert r["holds"] is True and r["per_sequence_wins"] == [1, 2]
 
 
@@ -111,15 +122,20 @@ def test_transplant_copies_exactly_the_hallucination_encoder(tmp_path):
         assert torch.equal(got.halluc.state_dict()[k], v), k
     assert checkpoint.read_config(tmp_path / "t.safetensors").variant == "imu_halluc_sf"
     with pytest.raises(ConfigError):
-        transplant_hallucination(tmp_path / "h.safetensors", dataclasses.replace(cfg, model=tiny_model("imu")), tmp_path / "x.safetensors")
+        transplant_hallucination(tmp_path / "h.safetensors", dataclasses.replace(cfg, model=tiny_model("imu")),
+                                 tmp_path / "x.safetensors")
 
 
 def test_budgets():
-    cfg = budgeted(train_preset("compact"), BudgetConfig(teacher_epochs=1, odometry_epochs=5, finetune_epochs=0, nll_warmup_epochs=2, max_cuts_per_epoch=7))
-    assert (cfg.teacher.epochs, cfg.odometry.epochs, cfg.finetune.epochs, cfg.uncertainty.nll_warmup_epochs, cfg.max_cuts_per_epoch) == (1, 5, 0, 2, 7)
+    small = BudgetConfig(teacher_epochs=1, odometry_epochs=5, finetune_epochs=0, nll_warmup_epochs=2,
+                         max_cuts_per_epoch=7)
+    cfg = budgeted(train_preset("compact"), small)
+    epochs = (cfg.teacher.epochs, cfg.odometry.epochs, cfg.finetune.epochs, cfg.uncertainty.nll_warmup_epochs)
+    assert (*epochs, cfg.max_cuts_per_epoch) == (1, 5, 0, 2, 7)
     assert cfg.odometry.lr == train_preset("compact").odometry.lr
     full, p = budget("full"), train_preset("compact")
-    assert (full.odometry_epochs, full.teacher_epochs, full.max_cuts_per_epoch, full.max_test_sequences) == (p.odometry.epochs, p.teacher.epochs, p.max_cuts_per_epoch, 0)
+    assert (full.odometry_epochs, full.teacher_epochs, full.max_cuts_per_epoch, full.max_test_sequences) == (
+        p.odometry.epochs, p.teacher.epochs, p.max_cuts_per_epoch, 0)
     with pytest.raises(ConfigError):
         budget("huge")
 
@@ -127,7 +143,7 @@ def test_budgets():
 def test_platform_filter_names_the_manifest(mini_suite):
     s = select_splits(mini_suite, "handheld", tiny_budget(max_test_sequences=0))
     assert [p.name for p in s.train] == ["mini_hh_corridor"] and [p.name for p in s.test] == ["mini_hh_smoke"]
-    with pytest.raises(DataError, match="manifest.yaml"):
+    with pytest.raises(DataError, match=r"manifest\.yaml"):
         select_splits(mini_suite, "robot", tiny_budget())
 
 
@@ -147,19 +163,20 @@ def study(mini_suite, tmp_path_factory):
 
 
 def test_every_variant_is_reported_with_its_parameter_count(study):
-    out, cfg, first, _, _, _ = study
+    out, _, first, _, _, _ = study
     assert list(first["params"]) == VARIANTS
     for v in VARIANTS:
         assert first["params"][v] == count_params(build(dataclasses.replace(tiny_model(v))))
         row = first["table3"][v]
-        assert row["n_ate_m"] == 1 and math.isfinite(row["ate_m"]) and math.isfinite(row["rpe_t_m"]) and math.isfinite(row["graph_ate_m"])
+        assert row["n_ate_m"] == 1 and all(math.isfinite(row[k]) for k in ("ate_m", "rpe_t_m", "graph_ate_m"))
     md = (out / "ablation.md").read_text()
     assert "| IMU | - | " + f"{first['params']['imu']:,} |" in md and "| IMU+Fake RGB | ✓ | " in md
     assert "Table I" in md and "Caveats" in md and "ESTIMATE" in md
     for png in ("table3_ate.png", "table1_rpe_cdf.png"):
         assert (out / "plots" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     on_disk = json.loads((out / "ablation.json").read_text())
-    assert on_disk["params"] == first["params"] and {c["id"] for c in on_disk["claims_table3"]} == {c.id for c in CLAIMS_TABLE3}
+    assert on_disk["params"] == first["params"]
+    assert {c["id"] for c in on_disk["claims_table3"]} == {c.id for c in CLAIMS_TABLE3}
 
 
 def test_table1_compares_vinet_and_both_fake_vinets(study):
@@ -182,7 +199,8 @@ def test_rerun_reuses_every_model_and_run(study):
 
 def test_changing_the_odometry_budget_retrains_only_the_variants(study, mini_suite):
     out, cfg, *_ = study
-    cfg2 = dataclasses.replace(cfg, budget=dataclasses.replace(cfg.budget, odometry_epochs=2), variants=["imu_halluc_sf"], table1=False,
+    cfg2 = dataclasses.replace(cfg, budget=dataclasses.replace(cfg.budget, odometry_epochs=2),
+                               variants=["imu_halluc_sf"], table1=False,
                                graph=False, plots=False)
     res = run_study(mini_suite, out, cfg2)
     assert res["training"]["shared_huber"]["reused"] is True and "halluc_l2" not in res["training"]

@@ -12,9 +12,9 @@ from click.testing import CliRunner
 
 from hybrid_tio.app import runner
 from hybrid_tio.app.cli import cli
-from hybrid_tio.core.estimator import EstimatorOutput
 from hybrid_tio.core.config_tree import load_yaml
 from hybrid_tio.core.conventions import make_T, se3_exp, so3_exp
+from hybrid_tio.core.estimator import EstimatorOutput
 from hybrid_tio.core.relpose import RelativePose, read_measurements
 from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
 from hybrid_tio.core.trajectory import Trajectory
@@ -46,7 +46,8 @@ def _fake_measurements(seq):
         T = np.linalg.inv(gt.poses[k]) @ gt.poses[k + 1] @ np.linalg.inv(se3_exp(xi))
         meas.append(RelativePose(int(t_ns[k]), int(t_ns[k + 1]), T, SIGMA))
         if k + 2 < len(gt):  # overlapping two-frame pairs: must not enter the ANEES
-            meas.append(RelativePose(int(t_ns[k]), int(t_ns[k + 2]), np.linalg.inv(gt.poses[k]) @ gt.poses[k + 2], SIGMA))
+            meas.append(RelativePose(int(t_ns[k]), int(t_ns[k + 2]), np.linalg.inv(gt.poses[k]) @ gt.poses[k + 2],
+                                     SIGMA))
     return meas
 
 
@@ -60,12 +61,16 @@ def fake_graph(seq, opts):
     xi[0] = 0.0  # the first keyframe fixes the gauge exactly
     poses = np.array([T @ np.linalg.inv(se3_exp(x)) for T, x in zip(gt.poses, xi)])
     est = Trajectory(gt.stamps_s, poses)
-    return EstimatorOutput(est, measurements=meas, keyframe_covariances=(gt.stamps_s, np.repeat(P[None], len(gt), 0), np.repeat(np.eye(3)[None], len(gt), 0)))
+    return EstimatorOutput(est, measurements=meas,
+                           keyframe_covariances=(gt.stamps_s, np.repeat(P[None], len(gt), 0),
+                                                 np.repeat(np.eye(3)[None], len(gt), 0)))
 
 
 def _sequence(root, name, tags):
-    sensors = Sensors(thermal=CameraSensor(rate_hz=20.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0], radiometry=Radiometry()),
-                      imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5, accel_noise_density=1e-3, accel_random_walk=1e-4))
+    sensors = Sensors(thermal=CameraSensor(rate_hz=20.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0],
+                                           radiometry=Radiometry()),
+                      imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5,
+                                    accel_noise_density=1e-3, accel_random_walk=1e-4))
     w = SequenceWriter(root, name=name, platform="handheld", sensors=sensors)
     t = 1.0 + 0.05 * np.arange(101)
     for ti in t[:2]:
@@ -73,7 +78,8 @@ def _sequence(root, name, tags):
     imu_t = np.arange(int(0.9e9), int(6.2e9), 10_000_000, dtype=np.int64)
     w.write_imu("imu", imu_t, np.zeros((len(imu_t), 3)), np.tile([0, 0, 9.80665], (len(imu_t), 1)))
     a = np.linspace(0, 2.5, len(t))
-    w.write_groundtruth(Trajectory(t, np.array([make_T(so3_exp([0.1 * np.sin(x), 0, x]), [np.cos(x), np.sin(x), 0.1 * x]) for x in a])))
+    poses = np.array([make_T(so3_exp([0.1 * np.sin(x), 0, x]), [np.cos(x), np.sin(x), 0.1 * x]) for x in a])
+    w.write_groundtruth(Trajectory(t, poses))
     return w.close(tags=tags)
 
 
@@ -115,7 +121,8 @@ def test_study_detects_fixes_and_caches(data, tmp_path, monkeypatch):
         assert 0.75 < f["scale"]["pose"]["anees_over_d"] < 1.3
     md = (out / "calibration.md").read_text()
     assert "**Goal (scale, test split): met.**" in md and "## Caveats" in md and "| t1 | raw | 101 |" in md
-    for png in ("reliability_test.png", "z_test_raw.png", "z_test_scale.png", "fused_nees_t1_raw.png", "fused_nees_t2_scale.png"):
+    for png in ("reliability_test.png", "z_test_raw.png", "z_test_scale.png", "fused_nees_t1_raw.png",
+                "fused_nees_t2_scale.png"):
         assert (out / "plots" / png).stat().st_size > 5000
     assert json.loads((out / "calibration.json").read_text())["runs_reused"] == 0
     assert load_yaml(out / "config.yaml", sc.CalibrationStudyConfig) == sc.CalibrationStudyConfig()
@@ -133,7 +140,8 @@ def test_study_detects_fixes_and_caches(data, tmp_path, monkeypatch):
 def test_oracle_source_runs_the_graph(data, tmp_path, monkeypatch):
     monkeypatch.setattr(study_cache, "code_revision", lambda: "rev1")
     CALLS.update(end2end=0, graph=0)
-    res = sc.run_study(data, None, tmp_path / "o", sc.CalibrationStudyConfig(oracle="0.01,0.05", fused=False, plots=False))
+    res = sc.run_study(data, None, tmp_path / "o",
+                       sc.CalibrationStudyConfig(oracle="0.01,0.05", fused=False, plots=False))
     assert CALLS == {"end2end": 0, "graph": 4}
     assert 1.7 < res["measurements"]["test_raw"]["anees_over_d"] < 2.3
     assert "Measurements: oracle (0.01,0.05)" in (tmp_path / "o" / "calibration.md").read_text()
@@ -147,7 +155,8 @@ def test_split_errors(tmp_path, data):
 
 
 def test_splits_from_a_suite_manifest(data):
-    (data / "manifest.yaml").write_text(yaml.safe_dump({"splits": {"train": ["train/x"], "validation": ["val/v2"], "test": ["test/t1", "val/v1"]}}))
+    splits = {"train": ["train/x"], "validation": ["val/v2"], "test": ["test/t1", "val/v1"]}
+    (data / "manifest.yaml").write_text(yaml.safe_dump({"splits": splits}))
     sp = sc.split_sequences(data, sc.CalibrationStudyConfig())
     assert sp == {"val": [data / "val" / "v2"], "test": [data / "test" / "t1", data / "val" / "v1"]}
     with pytest.raises(Exception, match="no split 'holdout'"):
@@ -168,6 +177,7 @@ def test_analyze_never_fits_on_test():
 
 
 def test_cli_study_calibration(data, tmp_path):
-    res = CliRunner().invoke(cli, ["study", "calibration", "--data", str(data), "--out", str(tmp_path / "o"), "--no-fused", "--no-plots"])
+    res = CliRunner().invoke(cli, ["study", "calibration", "--data", str(data), "--out", str(tmp_path / "o"),
+                                   "--no-fused", "--no-plots"])
     assert res.exit_code == 0, res.output
     assert "goal met" in res.output and (tmp_path / "o" / "calibration.md").is_file()

@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+
+from hybrid_tio.core.estimator import EstimatorOutput
+from hybrid_tio.core.trajectory import Trajectory, interpolate_poses
 from hybrid_tio.eval.studies import sensitivity
 from hybrid_tio.eval.studies.sensitivity import MODE_CASES, SensitivityConfig, run_study
 from hybrid_tio.learned.bundle import BundleConfig, save_bundle
 from hybrid_tio.learned.dataset import DataConfig
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
-
-from hybrid_tio.core.estimator import EstimatorOutput
-from hybrid_tio.core.trajectory import Trajectory, interpolate_poses
 from tests.support.cli import run_cli
 from tests.support.models import tiny_model_config
 from tests.support.sequences import write_moving_sequence
@@ -83,7 +83,8 @@ def test_an_estimator_that_reads_its_images_is_caught_and_reruns_are_cached(seq_
     assert res["image_dependence"]["end2end"] == by_case["thermal_shuffled"]["ate_rmse_m_ratio"]
     saved = json.loads((out / "sensitivity.json").read_text())
     assert saved["summary"][1] == {"mode": "end2end", "case": "thermal_shuffled",
-                                   **{f"{k}_ratio": by_case["thermal_shuffled"][f"{k}_ratio"] for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")}}
+                                   **{f"{k}_ratio": by_case["thermal_shuffled"][f"{k}_ratio"]
+                                      for k in ("ate_rmse_m", "rpe_trans_m", "rpe_rot_deg")}}
     md = (out / "sensitivity.md").read_text()
     assert "| end2end | thermal_shuffled |" in md and "circle" in md
     assert (out / "sensitivity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -93,8 +94,10 @@ def test_an_estimator_that_reads_its_images_is_caught_and_reruns_are_cached(seq_
 
 def test_cli(seq_path, tmp_path, capsys):
     model = _bundle(tmp_path / "rigged", rigged=True)
-    code, out, _ = run_cli(["study", "sensitivity", "--data", str(seq_path), "--model", str(model), "--mode", "vinet", "--no-plots",
+    code, out, _ = run_cli(["study", "sensitivity", "--data", str(seq_path), "--model", str(model), "--mode", "vinet",
+                            "--no-plots",
                             "--out", str(tmp_path / "o")], capsys)
-    assert code == 0 and "image dependence (shuffled / real ATE): vinet 1.00" in out and (tmp_path / "o" / "sensitivity.md").is_file()
+    assert code == 0 and "image dependence (shuffled / real ATE): vinet 1.00" in out
+    assert (tmp_path / "o" / "sensitivity.md").is_file()
     code, _, err = run_cli(["study", "sensitivity", "--data", str(tmp_path), "--out", str(tmp_path / "o2")], capsys)
     assert code == 2 and "neither a sequence folder" in err
