@@ -20,6 +20,7 @@ import yaml
 
 from hybrid_tio.app import runner
 from hybrid_tio.core.sequence import WHEEL_HEADER
+from hybrid_tio.core.trajectory import read_tum
 from tests.support.cli import run_cli
 from tests.support.sequences import write_tiny_sequence
 
@@ -318,6 +319,8 @@ def test_image_faults_name_the_csv_line_and_the_png_and_clear_an_earlier_graph_r
     rec = json.loads((out / "run.json").read_text())
     assert code == 0 and rec["status"] == "ok" and (out / "covariance.csv").is_file(), err
     assert [e["samples"] for e in rec["events"] if e["type"] == "imu_samples_dropped"] == [1]
+    est = read_tum(out / "trajectory.tum")
+    assert np.abs(est.positions).max() < 0.05  # the body is at rest: a bridged sample leaves no trace
     png = sorted((seq / "thermal" / "data").glob("*.png"))[4]
     png.write_bytes(png.read_bytes()[:40])
     place = f"{thermal(seq)}:6 (t={png.stem} ns): image {png}: corrupt or unreadable"
