@@ -17,13 +17,10 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import ImuSensor
-from hybrid_tio.core.sequence import ImuData, Sequence
+from hybrid_tio.core.sequence import SATURATION_FRACTION, ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.baseline_config import StaticInitConfig, StrapdownConfig
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
-
-SATURATION_MARGIN = 0.999
-"""A sample at or above this fraction of the sensor range counts as saturated."""
 
 
 @dataclass
@@ -91,8 +88,8 @@ def saturation_events(imu: ImuData, sensor: ImuSensor, stream: str) -> list[RunE
     """``imu_saturated`` events for runs of samples at the sensor's range (used, but flagged). The reader's
     repairs of the input (dropped rows, long gaps) are the runner's to record, the same for every mode."""
     events = []
-    sat = ((np.abs(imu.gyro) >= SATURATION_MARGIN * sensor.saturation_gyro).any(axis=1)
-           | (np.abs(imu.accel) >= SATURATION_MARGIN * sensor.saturation_accel).any(axis=1))
+    sat = ((np.abs(imu.gyro) >= SATURATION_FRACTION * sensor.saturation_gyro).any(axis=1)
+           | (np.abs(imu.accel) >= SATURATION_FRACTION * sensor.saturation_accel).any(axis=1))
     for s, e in zip(*runs(sat)):
         events.append(event(EventType.IMU_SATURATED, ns_to_s(int(imu.stamps_ns[s])), ns_to_s(int(imu.stamps_ns[e - 1])),
                             stream=stream, samples=int(e - s)))
