@@ -50,7 +50,12 @@ def make_relpose_factor(key_i: int, key_j: int, rel: RelativePose, cfg: RelPoseC
     return gtsam.BetweenFactorPose3(key_i, key_j, gtsam.Pose3(rel.T), noise_model(condition_covariance(rel.cov, cfg), cfg))
 
 
-def mahalanobis(rel: RelativePose, T_pred: np.ndarray, cfg: RelPoseConfig) -> float:
-    """Squared Mahalanobis distance of the factor error at a predicted relative pose ``T_pred`` (6 dof)."""
+def mahalanobis(rel: RelativePose, T_pred: np.ndarray, cfg: RelPoseConfig,
+                pred_cov: np.ndarray | None = None) -> float:
+    """Squared Mahalanobis distance of the factor error at a predicted relative pose ``T_pred`` (6 dof),
+    against the (conditioned) measurement covariance plus ``pred_cov``, the prediction's (6x6, right
+    tangent at ``T_pred``): with ``T_true = T_meas Exp(n)`` and ``T_pred = T_true Exp(p)`` the error is
+    ``n + p`` to first order."""
     e = se3_log(np.linalg.solve(rel.T, T_pred))
-    return float(e @ np.linalg.solve(condition_covariance(rel.cov, cfg), e))
+    S = condition_covariance(rel.cov, cfg) + (pred_cov if pred_cov is not None else 0.0)
+    return float(e @ np.linalg.solve(S, e))

@@ -157,6 +157,15 @@ class KeyframeSmoother:
         except Exception:  # noqa: BLE001
             return None
 
+    def joint_marginal(self, keys: list[int]) -> np.ndarray | None:
+        """Joint marginal covariance of the GTSAM ``keys`` (in the window) in their given order, each
+        block in its own tangent; None when GTSAM cannot give it."""
+        try:
+            jm = self.smoother.getISAM2().jointMarginalCovariance(gtsam.KeyVector(keys))
+            return np.block([[jm.at(a, b) for b in keys] for a in keys])
+        except Exception:
+            return None
+
     def close(self) -> list[KeyState]:
         """Report every remaining key and return all outputs in key order."""
         self._drop(sorted(self.current))

@@ -48,7 +48,26 @@ def test_tests_the_mahalanobis_distance_at_the_prediction():
     g = gate()
     for dx, d2_expected, verdict in ((0.3, 9.0, Verdict.ACCEPT), (0.4, 16.0, Verdict.REJECT)):
         m = RelativePose(0, S, make_T(np.eye(3), np.array([dx, 0.0, 0.0])), cov)
-        v, d2 = g.test(m, np.eye(4), active=True)
+        v, d2 = g.test(m, np.eye(4), None, active=True)
         assert d2 == pytest.approx(d2_expected, rel=1e-9) and v is verdict
-    v, d2 = g.test(m, np.eye(4), active=False)  # off: no distance, admitted, count reset
+    v, d2 = g.test(m, np.eye(4), None, active=False)  # off: no distance, admitted, count reset
     assert (v, d2, g.rejected_in_a_row) == (Verdict.ACCEPT, None, 0)
+
+
+def test_the_innovation_covariance_adds_the_prediction_to_the_measurement():
+    """0.4 m against 0.1 m measurement sigmas is 16 (rejected at 10); with an equally uncertain prediction
+    the innovation's variance doubles: 8 (accepted)."""
+    cov = np.diag([0.01**2] * 3 + [0.1**2] * 3)
+    m = RelativePose(0, S, make_T(np.eye(3), np.array([0.4, 0.0, 0.0])), cov)
+    assert gate().test(m, np.eye(4), None, active=True) == (Verdict.REJECT, pytest.approx(16.0))
+    assert gate().test(m, np.eye(4), lambda: cov, active=True) == (Verdict.ACCEPT, pytest.approx(8.0))
+    assert gate().test(m, np.eye(4), lambda: None, active=True)[0] is Verdict.REJECT  # unknown: the measurement's
+
+
+def test_the_prediction_covariance_is_asked_for_only_when_the_measurement_alone_rejects():
+    cov = np.diag([0.01**2] * 3 + [0.1**2] * 3)
+    asked = []
+    for dx in (0.3, 0.4):
+        m = RelativePose(0, S, make_T(np.eye(3), np.array([dx, 0.0, 0.0])), cov)
+        gate().test(m, np.eye(4), lambda dx=dx: asked.append(dx) or cov, active=True)
+    assert asked == [0.4]

@@ -111,7 +111,8 @@ class _Fusion:
             restart(self.sm, k, imu_step.guess, cut_priors(self.cfg.prior, imu_step.coast_s))
             self.window_start_ns = t
         else:
-            step = KeyframeStep(k, t, k_prev, prev, imu_step.guess, imu_step.saturated, self.window_start_ns, self.sm)
+            step = KeyframeStep(k, t, k_prev, prev, imu_step.guess, imu_step.pim, imu_step.saturated,
+                                self.window_start_ns, self.sm)
             graph = gtsam.NonlinearFactorGraph()
             graph.add(gtsam.CombinedImuFactor(X(k_prev), V(k_prev), X(k), V(k), B(k_prev), B(k), imu_step.pim))
             values = state_values(k, step.guess)

@@ -11,8 +11,9 @@ from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.factors.graph.gate import RelPoseGate, Verdict
 from hybrid_tio.factors.graph.step import KeyframeStep
 from hybrid_tio.factors.graph_config import RelPoseConfig, StandstillConfig
+from hybrid_tio.factors.imu_prediction import predicted_relative_pose
 from hybrid_tio.factors.relpose_factor import make_relpose_factor
-from hybrid_tio.factors.smoother import V, X
+from hybrid_tio.factors.smoother import B, V, X
 from hybrid_tio.factors.standstill import standstill_factors
 
 
@@ -43,7 +44,7 @@ class RelPoseSource:
                 events.append(event(EventType.RELPOSE_OUTSIDE_WINDOW, *span))
                 continue
             T_pred = relative_pose(step.smoother.current[i].pose, step.guess.pose) if active else None
-            verdict, d2 = self.gate.test(m, T_pred, active=active)
+            verdict, d2 = self.gate.test(m, T_pred, lambda i=i: prediction_covariance(step, i), active=active)
             if verdict is Verdict.REJECT:
                 events.append(event(EventType.RELPOSE_GATED, *span, chi2=d2))
                 continue
@@ -52,6 +53,20 @@ class RelPoseSource:
             graph.add(make_relpose_factor(X(i), X(step.k), m, self.cfg))
             self.fused += 1
         return events
+
+
+def prediction_covariance(step: KeyframeStep, i: int) -> np.ndarray | None:
+    """Covariance of the IMU-predicted relative pose from key ``i`` to the new key: the window's joint
+    marginal of the states it starts from, propagated, plus the preintegration noise
+    (``factors.imu_prediction``); None when the window cannot give the marginal."""
+    kp = step.k_prev
+    keys = ([X(i)] if i != kp else []) + [X(kp), V(kp), B(kp)]
+    joint = step.smoother.joint_marginal(keys)
+    if joint is None:
+        return None
+    pose_i = step.smoother.current[i].pose if i != kp else None
+    return predicted_relative_pose(step.pim, step.prev.pose, step.prev.vel, step.prev.bias, pose_i=pose_i,
+                                   joint_cov=joint)[1]
 
 
 class StandstillSource:

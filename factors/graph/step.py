@@ -27,6 +27,8 @@ class KeyframeStep:
     """Estimate of key ``k_prev``."""
     guess: KeyState
     """IMU prediction of the new key (its initial value)."""
+    pim: gtsam.PreintegratedCombinedMeasurements
+    """The IMU preintegrated from key ``k_prev`` to the new key (gives ``guess``)."""
     saturated: int
     """Clipped IMU samples in the interval (the IMU prediction is unreliable when > 0)."""
     window_start_ns: int
