@@ -11,6 +11,8 @@ the run, disk bytes per minute of sequence and, per stage (ray casting, thermal 
 rest), the CPU time, measured with ``time.thread_time`` wrappers around the stage functions that add into shared
 memory (so the forked camera chains report theirs). ``--baseline REV`` then runs the bench script of commit ``REV``
 on that commit's code (``git archive`` into a temporary folder) with the same arguments, and prints both.
+``--png-options`` adds the encode time (CPU ms per frame) and size of the sequence's first 100 thermal and RGB frames
+under a few lossless PNG settings, the writer's (``PNG_PARAMS``) among them, each checked to decode bit-identically.
 """
 from __future__ import annotations
 
@@ -26,6 +28,10 @@ import time
 from pathlib import Path
 from typing import ClassVar
 
+import cv2
+import numpy as np
+
+from hybrid_tio.core.writer import PNG_PARAMS
 from hybrid_tio.sim import simulate as sim_mod
 from hybrid_tio.sim.config import CameraRigConfig, SimConfig, paper_rig
 
@@ -99,6 +105,31 @@ def _baseline(rev: str, argv: list[str]) -> dict:
     return json.loads(out)
 
 
+PNG_OPTIONS = {
+    "level 1, adaptive filters (before)": [cv2.IMWRITE_PNG_COMPRESSION, 1],
+    "level 0 (stored)": [cv2.IMWRITE_PNG_COMPRESSION, 0],
+    "level 1, Huffman only": [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
+                              cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY],
+    "writer (PNG_PARAMS)": PNG_PARAMS,
+}
+
+
+def _png_options(seq: Path) -> dict:
+    """Per PNG setting and stream: CPU ms per frame to encode, KiB per frame, and a bit-identical round trip."""
+    out = {}
+    for stream in ("thermal", "rgb"):
+        files = sorted((seq / stream / "data").glob("*.png"))[:100]
+        frames = [cv2.imread(str(f), cv2.IMREAD_UNCHANGED) for f in files]
+        for name, params in PNG_OPTIONS.items():
+            t0 = time.thread_time()
+            bufs = [cv2.imencode(".png", im, params)[1] for im in frames]
+            ms = 1e3 * (time.thread_time() - t0) / max(len(frames), 1)
+            same = all(np.array_equal(cv2.imdecode(b, cv2.IMREAD_UNCHANGED), im) for b, im in zip(bufs, frames))
+            out.setdefault(name, {})[stream] = {"ms": round(ms, 3), "kib": round(sum(map(len, bufs)) / 1024 /
+                                                max(len(bufs), 1), 2), "lossless": same}
+    return out
+
+
 def run(args: argparse.Namespace) -> dict:
     """One timed simulation; the figures as a dict."""
     rig = paper_rig(args.platform) if args.paper_rig else CameraRigConfig()
@@ -112,6 +143,7 @@ def run(args: argparse.Namespace) -> dict:
         wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
         after = _uptime()
         size = _folder_bytes(out)
+        png = _png_options(out) if args.png_options else None
     frames = int(args.duration * rig.thermal_rate_hz) + 1
     stages = {k: round(v, 3) for k, v in timer.totals.items()}
     stages["other"] = round(cpu - sum(timer.totals.values()), 3)  # scene, motion, IMU, CSV/TUM writing, IPC
@@ -125,7 +157,7 @@ def run(args: argparse.Namespace) -> dict:
         "realtime_factor_cpu": round(args.duration / cpu, 2), "uptime_before": before, "uptime_after": after,
         "load_average_1min": round(os.getloadavg()[0], 2), "ms_per_thermal_frame": round(1000 * wall / frames, 2),
         "disk_bytes": size, "disk_mb_per_min": round(size / 1e6 * 60.0 / args.duration, 2),
-        "stages_cpu_s": stages, "cpu_count": os.cpu_count(),
+        "stages_cpu_s": stages, "cpu_count": os.cpu_count(), **({"png_options": png} if png else {}),
     }
 
 
@@ -138,6 +170,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--paper-rig", action="store_true", help="paper sizes and rates instead of the compact default")
     ap.add_argument("--out", type=Path, default=None, help="keep the sequence here (default: temporary folder)")
+    ap.add_argument("--png-options", action="store_true", help="also time a few lossless PNG settings on the frames")
     ap.add_argument("--baseline", metavar="REV", default=None,
                     help="also run the bench of this git commit (its own code and script) right after, and compare")
     args = ap.parse_args()

@@ -283,3 +283,26 @@ def test_foot_imu_can_run_on_its_own_clock(tmp_path):
     stance = [np.loadtxt(s.root / "truth" / "stance.csv", delimiter=",", dtype=np.int64, ndmin=2) for s in (same, own)]
     np.testing.assert_array_equal(stance[0] - stance[1], 600_000_000)
     assert "misaligned" in own.tags
+
+
+def test_frames_are_written_losslessly(tmp_path):
+    """The writer's fast PNG settings (Huffman only, fixed row filter) still decode bit-identically."""
+    import cv2
+
+    from hybrid_tio.core.writer import SequenceWriter
+
+    rng = np.random.default_rng(0)
+    ramp = np.add.outer(np.arange(96), np.arange(128)).astype(np.uint16) * 130
+    thermal = [rng.integers(0, 2**14, (96, 128), dtype=np.uint16), ramp, np.full((96, 128), 16383, np.uint16)]
+    rgb = [rng.integers(0, 256, (96, 128, 3), dtype=np.uint8), np.dstack([(ramp // 64).astype(np.uint8)] * 3)]
+    w = SequenceWriter(tmp_path / "s", name="s", platform="handheld", sensors=None)
+    for i, im in enumerate(thermal):
+        w.add_frame("thermal", i, im)
+    for i, im in enumerate(rgb):
+        w.add_frame("rgb", i, im)
+    for i, im in enumerate(thermal):
+        back = cv2.imread(str(tmp_path / "s" / "thermal" / "data" / f"{i}.png"), cv2.IMREAD_UNCHANGED)
+        assert back.dtype == np.uint16 and np.array_equal(back, im)
+    for i, im in enumerate(rgb):
+        back = cv2.imread(str(tmp_path / "s" / "rgb" / "data" / f"{i}.png"), cv2.IMREAD_UNCHANGED)
+        assert np.array_equal(back[..., ::-1], im)  # stored BGR

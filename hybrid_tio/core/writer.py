@@ -16,6 +16,13 @@ from hybrid_tio.core.sensors import Sensors, sensors_to_dict
 from hybrid_tio.core.sequence import IMAGE_HEADER, IMU_HEADER, WHEEL_HEADER
 from hybrid_tio.core.trajectory import Trajectory, write_tum
 
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+"""Lossless PNG encoding of the frames: Huffman-only deflate and (where OpenCV has the option) the fixed AVG row
+filter encode simulated 128x96 frames about 2x faster than zlib level 1 with adaptive filters, and a few % smaller
+(``python benchmarks/bench_simulate.py --png-options``)."""
+if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # OpenCV >= 4.11
+    PNG_PARAMS += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_AVG]
+
 
 class SequenceWriter:
     """Write one sequence folder.
@@ -54,7 +61,7 @@ class SequenceWriter:
         data.mkdir(parents=True, exist_ok=True)
         fname = f"{int(t_ns)}.png"
         img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if stream == "rgb" else image
-        ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        ok, buf = cv2.imencode(".png", img, PNG_PARAMS)
         if not ok:
             raise OSError(f"could not encode {stream} frame at {t_ns} ns")
         atomic.write_bytes(data / fname, buf.tobytes())
