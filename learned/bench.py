@@ -8,7 +8,10 @@ paths: eager fp32 and the fast path, each once online (``pairs`` calls of one pa
 CPU has no native bf16) of ``GEMM_N``^3 run until they have taken a quarter of the time so far.
 
 Per path: ``*_ms_per_pair_median`` and ``*_ms_per_pair_p95`` over all calls (a batched call's time
-divided by its pairs), ``*_pairs_per_s`` = 1000 / median. ``roofline_fraction`` = ``gflop_per_pair``
+divided by its pairs), ``*_pairs_per_s`` = 1000 / median. Times are wall-clock (``clock="wall"``), or
+the process's CPU time (``clock="cpu"``, single thread only): on a machine shared by more runnable
+processes than cores, a call longer than a scheduler slice waits for the CPU for tens of ms, which
+wall-clock charges to the model and CPU time does not. ``roofline_fraction`` = ``gflop_per_pair``
 x fast pairs/s / median GEMM GFLOP/s. Accuracy: the largest relative error (max |a - b| / max |b|
 over t, r, L) of the fast path against eager fp32, and of the fast path online against batched.
 """
@@ -21,6 +24,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.learned.fast_path import FastModel, cpu_has_bf16
 from hybrid_tio.learned.flops import gflop_per_pair
 from hybrid_tio.learned.model import build
@@ -38,27 +42,31 @@ PairSequence = tuple[torch.Tensor, torch.Tensor]
 PairPath = Callable[[PairSequence], tuple[dict[str, torch.Tensor], list[float]]]
 
 
-def _online(net: Callable) -> PairPath:
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+"""Timers, s: wall-clock, or CPU time of this process (all its threads)."""
+
+
+def _online(net: Callable, clock: Callable[[], float]) -> PairPath:
     """Feeds a sequence one pair per call, carrying the state; returns the outputs and per-call seconds."""
     def run(seq: PairSequence) -> tuple[dict[str, torch.Tensor], list[float]]:
         th, imu = seq
         state, outs, secs = None, [], []
         for k in range(th.shape[1]):
-            t0 = time.perf_counter()
+            t0 = clock()
             out = net(th[:, k:k + 1], imu[:, k:k + 1], state)
-            secs.append(time.perf_counter() - t0)
+            secs.append(clock() - t0)
             state = out["state"]
             outs.append(out)
         return {key: torch.cat([o[key].float() for o in outs], 1) for key in OUTPUTS}, secs
     return run
 
 
-def _batched(net: Callable) -> PairPath:
+def _batched(net: Callable, clock: Callable[[], float]) -> PairPath:
     """Feeds a whole sequence in one call from a zero state; returns the outputs and the time per pair."""
     def run(seq: PairSequence) -> tuple[dict[str, torch.Tensor], list[float]]:
-        t0 = time.perf_counter()
+        t0 = clock()
         out = net(*seq, None)
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         return {key: out[key].float() for key in OUTPUTS}, [dt / seq[0].shape[1]]
     return run
 
@@ -85,19 +93,27 @@ def gemm_dtype() -> torch.dtype:
 
 
 def bench_inference(preset_name: str, size: tuple[int, int] | None = None, pairs: int = 8, min_s: float = 2.0,
-                    min_rounds: int = 3, threads: int | None = None, seed: int = 0, pack: bool = True) -> dict:
+                    min_rounds: int = 3, threads: int | None = None, seed: int = 0, pack: bool = True,
+                    clock: str = "wall") -> dict:
     """Benchmark JSON for a preset (random weights: speed and numerics do not depend on training); see
     the module docstring. ``pairs`` = 1 measures the online paths only; ``pack=False`` times the fast
-    path without its packed oneDNN kernels (bf16 and channels_last only)."""
+    path without its packed oneDNN kernels (bf16 and channels_last only); ``clock``: see the module doc."""
     if threads is not None:
         torch.set_num_threads(threads)
-    return bench_config(preset(preset_name, size=size), pairs, min_s, min_rounds, seed, pack) | {"preset": preset_name}
+    res = bench_config(preset(preset_name, size=size), pairs, min_s, min_rounds, seed, pack, clock)
+    return res | {"preset": preset_name}
 
 
-def bench_config(cfg: ModelConfig, pairs: int, min_s: float, min_rounds: int, seed: int = 0, pack: bool = True) -> dict:
+def bench_config(cfg: ModelConfig, pairs: int, min_s: float, min_rounds: int, seed: int = 0, pack: bool = True,
+                 clock: str = "wall") -> dict:
     """``bench_inference`` for any model config, at the current torch thread count."""
     if pairs < 1 or min_rounds < 1:
-        raise ValueError("pairs and min_rounds must be >= 1")
+        raise ConfigError("pairs and min_rounds must be >= 1")
+    if clock not in CLOCKS:
+        raise ConfigError(f"unknown clock {clock!r}; choose from {sorted(CLOCKS)}")
+    if clock == "cpu" and torch.get_num_threads() != 1:
+        raise ConfigError(f"clock 'cpu' sums the CPU time of all threads: needs 1, not {torch.get_num_threads()}")
+    timer = CLOCKS[clock]
     load_start = os.getloadavg()[0]
     torch.manual_seed(seed)
     eager = build(cfg).eval()
@@ -113,9 +129,10 @@ def bench_config(cfg: ModelConfig, pairs: int, min_s: float, min_rounds: int, se
         with torch.inference_mode():
             return eager(th, imu, state)
 
-    paths: dict[str, dict[str, PairPath]] = {"online": {"eager_fp32": _online(eager_net), "fast": _online(fast)}}
+    paths: dict[str, dict[str, PairPath]] = {"online": {"eager_fp32": _online(eager_net, timer),
+                                                        "fast": _online(fast, timer)}}
     if pairs > 1:
-        paths["batched"] = {"eager_fp32": _batched(eager_net), "fast": _batched(fast)}
+        paths["batched"] = {"eager_fp32": _batched(eager_net, timer), "fast": _batched(fast, timer)}
     a, b = (torch.randn(GEMM_N, GEMM_N, dtype=gemm_dtype(), generator=g) for _ in range(2))
     torch.mm(a, b)
     outputs: dict[tuple[str, str], dict[str, torch.Tensor]] = {}
@@ -133,14 +150,15 @@ def bench_config(cfg: ModelConfig, pairs: int, min_s: float, min_rounds: int, se
                 outputs.setdefault((mode, name), out)
                 secs.setdefault((mode, name), []).extend(dt)
         while gemm_s < GEMM_SHARE * (time.perf_counter() - t_start):
-            t0 = time.perf_counter()
+            t0 = timer()
             torch.mm(a, b)
-            dt = time.perf_counter() - t0
+            dt = timer() - t0
             gemm_s += dt
             gemm_gflops.append(2.0 * GEMM_N**3 / 1e9 / dt)
         rounds += 1
     peak = float(np.median(gemm_gflops))
     res: dict = {"preset": cfg.preset, "input_size": [cfg.width, cfg.height], "threads": torch.get_num_threads(),
+                 "clock": clock,
                  "bf16": fast.bf16, "packed_modules": fast.packed_modules, "gflop_per_pair": _sig(gflop),
                  "rounds": rounds,
                  f"gemm_{str(gemm_dtype()).removeprefix('torch.')}_gflops_median": _sig(peak), "gemm_n": GEMM_N}

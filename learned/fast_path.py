@@ -11,11 +11,14 @@ always float32 (the covariance factor is assembled in fp32).
 """
 from __future__ import annotations
 
+import copy
 import functools
 from pathlib import Path
 
 import torch
 from torch import nn
+
+from hybrid_tio.learned.model import VisualBranch
 
 _mkldnn = torch.ops.mkldnn
 _LSTM_MODE = 2
@@ -148,6 +151,73 @@ def pack_for_inference(model: nn.Module) -> int:
     return swapped
 
 
+class SharedInputEncoders(nn.Module):
+    """Several conv stacks of one structure applied to the same input, run as one stack: the first
+    convolution stacks their filters, every later one is a grouped convolution (group k = stack k).
+    Half the oneDNN calls for DeepTIO's thermal and hallucination encoders (both see the thermal pair):
+    at the compact size the calls, not the arithmetic, dominate."""
+
+    def __init__(self, stacks: list[nn.Sequential]):
+        super().__init__()
+        layers: list[nn.Module] = []
+        for k, mods in enumerate(zip(*stacks)):
+            first = mods[0]
+            if not isinstance(first, nn.Conv2d):
+                layers.append(copy.deepcopy(first))
+                continue
+            n = len(mods)
+            conv = nn.Conv2d(first.in_channels * (1 if k == 0 else n), first.out_channels * n, first.kernel_size,
+                             first.stride, first.padding, groups=1 if k == 0 else n, bias=first.bias is not None,
+                             dtype=first.weight.dtype)
+            conv.weight.copy_(torch.cat([m.weight for m in mods]))
+            if first.bias is not None:
+                conv.bias.copy_(torch.cat([m.bias for m in mods]))
+            layers.append(conv.to(memory_format=torch.channels_last))
+        self.net = nn.Sequential(*layers)
+        self.splits = [[m for m in s if isinstance(m, nn.Conv2d)][-1].out_channels for s in stacks]
+        self.users = len(stacks)
+        self._input: torch.Tensor | None = None
+        self._outputs: tuple[torch.Tensor, ...] = ()
+        self._left = 0
+
+    def output(self, x: torch.Tensor, index: int) -> torch.Tensor:
+        """Stack ``index``'s output for ``x``; all stacks run on the first request for an input, and the
+        result is dropped once every stack has fetched its share."""
+        if self._input is not x:
+            self._input, self._outputs, self._left = x, self.net(x).split(self.splits, dim=1), self.users
+        out = self._outputs[index]
+        self._left -= 1
+        if self._left == 0:
+            self._input, self._outputs = None, ()
+        return out
+
+
+class EncoderView(nn.Module):
+    """Stands in for one encoder of a :class:`SharedInputEncoders`."""
+
+    def __init__(self, shared: SharedInputEncoders, index: int):
+        super().__init__()
+        self.shared, self.index = shared, index
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.shared.output(x, self.index)
+
+
+def share_visual_encoders(model: nn.Module) -> bool:
+    """Run DeepTIO's thermal and hallucination encoders (same input, same structure) as one
+    :class:`SharedInputEncoders`, **in place**; False when the model does not have both."""
+    thermal, halluc = getattr(model, "thermal", None), getattr(model, "halluc", None)
+    if not isinstance(thermal, VisualBranch) or not isinstance(halluc, VisualBranch):
+        return False
+    stacks = [thermal.encoder.net, halluc.encoder.net]
+    if [tuple(m.weight.shape) for m in stacks[0] if isinstance(m, nn.Conv2d)] != \
+            [tuple(m.weight.shape) for m in stacks[1] if isinstance(m, nn.Conv2d)]:
+        return False
+    shared = SharedInputEncoders(stacks)
+    thermal.encoder, halluc.encoder = EncoderView(shared, 0), EncoderView(shared, 1)
+    return True
+
+
 class FastModel(nn.Module):
     """Converts an eval-mode model **in place** (bf16 weights where available, channels_last, packed
     oneDNN kernels unless ``pack`` is False) and runs it under inference mode, on its arguments cast to
@@ -161,6 +231,7 @@ class FastModel(nn.Module):
         self.dtype = torch.bfloat16 if self.bf16 else torch.float32
         self.model = model.eval().to(dtype=self.dtype, memory_format=torch.channels_last)
         with torch.no_grad():
+            self.shared_encoders = pack and torch.backends.mkldnn.is_available() and share_visual_encoders(self.model)
             self.packed_modules = pack_for_inference(self.model) if pack else 0
 
     def forward(self, *args, **kwargs):

@@ -10,8 +10,9 @@ import torch
 from click.testing import CliRunner
 from torch import nn
 
+from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.learned.bench import bench_config
-from hybrid_tio.learned.fast_path import FastModel, PackedConv2d, PackedLinear, PackedLSTM
+from hybrid_tio.learned.fast_path import FastModel, PackedConv2d, PackedLinear, PackedLSTM, SharedInputEncoders
 from hybrid_tio.learned.model import DeepTIO, build
 from tests.support.models import tiny_model_config
 
@@ -48,13 +49,28 @@ def _online(net, th, imu, state):
 def test_every_conv_linear_and_lstm_is_packed_and_activations_fused(eager):
     fast = FastModel(copy.deepcopy(eager), bf16=False)
     kinds = (nn.Conv2d, nn.Linear, nn.LSTM)
-    expected = sum(isinstance(m, kinds) for m in eager.modules())
+    convs = sum(isinstance(m, nn.Conv2d) for m in eager.modules())
+    assert convs == 2 * 9 and fast.shared_encoders  # the two FlowNetS encoders become one grouped stack
+    expected = sum(isinstance(m, kinds) for m in eager.modules()) - convs // 2
     assert fast.packed_modules == expected
     assert not any(isinstance(m, kinds + (nn.LeakyReLU,)) for m in fast.model.modules())
     packed = [m for m in fast.model.modules() if isinstance(m, (PackedConv2d, PackedLinear, PackedLSTM))]
     assert len(packed) == expected
-    fused = sum(isinstance(m, PackedConv2d) and m.post[0] == "leaky_relu" for m in packed)
-    assert fused == 2 * 9  # all nine convolutions of both FlowNetS encoders
+    fused = [m for m in packed if isinstance(m, PackedConv2d) and m.post[0] == "leaky_relu"]
+    assert len(fused) == 9 and [m.geometry[3] for m in fused] == [1] + [2] * 8  # groups: encoder k = group k
+
+
+def test_shared_encoders_give_each_encoder_its_own_output(eager):
+    th, _, _ = _sequence(eager.cfg)
+    pair6 = th.flatten(0, 1).repeat_interleave(3, dim=1)
+    with torch.inference_mode():
+        ref = [eager.thermal.encoder(pair6), eager.halluc.encoder(pair6)]
+        shared = SharedInputEncoders([eager.thermal.encoder.net, eager.halluc.encoder.net])
+        assert shared.output(pair6, 1).shape == ref[1].shape  # any order; the stack runs once per input
+        assert shared._left == 1
+        torch.testing.assert_close(shared.output(pair6, 0), ref[0], rtol=1e-5, atol=1e-6)
+        assert shared._input is None  # dropped once both encoders fetched their share
+        torch.testing.assert_close(shared.output(pair6, 1), ref[1], rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("bf16, tol", [(False, 1e-5), (True, 2e-2)])
@@ -88,7 +104,8 @@ def test_online_one_pair_per_call_equals_batched_for_the_same_sequence(eager, bf
 
 def test_unpacked_fast_path_keeps_the_eager_modules(eager):
     fast = FastModel(copy.deepcopy(eager), bf16=False, pack=False)
-    assert fast.packed_modules == 0 and any(isinstance(m, nn.LSTM) for m in fast.model.modules())
+    assert fast.packed_modules == 0 and not fast.shared_encoders
+    assert any(isinstance(m, nn.LSTM) for m in fast.model.modules())
     th, imu, state = _sequence(eager.cfg)
     with torch.inference_mode():
         ref = eager(th, imu, state)
@@ -125,3 +142,15 @@ def test_bench_inference_cli_prints_named_fields_per_pair():
 
     res = CliRunner().invoke(cli, ["bench", "inference", "--help"])
     assert res.exit_code == 0 and "--pairs" in res.output and "--threads" in res.output and "--no-pack" in res.output
+
+
+def test_cpu_clock_needs_one_thread():
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        with pytest.raises(ConfigError, match="needs 1, not 2"):
+            bench_config(tiny_model_config(), pairs=1, min_s=0.0, min_rounds=1, clock="cpu")
+        torch.set_num_threads(1)
+        assert bench_config(tiny_model_config(), pairs=1, min_s=0.0, min_rounds=1, clock="cpu")["clock"] == "cpu"
+    finally:
+        torch.set_num_threads(threads)

@@ -26,16 +26,18 @@ def bench_group() -> None:
               help="Minimum rounds (each feeds the sequence to every path).")
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="Torch threads (default: torch's own choice).")
+@click.option("--clock", type=click.Choice(["wall", "cpu"]), default="wall", show_default=True,
+              help="Wall-clock, or CPU time of the process (needs --threads 1; for a machine shared with other jobs).")
 @click.option("--no-pack", is_flag=True,
               help="Time the fast path without its packed oneDNN kernels (bf16 + channels_last only).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 def inference(preset: str, size: str | None, pairs: int, min_seconds: float, rounds: int, threads: int | None,
-              no_pack: bool, as_json: bool) -> None:
+              clock: str, no_pack: bool, as_json: bool) -> None:
     """Eager fp32 vs the fast path (bf16, channels_last, packed oneDNN kernels), online (one pair per call) and
     batched, with the LSTM state carried; ms per pair (median, p95), pairs/s and the fraction of the GEMM peak."""
     from hybrid_tio.learned.bench import bench_inference
 
-    res = bench_inference(preset, _size(size), pairs, min_seconds, rounds, threads, pack=not no_pack)
+    res = bench_inference(preset, _size(size), pairs, min_seconds, rounds, threads, pack=not no_pack, clock=clock)
     if as_json:
         click.echo(json.dumps(res))
         return
