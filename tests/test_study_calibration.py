@@ -121,8 +121,9 @@ def test_study_detects_fixes_and_caches(data, tmp_path, monkeypatch):
         assert 0.75 < f["scale"]["pose"]["anees_over_d"] < 1.3
     md = (out / "calibration.md").read_text()
     assert "**Goal (scale, test split): met.**" in md and "## Caveats" in md and "| t1 | raw | 101 |" in md
+    assert sc.KEYFRAMES_CORRELATED in md and "(plots/fused_nees_t1_raw_rot.png)" in md
     for png in ("reliability_test.png", "z_test_raw.png", "z_test_scale.png", "fused_nees_t1_raw.png",
-                "fused_nees_t2_scale.png"):
+                "fused_nees_t2_scale.png", "fused_nees_t1_raw_rot.png", "fused_nees_t2_scale_pos.png"):
         assert (out / "plots" / png).stat().st_size > 5000
     assert json.loads((out / "calibration.json").read_text())["runs_reused"] == 0
     assert load_yaml(out / "config.yaml", sc.CalibrationStudyConfig) == sc.CalibrationStudyConfig()

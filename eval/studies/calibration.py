@@ -31,6 +31,14 @@ from hybrid_tio.eval import plots
 from hybrid_tio.eval.run_index import find_sequence_dirs
 from hybrid_tio.eval.studies.cache import cached_run, code_revision
 
+FUSED_BLOCKS: dict[str, slice] = {"pose": slice(0, 6), "rot": slice(0, 3), "pos": slice(3, 6)}
+"""Blocks of a keyframe's pose marginal whose NEES the study reports: their slices of the GTSAM-ordered
+tangent [rotation, translation] (dof = slice length)."""
+KEYFRAMES_CORRELATED = ("Keyframes are strongly correlated (consecutive ones share most of their information): "
+                        "the per-keyframe 95 % band in the plots is a guide, not a test, and no chi-square bound "
+                        "applies to these ANEES values.")
+"""The line printed under every fused-state table."""
+
 
 @dataclass
 class CalibrationStudyConfig:
@@ -150,6 +158,7 @@ def analyze(val: list[SequenceSamples], test: list[SequenceSamples],
 def fused_nees(est, gt, stamps_s: np.ndarray, pose_covs: np.ndarray, align: str = "yaw") -> dict:
     """NEES of keyframe pose marginals against ground truth: full pose (6 dof), rotation (3), position (3).
 
+    Errors are ``Log(T_est^-1 T_gt)`` after the world-frame correction ``align`` at the first keyframe.
     Keyframes whose marginal is not positive definite are dropped and counted.
     Consecutive keyframes share most of their information, so the samples are strongly correlated:
     the chi-square bound on ANEES is *not* valid here; the per-sample 95 % gate fraction is reported.
@@ -161,9 +170,9 @@ def fused_nees(est, gt, stamps_s: np.ndarray, pose_covs: np.ndarray, align: str 
         return {"n": 0, "not_positive_definite": int((~pd).sum())}
     C = pose_covs[idx]
     out: dict = {"n": int(len(idx)), "not_positive_definite": int((~pd).sum()), "t_s": stamps_s[idx].tolist()}
-    for name, sl in (("pose", slice(0, 6)), ("rot", slice(0, 3)), ("pos", slice(3, 6))):
-        eps = cal.nees(e[:, sl], C[:, sl, sl])
+    for name, sl in FUSED_BLOCKS.items():
         d = sl.stop - sl.start
+        eps = cal.nees(e[:, sl], C[:, sl, sl])
         out[name] = {"anees": float(eps.mean()), "anees_over_d": float(eps.mean() / d),
                      "coverage": {f"{k:g}": v for k, v in cal.coverage(eps, d).items()}, "nees": eps.tolist()}
     return out
@@ -308,10 +317,17 @@ def _write_plots(result: dict, test: list[SequenceSamples], fits: dict[str, cal.
     plots.save_png(z_prim, plot_dir / f"z_test_{cfg.primary}.png")
     for name, variants in result["fused"].items():
         for variant, f in variants.items():
-            if f.get("n"):
-                fig = plots.nees_time_figure(np.array(f["t_s"]), np.array(f["pose"]["nees"]), 6,
-                                             f"Fused pose NEES, {name} ({variant})")
-                plots.save_png(fig, plot_dir / f"fused_nees_{name}_{variant}.png")
+            if not f.get("n"):
+                continue
+            for block, sl in FUSED_BLOCKS.items():
+                fig = plots.nees_time_figure(np.array(f["t_s"]), np.array(f[block]["nees"]), sl.stop - sl.start,
+                                             f"Fused {block} NEES, {name} ({variant})")
+                plots.save_png(fig, plot_dir / _fused_plot_name(name, variant, block))
+
+
+def _fused_plot_name(name: str, variant: str, block: str) -> str:
+    """File name of one fused-NEES-against-time plot (the pose's keeps the historical name)."""
+    return f"fused_nees_{name}_{variant}.png" if block == "pose" else f"fused_nees_{name}_{variant}_{block}.png"
 
 
 def _json_safe(x):
@@ -381,7 +397,11 @@ def to_markdown(result: dict, cfg: CalibrationStudyConfig) -> str:
                              f"{f['pose']['coverage']['0.95']:.3f} | "
                              f"{f['rot']['anees_over_d']:.3f} | {f['pos']['anees_over_d']:.3f} | "
                              f"{f['pos']['coverage']['0.95']:.3f} |")
-        lines.append("")
+        lines += ["", KEYFRAMES_CORRELATED, ""]
+        if cfg.plots:
+            lines += [" ".join(f"![{block} {name} {variant}](plots/{_fused_plot_name(name, variant, block)})"
+                               for name, variants in result["fused"].items() for variant in variants
+                               for block in FUSED_BLOCKS if variants[variant].get("n")), ""]
     lines += ["## Caveats", "",
               "- ANEES bounds assume independent samples: only non-overlapping measurement intervals are used; errors "
               "of adjacent pairs still share a frame, so the bounds are optimistic if the network's errors are "
