@@ -126,13 +126,11 @@ def test_wrong_shape_is_an_error(fn, bad):
         fn(bad)
 
 
-@pytest.mark.xfail(strict=True, reason="conventions does not validate these yet: the input is accepted and the "
-                                       "answer is silently wrong (extra entries ignored, or NaN)")
 @pytest.mark.parametrize("fn,bad", [(cv.se3_exp, np.zeros(7)), (cv.R_from_quat_xyzw, np.zeros(4)),
                                     (cv.gravity_aligned_rotation, np.zeros(3))],
                          ids=["se3_exp-7-vector", "zero-quaternion", "zero-specific-force"])
 def test_silently_accepted_input_is_an_error(fn, bad):
-    with np.errstate(invalid="ignore"), pytest.raises((ValueError, IndexError, TypeError)):
+    with pytest.raises(ValueError):
         fn(bad)
 
 

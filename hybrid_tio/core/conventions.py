@@ -128,6 +128,8 @@ def relative_pose(T_w_a: np.ndarray, T_w_b: np.ndarray) -> np.ndarray:
 def se3_exp(xi: np.ndarray) -> np.ndarray:
     """GTSAM-ordered tangent vector [rot (rad), trans] -> 4x4 (equals ``gtsam.Pose3.Expmap``)."""
     xi = np.asarray(xi, dtype=np.float64)
+    if xi.shape != (6,):
+        raise ValueError(f"se3_exp: expected a 6-vector [rot, trans], got shape {xi.shape}")
     w, u = xi[ROT], xi[TRANS]
     return make_T(so3_exp(w), _so3_left_jacobian(w) @ u)
 
@@ -199,8 +201,13 @@ def quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
 
 
 def R_from_quat_xyzw(q: np.ndarray) -> np.ndarray:
-    """Quaternion [qx, qy, qz, qw] (normalised here) -> rotation matrix."""
-    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    """Quaternion [qx, qy, qz, qw] (normalised here) -> rotation matrix. A zero or non-finite
+    quaternion is refused (ValueError) rather than turned into NaN."""
+    q = np.asarray(q, dtype=np.float64)
+    norm = np.linalg.norm(q)
+    if q.shape != (4,) or not np.isfinite(norm) or norm < 1e-12:
+        raise ValueError(f"R_from_quat_xyzw: expected a non-zero finite 4-vector, got {q!r}")
+    x, y, z, w = q / norm
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
@@ -254,7 +261,10 @@ def gravity_aligned_rotation(accel_mean_b: np.ndarray, yaw: float = 0.0) -> np.n
     A static IMU measures ``f_b = R_wb^T (-GRAVITY_W)``, i.e. it points *up* in the body frame.
     """
     f = np.asarray(accel_mean_b, dtype=np.float64)
-    f = f / np.linalg.norm(f)
+    norm = np.linalg.norm(f)
+    if f.shape != (3,) or not np.isfinite(norm) or norm < 1e-6:
+        raise ValueError(f"gravity_aligned_rotation: expected a non-zero finite specific force (m s^-2), got {f!r}")
+    f = f / norm
     roll = np.arctan2(f[1], f[2])
     pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
     return R_from_euler(np.array([roll, pitch, yaw]))
