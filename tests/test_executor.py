@@ -96,3 +96,35 @@ def test_a_failed_suite_sequence_is_named_and_the_others_are_kept(tmp_path, monk
     done = sorted(p.parent.name for p in tmp_path.glob("*/sequence.yaml"))
     assert done == ["mini_hh_corridor", "mini_hh_smoke", "mini_rb_corridor"]
     assert not (tmp_path / "manifest.yaml").exists()  # a suite with a missing sequence gets no manifest
+
+
+@pytest.mark.slow
+def test_bench_model_on_ray_gives_the_local_rows(ray_local, tmp_path):
+    import torch
+
+    from hybrid_tio.eval.studies.model_eval import evaluate_model
+    from hybrid_tio.learned.bundle import BundleConfig, save_bundle
+    from hybrid_tio.learned.dataset import DataConfig
+    from hybrid_tio.learned.model import build
+    from hybrid_tio.learned.normalisation import Normalisation
+    from tests.support.models import tiny_model_config
+    from tests.support.sequences import write_suite
+
+    cfg = tiny_model_config()
+    torch.manual_seed(0)
+    norm = Normalisation(0.0, 1.0, [0.0] * 3, [1.0] * 3, [0.0] * 7, [1.0] * 7)
+    save_bundle(tmp_path / "model", BundleConfig(model=cfg, data=DataConfig(target_fps=5.0)), build(cfg), norm)
+    suite = write_suite(tmp_path / "suite", seconds=2.0)
+    (suite / "manifest.yaml").write_text("train: [a]\nval: []\ntest: [b, c]\n")
+    runs = {}
+    for kind, ex in (("local", LocalExecutor(1)), ("ray", RayExecutor())):
+        with ex:
+            runs[kind] = evaluate_model(tmp_path / "model", suite, "test", tmp_path / kind, executor=ex)
+    for res in runs.values():
+        assert [r["name"] for r in res["sequences"]] == ["b", "c"]  # manifest order, whatever finished first
+        for row in res["sequences"]:
+            row.pop("fps")  # wall-clock
+    assert runs["ray"] == runs["local"]
+    for name in ("b", "c"):
+        a, b = (tmp_path / kind / name / "trajectory.tum" for kind in ("local", "ray"))
+        assert a.read_bytes() == b.read_bytes()

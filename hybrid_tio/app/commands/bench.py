@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from hybrid_tio.app.commands.model_info import _size
+from hybrid_tio.app.executor import executor_options, make_executor
 
 
 @click.group("bench")
@@ -57,9 +58,15 @@ def inference(preset: str, size: str | None, pairs: int, min_seconds: float, rou
               help="Learned run mode.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Folder for the per-sequence run outputs.")
-def model_cmd(model: Path | None, data: Path, split: str, mode: str, out: Path) -> None:
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Sequences at a time: local processes (1: this process) or the CPUs of a local Ray instance.")
+@executor_options
+def model_cmd(model: Path | None, data: Path, split: str, mode: str, out: Path, workers: int, executor_kind: str,
+              ray_address: str | None) -> None:
     """ATE/RPE (m, deg; RPE over 1 s) and covariance calibration (ANEES/d, 95 % coverage) per sequence, as JSON."""
     from hybrid_tio.eval.studies.model_eval import evaluate_model
     from hybrid_tio.learned.inference import DEFAULT_MODEL
 
-    click.echo(json.dumps(evaluate_model(model or DEFAULT_MODEL, data, split, out, mode), indent=2))
+    with make_executor(executor_kind, workers, ray_address) as ex:
+        res = evaluate_model(model or DEFAULT_MODEL, data, split, out, mode, executor=ex)
+    click.echo(json.dumps(res, indent=2))
