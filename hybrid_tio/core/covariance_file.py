@@ -15,10 +15,12 @@ COVARIANCE_COLUMNS = 1 + 36 + 9
 
 def write_covariance_csv(path: str | Path, stamps: np.ndarray, pose_cov: np.ndarray, vel_cov: np.ndarray) -> None:
     """``covariance.csv``: t_s, 36 pose-covariance entries (row-major, GTSAM order), 9 velocity entries."""
-    header = "t_s," + ",".join(f"P{i}{j}" for i in range(6) for j in range(6)) + "," + ",".join(f"V{i}{j}" for i in range(3) for j in range(3))
+    header = ("t_s," + ",".join(f"P{i}{j}" for i in range(6) for j in range(6)) + ","
+              + ",".join(f"V{i}{j}" for i in range(3) for j in range(3)))
     rows = [header]
     for t, P, V in zip(stamps, pose_cov, vel_cov):
-        rows.append(f"{t:.9f}," + ",".join(f"{x:.10g}" for x in np.ravel(P)) + "," + ",".join(f"{x:.10g}" for x in np.ravel(V)))
+        rows.append(f"{t:.9f}," + ",".join(f"{x:.10g}" for x in np.ravel(P)) + ","
+                    + ",".join(f"{x:.10g}" for x in np.ravel(V)))
     atomic.write_text(path, "\n".join(rows) + "\n")
 
 
