@@ -7,7 +7,8 @@ import click
 
 
 @click.command("demo")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("demo_out"), show_default=True, help="Output folder (sequences/, runs/, report.md, plots/).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("demo_out"), show_default=True,
+              help="Output folder (sequences/, runs/, report.md, plots/).")
 @click.option("--duration", type=float, default=None, help="Length of each simulated sequence, s (default 40).")
 def demo(out: Path, duration: float | None) -> None:
     """Simulate a benign and a smoke hand-held sequence, run end2end/graph/zupt/vio, write OUT/report.md."""

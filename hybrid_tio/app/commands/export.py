@@ -12,7 +12,8 @@ def export_group() -> None:
 
 
 @export_group.command("onnx")
-@click.option("--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None, help="Model folder (default: the shipped models/compact).")
+@click.option("--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="Model folder (default: the shipped models/compact).")
 @click.option("--pairs", type=int, default=8, show_default=True, help="Frame pairs per call fixed in the graph.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="ONNX file to write.")
 def onnx_cmd(model: Path | None, pairs: int, out: Path) -> None:

@@ -24,21 +24,31 @@ def _override(tree: dict, key: str, value: str) -> None:
 
 
 @click.command("train")
-@click.option("--stage", type=click.Choice(["flow", "teacher", "hallucination", "odometry", "finetune", "all"]), required=True, help="Stage to run; all = every stage the variant needs, then covariance recalibration and RUN_DIR/model.")
-@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True, help="Suite folder with manifest.yaml (train/val/test sequence lists).")
-@click.option("--preset", type=click.Choice(["compact", "paper"]), default="compact", show_default=True, help="Network and schedule preset (compact: 128x96 px input; paper: 464x348 px).")
-@click.option("--variant", default="all_sf", show_default=True, help="Ablation variant (see model-info --list-variants).")
+@click.option("--stage", type=click.Choice(["flow", "teacher", "hallucination", "odometry", "finetune", "all"]),
+              required=True,
+              help="Stage to run; all = every stage the variant needs, then covariance recalibration and "
+                   "RUN_DIR/model.")
+@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
+              help="Suite folder with manifest.yaml (train/val/test sequence lists).")
+@click.option("--preset", type=click.Choice(["compact", "paper"]), default="compact", show_default=True,
+              help="Network and schedule preset (compact: 128x96 px input; paper: 464x348 px).")
+@click.option("--variant", default="all_sf", show_default=True,
+              help="Ablation variant (see model-info --list-variants).")
 @click.option("--epochs", type=int, default=None, help="Epochs of every selected stage (default: the preset's).")
-@click.option("--multi-rate", is_flag=True, help="Train on frame gaps of 0.5x, 1x and 2x the nominal stride (dt is an input).")
-@click.option("--halluc-loss", type=click.Choice(["huber", "l2"]), default=None, help="Hallucination loss (default huber, delta = 1).")
+@click.option("--multi-rate", is_flag=True,
+              help="Train on frame gaps of 0.5x, 1x and 2x the nominal stride (dt is an input).")
+@click.option("--halluc-loss", type=click.Choice(["huber", "l2"]), default=None,
+              help="Hallucination loss (default huber, delta = 1).")
 @click.option("--seed", type=int, default=None, help="Seed of initialisation, cut order and dropout (default 0).")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a TrainConfig field (dotted key, YAML value), e.g. --set odometry.lr=5e-4.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a TrainConfig field (dotted key, YAML value), e.g. --set odometry.lr=5e-4.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out after its last completed epoch.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder.")
-def train(stage: str, data: Path, preset: str, variant: str, epochs: int | None, multi_rate: bool, halluc_loss: str | None,
-          seed: int | None, overrides: tuple[str, ...], resume: bool, out: Path) -> None:
+def train(stage: str, data: Path, preset: str, variant: str, epochs: int | None, multi_rate: bool,
+          halluc_loss: str | None, seed: int | None, overrides: tuple[str, ...], resume: bool, out: Path) -> None:
     """Train DeepTIO (times in s, translations in m, rotations in rad)."""
-    from hybrid_tio.learned.train import TrainConfig, train as run_train, train_preset, with_epochs
+    from hybrid_tio.learned.train import TrainConfig, train_preset, with_epochs
+    from hybrid_tio.learned.train import train as run_train
 
     cfg = train_preset(preset, variant)
     if epochs is not None:

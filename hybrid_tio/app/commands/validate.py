@@ -14,7 +14,8 @@ from hybrid_tio.core.validate import FROZEN_MAD_COUNTS, FROZEN_STRIDE, validate_
 @click.argument("sequence", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object (times in s, rates in Hz).")
 @click.option("--frames/--no-frames", default=True, show_default=True,
-              help="Decode every image (bad files, bit depth, size, frozen thermal runs); --no-frames checks the CSVs only.")
+              help="Decode every image (bad files, bit depth, size, frozen thermal runs); "
+                   "--no-frames checks the CSVs only.")
 @click.option("--frozen-mad", type=float, default=FROZEN_MAD_COUNTS, show_default=True,
               help="Mean absolute difference below which consecutive thermal frames count as frozen, raw counts.")
 @click.option("--frozen-stride", type=click.IntRange(min=1), default=FROZEN_STRIDE, show_default=True,
