@@ -9,8 +9,11 @@ Reports wall time, the real-time factor (sequence seconds per wall second), the 
 camera-chain children (the honest figure on a shared, loaded machine), ``uptime``'s load averages before and after
 the run, disk bytes per minute of sequence and, per stage (ray casting, thermal render, RGB render, PNG writing, the
 rest), the CPU time, measured with ``time.thread_time`` wrappers around the stage functions that add into shared
-memory (so the forked camera chains report theirs). ``--baseline REV`` then runs the bench script of commit ``REV``
-on that commit's code (``git archive`` into a temporary folder) with the same arguments, and prints both.
+memory (so the forked camera chains report theirs); per camera chain, its CPU time; and, since a loaded machine
+hides what parallel chains gain, an *estimate* of the wall time on an idle 2-core machine: the longest chain or half
+of all per-frame work, whichever is larger, plus the rest counted as serial. ``--baseline REV`` then runs the bench
+script of commit ``REV`` on that commit's code (``git archive`` into a temporary folder) with the same arguments, and
+prints both.
 ``--png-options`` adds the encode time (CPU ms per frame) and size of the sequence's first 100 thermal and RGB frames
 under a few lossless PNG settings, the writer's (``PNG_PARAMS``) among them, each checked to decode bit-identically.
 """
@@ -39,35 +42,40 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 class _StageTimer:
-    """Accumulates the CPU time spent in stage functions, patched in for the duration of a ``with`` block."""
+    """Accumulates the CPU time spent in stage functions, patched in for the duration of a ``with`` block; ray casts
+    are told apart by the camera (``thermal_K``: the thermal camera's intrinsics)."""
 
-    STAGES: ClassVar[dict[str, tuple[object, str]]] = {"raycast": (sim_mod, "cast"),
-                                                       "thermal_render": (sim_mod.ThermalCamera, "render"),
-              "rgb_render": (sim_mod.RgbCamera, "render"), "png_write": (sim_mod.SequenceWriter, "add_frame")}
+    STAGES: ClassVar[dict[str, tuple[object, str]]] = {
+        "raycast": (sim_mod, "cast"), "thermal_render": (sim_mod.ThermalCamera, "render"),
+        "rgb_render": (sim_mod.RgbCamera, "render"), "png_write": (sim_mod.SequenceWriter, "add_frame")}
+    SLOTS = ("raycast_thermal", "raycast_rgb", "thermal_render", "rgb_render", "png_write")
 
-    def __init__(self) -> None:
-        self._shared = mp.get_context("fork").Array("d", len(self.STAGES))  # forked chains add into it
+    def __init__(self, thermal_K: np.ndarray) -> None:
+        self.thermal_K = np.asarray(thermal_K)
+        self._shared = mp.get_context("fork").Array("d", len(self.SLOTS))  # forked chains add into it
         self._saved: list[tuple[object, str, object]] = []
 
     @property
     def totals(self) -> dict[str, float]:
-        return dict(zip(self.STAGES, self._shared[:]))
+        return dict(zip(self.SLOTS, self._shared[:]))
 
-    def _wrap(self, index: int, fn):
+    def _wrap(self, name: str, fn):
         def timed(*a, **k):
+            slot = self.SLOTS.index(name if name != "raycast" else
+                                    "raycast_thermal" if np.array_equal(a[2], self.thermal_K) else "raycast_rgb")
             t0 = time.thread_time()  # CPU time of the calling thread: stages run in parallel
             try:
                 return fn(*a, **k)
             finally:
                 with self._shared.get_lock():
-                    self._shared[index] += time.thread_time() - t0
+                    self._shared[slot] += time.thread_time() - t0
         return timed
 
     def __enter__(self) -> _StageTimer:
-        for index, (owner, attr) in enumerate(self.STAGES.values()):
+        for name, (owner, attr) in self.STAGES.items():
             fn = getattr(owner, attr)
             self._saved.append((owner, attr, fn))
-            setattr(owner, attr, self._wrap(index, fn))
+            setattr(owner, attr, self._wrap(name, fn))
         return self
 
     def __exit__(self, *exc) -> None:
@@ -135,7 +143,7 @@ def run(args: argparse.Namespace) -> dict:
     rig = paper_rig(args.platform) if args.paper_rig else CameraRigConfig()
     cfg = SimConfig(scenario=args.scenario, platform=args.platform, condition=args.condition, duration_s=args.duration,
                     seed=args.seed, cameras=rig)
-    with tempfile.TemporaryDirectory() as tmp, _StageTimer() as timer:
+    with tempfile.TemporaryDirectory() as tmp, _StageTimer(sim_mod.camera_sensors(cfg)[0].K) as timer:
         out = args.out or Path(tmp) / "seq"
         before = _uptime()
         t0, c0 = time.perf_counter(), _cpu_s()
@@ -145,8 +153,13 @@ def run(args: argparse.Namespace) -> dict:
         size = _folder_bytes(out)
         png = _png_options(out) if args.png_options else None
     frames = int(args.duration * rig.thermal_rate_hz) + 1
-    stages = {k: round(v, 3) for k, v in timer.totals.items()}
-    stages["other"] = round(cpu - sum(timer.totals.values()), 3)  # scene, motion, IMU, CSV/TUM writing, IPC
+    tot = timer.totals
+    stages = {k: round(v, 3) for k, v in tot.items()}
+    stages["other"] = round(cpu - sum(tot.values()), 3)  # scene, motion, IMU, CSV/TUM writing, IPC
+    chains = {"thermal": tot["raycast_thermal"] + tot["thermal_render"], "rgb": tot["raycast_rgb"] + tot["rgb_render"]}
+    # with the chains in processes on an otherwise idle 2-core machine, the frames take at least the longest chain and
+    # half of all per-frame work; the rest ("other") is counted as serial: an estimate, not a measurement
+    frames_s = max(*chains.values(), (sum(chains.values()) + tot["png_write"]) / 2)
     return {
         "platform": args.platform, "scenario": args.scenario, "condition": args.condition,
         "thermal_size": f"{rig.width}x{rig.height}", "thermal_rate_hz": rig.thermal_rate_hz,
@@ -157,7 +170,10 @@ def run(args: argparse.Namespace) -> dict:
         "realtime_factor_cpu": round(args.duration / cpu, 2), "uptime_before": before, "uptime_after": after,
         "load_average_1min": round(os.getloadavg()[0], 2), "ms_per_thermal_frame": round(1000 * wall / frames, 2),
         "disk_bytes": size, "disk_mb_per_min": round(size / 1e6 * 60.0 / args.duration, 2),
-        "stages_cpu_s": stages, "cpu_count": os.cpu_count(), **({"png_options": png} if png else {}),
+        "stages_cpu_s": stages, "chain_cpu_s": {k: round(v, 3) for k, v in chains.items()},
+        "idle_2core_wall_estimate_s": round(frames_s + max(stages["other"], 0.0), 3),
+        "idle_2core_realtime_factor_estimate": round(args.duration / (frames_s + max(stages["other"], 0.0)), 2),
+        "cpu_count": os.cpu_count(), **({"png_options": png} if png else {}),
     }
 
 
