@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_tio.app.executor import Executor, LocalExecutor, run_tasks
 from hybrid_tio.app.runner import RunOptions, resolve_mode
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import load_yaml
@@ -105,23 +106,31 @@ def geomean(xs: list[float]) -> float:
     return float(math.exp(sum(map(math.log, good)) / len(good))) if good else math.nan
 
 
-def run_study(sequences: list[Path], model: Path | None, out: Path, cfg: SensitivityConfig | None = None) -> dict:
-    """Run every (sequence, mode, case); write the report files; return the JSON record."""
+def _run_case_task(job: tuple[Path, str, str, Path, Path, int]) -> tuple[dict, bool]:
+    return run_case(*job)
+
+
+def run_study(sequences: list[Path], model: Path | None, out: Path, cfg: SensitivityConfig | None = None,
+              executor: Executor | None = None) -> dict:
+    """Run every (sequence, mode, case), one task each on ``executor`` (an entered
+    ``hybrid_tio.app.executor`` executor; default: this process); write the report files; return the
+    JSON record."""
     cfg = cfg or SensitivityConfig()
     model = Path(model or DEFAULT_MODEL)
     unknown = [m for m in cfg.modes if m not in MODE_CASES]
     if unknown:
         raise ValueError(f"unknown mode(s) {unknown}; choose from {list(MODE_CASES)}")
     out.mkdir(parents=True, exist_ok=True)
+    names = {Path(path): Sequence.open(path).name for path in sequences}
+    tasks = [(f"{name}/{mode}/{case}", (path, mode, case, model, out / "runs" / name / mode / case, cfg.seed))
+             for path, name in names.items() for mode in cfg.modes for case in MODE_CASES[mode]]
+    done = run_tasks(executor or LocalExecutor(1), _run_case_task, tasks, what="sensitivity runs")
     rows, reused = [], 0
-    names = []
-    for path in sequences:
-        name = Sequence.open(path).name
-        names.append(name)
+    for name in names.values():
         for mode in cfg.modes:
             real = None
             for case in MODE_CASES[mode]:
-                res, was = run_case(Path(path), mode, case, model, out / "runs" / name / mode / case, cfg.seed)
+                res, was = done[f"{name}/{mode}/{case}"]
                 reused += was
                 real = res if case == "real" else real
                 ratios = {f"{k}_ratio": _ratio(res[k], real[k]) for k in METRICS}
@@ -134,8 +143,8 @@ def run_study(sequences: list[Path], model: Path | None, out: Path, cfg: Sensiti
             summary.append({"mode": mode, "case": case, **ratios})
     camera_shuffled = {s["mode"]: s["ate_rmse_m_ratio"] for s in summary
                        if s["case"] in ("thermal_shuffled", "rgb_shuffled")}
-    record = {"model": str(model), "seed": cfg.seed, "sequences": names, "runs": rows, "summary": summary,
-              "runs_reused": reused, "image_dependence": camera_shuffled}
+    record = {"model": str(model), "seed": cfg.seed, "sequences": list(names.values()), "runs": rows,
+              "summary": summary, "runs_reused": reused, "image_dependence": camera_shuffled}
     atomic.write_text(out / "sensitivity.json", json.dumps(record, indent=2, default=float) + "\n")
     atomic.write_text(out / "sensitivity.md", report_markdown(record))
     if cfg.plots:

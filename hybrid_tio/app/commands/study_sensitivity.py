@@ -5,6 +5,7 @@ from pathlib import Path
 
 import click
 
+from hybrid_tio.app.executor import executor_options, make_executor
 from hybrid_tio.core.errors import DataError
 
 
@@ -36,14 +37,20 @@ def _sequences(paths: tuple[Path, ...], split: str) -> list[Path]:
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: sensitivity.md, sensitivity.json, sensitivity.png, runs/ (the cache).")
 @click.option("--no-plots", is_flag=True, help="Skip sensitivity.png.")
-def sensitivity(paths: tuple[Path, ...], split: str, model_dir: Path | None, modes: tuple[str, ...], seed: int, out: Path, no_plots: bool) -> None:
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Runs at a time: local processes (1: this process) or the CPUs of a local Ray instance.")
+@executor_options
+def sensitivity(paths: tuple[Path, ...], split: str, model_dir: Path | None, modes: tuple[str, ...], seed: int,
+                out: Path, no_plots: bool, workers: int, executor_kind: str, ray_address: str | None) -> None:
     """Shuffled, static or missing inputs against the real ones: ATE (m) and RPE (m, deg over 1 s) ratios."""
     from hybrid_tio.eval.studies.sensitivity import SensitivityConfig, run_study
 
     seqs = _sequences(paths, split)
     if not seqs:
         raise click.UsageError("no sequence selected")
-    res = run_study(seqs, model_dir, out, SensitivityConfig(modes=list(modes), seed=seed, plots=not no_plots))
+    with make_executor(executor_kind, workers, ray_address) as ex:
+        cfg = SensitivityConfig(modes=list(modes), seed=seed, plots=not no_plots)
+        res = run_study(seqs, model_dir, out, cfg, executor=ex)
     dep = ", ".join(f"{m} {v:.2f}" for m, v in res["image_dependence"].items())
     click.echo(f"{len(seqs)} sequences, {len(res['runs'])} runs ({res['runs_reused']} reused); image dependence (shuffled / real ATE): "
                f"{dep} -> {out / 'sensitivity.md'}")
