@@ -221,7 +221,7 @@ def test_camera_chains_in_threads_write_the_same_files_as_in_processes(tmp_path,
     from hybrid_tio.sim import simulate as sim_mod
 
     cfg = _cfg(duration_s=1.0)
-    assert sim_mod.chains_in_processes()  # pytest's main process may fork
+    monkeypatch.setattr(sim_mod, "chains_in_processes", lambda: True)
     simulate_sequence(cfg, tmp_path / "procs")
     monkeypatch.setattr(sim_mod, "chains_in_processes", lambda: False)
     simulate_sequence(cfg, tmp_path / "threads")
@@ -306,3 +306,20 @@ def test_frames_are_written_losslessly(tmp_path):
     for i, im in enumerate(rgb):
         back = cv2.imread(str(tmp_path / "s" / "rgb" / "data" / f"{i}.png"), cv2.IMREAD_UNCHANGED)
         assert np.array_equal(back[..., ::-1], im)  # stored BGR
+
+
+def test_chains_fork_only_from_a_single_threaded_process():
+    import threading
+
+    from hybrid_tio.sim import simulate as sim_mod
+
+    single = threading.active_count() == 1
+    assert sim_mod.chains_in_processes() == single
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait, daemon=True)
+    helper.start()
+    try:
+        assert not sim_mod.chains_in_processes()
+    finally:
+        stop.set()
+        helper.join()

@@ -199,9 +199,11 @@ def _chain(conn: Connection, stop, scene: Scene, T_world_body: np.ndarray, t_fra
 
 
 def chains_in_processes() -> bool:
-    """Camera chains in forked processes where possible; in threads inside daemonic pool workers (which may not
-    have children) or where ``fork`` does not exist."""
-    return "fork" in mp.get_all_start_methods() and not mp.current_process().daemon
+    """Camera chains in forked processes where that is safe; in threads where ``fork`` does not exist, inside
+    daemonic pool workers (which may not have children) and in a process already running other threads (a fork
+    copies only the calling thread, and with it any lock another thread held)."""
+    return ("fork" in mp.get_all_start_methods() and not mp.current_process().daemon
+            and threading.active_count() == 1)
 
 
 def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory, clock: _Clock, cameras: list,
