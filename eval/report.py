@@ -127,7 +127,8 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, cfg: ReportConfig | 
                                                      "set a distinct 'label' in run.json")
         seen[key] = run.folder
         cell, entry, xyz = evaluate_run(run, seq.groundtruth, cfg)
-        entry.update(sequence=seq.name, platform=seq.platform, sequence_path=str(run.sequence_path))
+        entry.update(sequence=seq.name, platform=seq.platform, sequence_path=str(run.sequence_path),
+                     time_offset_s=run.record.get("time_offset_s"))
         entries.append(entry)
         by_platform.setdefault(seq.platform, {})[key] = cell
         offset = (seq.truth or {}).get("time_offset_imu_s")
@@ -152,6 +153,7 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, cfg: ReportConfig | 
                if e["platform"] == platform and "error" in e]
         if why:
             md += why + [""]
+        md += _clock_notes([e for e in entries if e["platform"] == platform])
         if cfg.plots:
             md += _plot_row(platform, table.rows, positions, seqs, out_dir)
     md += ["## Caveats", "", _ALIGN_CAVEAT[cfg.align],
@@ -165,6 +167,17 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, cfg: ReportConfig | 
     save_yaml(out_dir / "config.yaml", cfg)
     atomic.write_text(out_dir / "report.json", json.dumps(report, indent=2))
     return report
+
+
+def _clock_notes(entries: list[dict]) -> list[str]:
+    """Which runs moved their IMU onto the camera clock (``run.json`` ``time_offset_s``, ``factors/clock.py``),
+    as Markdown lines; none when no run applied an offset."""
+    used = [f"{e['sequence']} / {e['method']}: {e['time_offset_s']:+.3f} s" for e in entries
+            if isinstance(e.get("time_offset_s"), (int, float)) and e["time_offset_s"] != 0.0]
+    if not used:
+        return []
+    return ["Camera-IMU clock offset applied (run.json `time_offset_s`; other runs used the raw IMU clock):", "",
+            *(f"- {u}" for u in used), ""]
 
 
 def _plot_row(platform: str, rows: list[str], positions: dict, seqs: dict[Path, Sequence], out_dir: Path) -> list[str]:

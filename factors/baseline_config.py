@@ -5,7 +5,9 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
+from typing import Literal
 
 from hybrid_tio.core.config_tree import positive, require
 from hybrid_tio.factors.graph_config import StandstillConfig
@@ -32,6 +34,26 @@ class StaticInitConfig:
 
 
 @dataclass
+class ClockConfig:
+    """The clock the output poses are on (``factors/clock.py``): the camera's, as the graph's and the ground truth's."""
+
+    offset: Literal["auto", "none"] | float = "auto"
+    """Body-IMU clock offset (recorded IMU stamp = camera time + offset): auto: estimated from thermal-image
+    rotations vs the gyro as in the graph (0 when the motion leaves it unobservable); none: the raw IMU
+    clock; a number: that offset, s."""
+    foot_offset: Literal["body"] | float = "body"
+    """Foot-IMU clock offset: body: the body IMU's clock (docs/format.md), or the foot IMU's own, s."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` for a value that is neither a keyword nor a finite number of seconds."""
+        require(self, where, [
+            (name, value in keywords or (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                         and math.isfinite(value)), f"must be {' or '.join(keywords)} or finite s")
+            for name, value, keywords in (("offset", self.offset, ("auto", "none")),
+                                          ("foot_offset", self.foot_offset, ("body",)))])
+
+
+@dataclass
 class StrapdownConfig:
     """IMU-only strapdown integration (``--mode imu``)."""
 
@@ -39,6 +61,8 @@ class StrapdownConfig:
     """Static initialisation (roll, pitch and gyro bias from the first still window; yaw = 0)."""
     output_rate_hz: float = 50.0
     """Rate of the output trajectory, Hz."""
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    """Camera-IMU clock offset applied before estimation: poses come out on the camera clock."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -83,6 +107,8 @@ class ZuptConfig:
     """Static initialisation of the foot IMU (the foot stands still before the first step)."""
     output_rate_hz: float = 50.0
     """Rate of the output trajectory (the foot track, INS heading), Hz."""
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    """Camera-IMU clock offset applied before estimation: poses come out on the camera clock."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -105,6 +131,8 @@ class WheelImuConfig:
     """Static initialisation (gyro bias and base tilt check)."""
     output_rate_hz: float = 50.0
     """Rate of the output trajectory, Hz."""
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    """Camera-IMU clock offset applied before estimation: poses come out on the camera clock."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -207,6 +235,8 @@ class VioConfig:
     standstill: StandstillConfig = field(default_factory=StandstillConfig)
     """Zero-velocity prior + no-motion factor on still keyframe intervals (as Kimera-VIO), shared
     with the graph mode."""
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    """Camera-IMU clock offset applied before estimation: poses come out on the camera clock."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""

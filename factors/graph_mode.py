@@ -30,10 +30,10 @@ from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.relpose import RelativePose, read_measurements
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
+from hybrid_tio.factors.clock import camera_clock_offset, offset_event
 from hybrid_tio.factors.graph.fusion import FusionResult, fuse
 from hybrid_tio.factors.graph.propagation import imu_rate_poses
 from hybrid_tio.factors.graph_config import GraphConfig, graph_config_from_params
-from hybrid_tio.factors.image_rotation import image_rotations
 from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, widen
 from hybrid_tio.factors.oracle import oracle_relative_poses, parse_oracle_sigmas
 from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, shift_imu
@@ -94,24 +94,19 @@ def _time_offset(seq: Sequence, meas: list[RelativePose], from_images: OffsetEst
                  cfg: GraphConfig) -> tuple[float, RunEvent]:
     """The camera-IMU offset (s) to apply and its event: fixed, from the images, or from the measurements
     when the images leave it unobservable."""
-    t_first = ns_to_s(int(seq.thermal.stamps_ns[0]))
     if cfg.time_offset.mode == "fixed":
-        value = cfg.time_offset.value_s
-        return value, event(EventType.TIME_OFFSET, t_first, offset_s=value, mode="fixed")
+        return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed")
     est, used_source = from_images, "images"
     if est is None or not est.observable:
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
-    return est.offset_s, event(EventType.TIME_OFFSET, t_first, offset_s=est.offset_s, observable=est.observable,
-                               contrast=est.contrast, separation=est.separation, used=est.used, mode="estimate",
-                               source=used_source)
+    return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source)
 
 
 def _offset_from_images(seq: Sequence, cfg: GraphConfig) -> OffsetEstimate | None:
     """The offset from thermal-image rotations vs the gyro, when the config asks for it (before the network runs)."""
     if cfg.time_offset.mode != "estimate" or cfg.time_offset.source != "images":
         return None
-    return estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg.time_offset,
-                                min_turning=cfg.time_offset.min_turning_windows)
+    return camera_clock_offset(seq, cfg.time_offset)
 
 
 def _timing_info(res: FusionResult) -> dict[str, float | None]:

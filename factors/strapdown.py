@@ -20,6 +20,7 @@ from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import SATURATION_FRACTION, ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.baseline_config import StaticInitConfig, StrapdownConfig
+from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
 
 
@@ -131,11 +132,14 @@ def integrate(imu: ImuData, init: StaticInit, out_ns: np.ndarray) -> tuple[np.nd
 def estimate_imu(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     """IMU-only strapdown of the body IMU from a static start (roll, pitch, gyro bias)."""
     cfg = with_overrides(StrapdownConfig(), opts.params)
+    clock = on_camera_clock(seq, cfg.clock)
+    seq = clock.seq
     init = static_init(seq.imu, seq.sensors.imu, cfg.init, str(seq.root / "imu" / "data.csv"))
     out_ns = output_stamps(int(seq.imu.stamps_ns[init.index]), int(seq.imu.stamps_ns[-1]), cfg.output_rate_hz)
     ts, Rs, ps = integrate(seq.imu, init, out_ns)
     poses = np.stack([make_T(R, p) for R, p in zip(Rs, ps)])
     events = saturation_events(seq.imu, seq.sensors.imu, "imu")
-    events.append(static_init_event(init, seq.imu))
+    events += [static_init_event(init, seq.imu), clock.event]
     traj = Trajectory(ns_to_s(ts), poses)
-    return EstimatorOutput(traj, "ok", events, info={"estimator": "strapdown", "imu_samples": len(seq.imu)}, config=cfg)
+    info = {"estimator": "strapdown", "imu_samples": len(seq.imu), **clock.info()}
+    return EstimatorOutput(traj, "ok", events, info=info, config=cfg)

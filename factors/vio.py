@@ -42,6 +42,7 @@ from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.core.sequence import ImageStream, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.baseline_config import VioConfig
+from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.factors.preintegration import LongImuGap, bias_prior_noise, integrate_window, make_preintegration_params
 from hybrid_tio.factors.standstill import imu_still_mask, standstill_factors, still_intervals
 from hybrid_tio.factors.strapdown import gyro_rotation, saturation_events, static_init, static_init_event
@@ -299,6 +300,8 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     """Monocular KLT + smart-factor VIO with IMU preintegration (see module doc)."""
     cfg = with_overrides(VioConfig(), opts.params)
     stream, cam = select_camera(seq, opts.camera)
+    clock = on_camera_clock(seq, cfg.clock)
+    seq = clock.seq
     init = static_init(seq.imu, seq.sensors.imu, cfg.init, str(seq.root / "imu" / "data.csv"))
     t_start = int(seq.imu.stamps_ns[init.index])
     t_end = int(seq.imu.stamps_ns[-1])
@@ -309,7 +312,7 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     tracker = KltTracker(cam.K, cfg.frontend)
     backend = VioBackend(seq, cam, cfg)
     events = saturation_events(seq.imu, seq.sensors.imu, "imu")
-    events.append(static_init_event(init, seq.imu))
+    events += [static_init_event(init, seq.imu), clock.event]
     monitor = LossMonitor(cfg.recover_keyframes, events)
     R_bc = cam.T_body_sensor[:3, :3]
     last_kf: int | None = None
@@ -338,5 +341,5 @@ def estimate_vio(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     traj = Trajectory(stamps, np.stack([backend.poses[k] for k in ks]), lost=lost)
     info = {"estimator": "kimera_like_vio", "camera": opts.camera, "keyframes": len(ks),
             "median_tracked": float(np.median(tracked_counts)) if tracked_counts else 0.0,
-            "lost_s": float(sum(b - a for a, b in lost))}
+            "lost_s": float(sum(b - a for a, b in lost)), **clock.info()}
     return EstimatorOutput(traj, "lost" if lost else "ok", events, info=info, config=cfg)

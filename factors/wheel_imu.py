@@ -23,6 +23,7 @@ from hybrid_tio.core.sensors import WheelSensor
 from hybrid_tio.core.sequence import ImuData, Sequence, WheelData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.baseline_config import WheelImuConfig
+from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.factors.strapdown import output_stamps, saturation_events, static_init, static_init_event
 
 
@@ -75,6 +76,8 @@ def estimate_wheel(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     if seq.wheel is None:
         raise DataError(seq.root / "wheel" / "data.csv",
                         "wheel mode needs wheel odometry (wheel/ stream) and this sequence has none")
+    clock = on_camera_clock(seq, cfg.clock)  # the wheel stream is on the camera clock already
+    seq = clock.seq
     sensor = seq.sensors.wheel or WheelSensor(rate_hz=50.0)
     imu_s = seq.sensors.imu
     init = static_init(seq.imu, imu_s, cfg.init, str(seq.root / "imu" / "data.csv"))
@@ -90,10 +93,10 @@ def estimate_wheel(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     poses = np.stack([make_T(so3_exp(np.array([0.0, 0.0, x[2]])), np.array([x[0], x[1], 0.0])) @ T_base_body
                       for x in res["x"]])
     events = saturation_events(imu, imu_s, "imu")
-    events.append(static_init_event(init, imu))
+    events += [static_init_event(init, imu), clock.event]
     if seq.platform != "robot":
         events.append(event(EventType.WARNING, ns_to_s(int(t_ns[0])),
                             message=f"wheel mode on a {seq.platform!r} sequence"))
     info = {"estimator": "wheel_gyro_ekf", "final_gyro_bias_z": float(res["x"][-1, 3]),
-            "final_yaw_sigma_rad": float(res["sigma"][-1, 2])}
+            "final_yaw_sigma_rad": float(res["sigma"][-1, 2]), **clock.info()}
     return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses), "ok", events, info=info, config=cfg)

@@ -28,6 +28,7 @@ from hybrid_tio.core.sequence import LONG_IMU_GAP_S, ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import EkfConfig, ZuptConfig
+from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.factors.strapdown import (StaticInit, mechanise_step, output_stamps, saturation_events, static_init,
                                          static_init_event)
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
@@ -127,7 +128,9 @@ def foot_sensor(seq: Sequence) -> tuple[ImuData, ImuSensor]:
 def estimate_zupt(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     """ZUPT-aided INS of the foot IMU; the trajectory is the foot's track (INS heading)."""
     cfg = with_overrides(ZuptConfig(), opts.params)
-    imu, sensor = foot_sensor(seq)
+    foot_sensor(seq)  # a missing foot IMU is reported before the clock offset is estimated
+    clock = on_camera_clock(seq, cfg.clock)
+    imu, sensor = foot_sensor(clock.seq)
     where = str(seq.root / "foot_imu" / "data.csv")
     init = static_init(imu, sensor, cfg.init, where)
     sa, sg = resolve_sigmas(cfg.detector, sensor.accel_noise_density, sensor.gyro_noise_density, sensor.rate_hz)
@@ -136,19 +139,20 @@ def estimate_zupt(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     res = run_filter(imu, sensor, zv, init, out_ns, cfg.ekf)
     poses = np.stack([make_T(R, p) for R, p in zip(res["R"], res["p"])])
     events = saturation_events(imu, sensor, "foot_imu")
-    events.append(static_init_event(init, imu))
+    events += [static_init_event(init, imu), clock.event]
     starts, ends = runs(zv)
     longest = 0.0
     for s, e in zip(starts, ends):
         t0, t1 = ns_to_s(int(imu.stamps_ns[s])), ns_to_s(int(imu.stamps_ns[e - 1]))
         longest = max(longest, t1 - t0)
-        events.append(event(EventType.ZUPT, t0, t1))  # foot-IMU clock
+        events.append(event(EventType.ZUPT, t0, t1))  # camera clock: the foot IMU's less clock.foot_offset_s
         if t1 - t0 >= LONG_STOP_S:
             events.append(event(EventType.ZUPT_LONG_STOP, t0, t1))
     lost = [(ns_to_s(a), ns_to_s(b)) for a, b in res["cuts"]]
     events += [event(EventType.IMU_GAP_CUT, a, b, "foot IMU gap: velocity restarted at 0, position and heading held")
                for a, b in lost]
     info = {"estimator": "zupt_es_ekf", "detector": cfg.detector.detector, "stance_fraction": float(zv.mean()),
-            "stance_phases": int(len(starts)), "longest_stance_s": longest, "final_yaw_sigma_rad": float(res["sigma"][-1, 8]),
-            "accel_bias": res["b_a"].tolist(), "gyro_bias": res["b_g"].tolist(), "trajectory_frame": "foot IMU (not the body)"}
+            "stance_phases": int(len(starts)), "longest_stance_s": longest,
+            "final_yaw_sigma_rad": float(res["sigma"][-1, 8]), "accel_bias": res["b_a"].tolist(),
+            "gyro_bias": res["b_g"].tolist(), "trajectory_frame": "foot IMU (not the body)", **clock.info()}
     return EstimatorOutput(Trajectory(ns_to_s(res["t_ns"]), poses, lost=lost), "ok", events, info=info, config=cfg)

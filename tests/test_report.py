@@ -174,3 +174,17 @@ def test_floor_plan_rebuilt_from_a_simulated_sequence(tmp_path):
     xy = seq.groundtruth.positions[:, :2]
     assert np.all(xy > lo) and np.all(xy < hi)  # the walk happens inside the building
     assert floor_plan(Sequence.open(_sequence(tmp_path, "plain", "handheld"))) is None  # no simulator record
+
+
+def test_the_report_names_the_runs_that_moved_onto_the_camera_clock(tmp_path):
+    a = _sequence(tmp_path / "seqs", "seqA", "handheld", truth={"time_offset_imu_s": 1.5})
+    r = tmp_path / "runs"
+    _run(r / "zupt", "zupt", a, time_offset_s=1.4981)
+    _run(r / "imu", "imu", a, time_offset_s=0.0)
+    _run(r / "deeptio", "end2end", a)
+    report = build_report(r, tmp_path / "out", ReportConfig(plots=False))
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "- seqA / ZUPT-INS: +1.498 s" in md
+    assert "IMU only:" not in md and "DeepTIO:" not in md
+    assert {e["method"]: e["time_offset_s"] for e in report["runs"]} == {"ZUPT-INS": 1.4981, "IMU only": 0.0,
+                                                                          "DeepTIO": None}

@@ -1,0 +1,88 @@
+"""The camera clock shared by the baselines: config values, exact shifts, and zupt on a misaligned simulated walk."""
+import json
+
+import numpy as np
+import pytest
+
+from hybrid_tio.core.config_tree import with_overrides
+from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.core.events import EventType
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.trajectory import read_tum
+from hybrid_tio.factors.baseline_config import ClockConfig, ZuptConfig
+from hybrid_tio.factors.clock import on_camera_clock
+from hybrid_tio.factors.time_offset import shift_imu
+from tests.support.sequences import write_tiny_sequence
+
+
+@pytest.mark.parametrize("key,value", [("clock.offset", "sometimes"), ("clock.offset", ".nan"),
+                                       ("clock.foot_offset", "auto"), ("clock.offset", "true")])
+def test_clock_values_other_than_keywords_or_finite_seconds_are_config_errors(key, value):
+    with pytest.raises(ConfigError, match=key.split(".")[1]):
+        with_overrides(ZuptConfig(), {key: value})
+
+
+def test_clock_accepts_keywords_and_seconds_from_the_command_line():
+    cfg = with_overrides(ZuptConfig(), {"clock.offset": "-0.75", "clock.foot_offset": "2"})
+    assert cfg.clock.offset == -0.75 and cfg.clock.foot_offset == 2
+    assert with_overrides(ZuptConfig(), {"clock.offset": "none"}).clock.offset == "none"
+
+
+def test_fixed_offsets_shift_body_and_foot_imu_by_exactly_their_nanoseconds(tmp_path):
+    seq = Sequence.open(write_tiny_sequence(tmp_path / "s"))
+    seq.foot_imu = shift_imu(seq.imu, -0.5)  # a foot IMU on a clock 0.5 s behind the body's raw one
+    raw_body, raw_foot = seq.imu.stamps_ns.copy(), seq.foot_imu.stamps_ns.copy()
+    same = on_camera_clock(seq, ClockConfig(offset=0.25))
+    np.testing.assert_array_equal(same.seq.imu.stamps_ns, raw_body - 250_000_000)
+    np.testing.assert_array_equal(same.seq.foot_imu.stamps_ns, raw_foot - 250_000_000)
+    own = on_camera_clock(seq, ClockConfig(offset=0.25, foot_offset=-0.1))
+    np.testing.assert_array_equal(own.seq.foot_imu.stamps_ns, raw_foot + 100_000_000)
+    assert own.info() == {"time_offset_s": 0.25, "time_offset_observable": None, "foot_time_offset_s": -0.1}
+    assert own.event.type is EventType.TIME_OFFSET and own.event.details["mode"] == "fixed"
+    np.testing.assert_array_equal(seq.imu.stamps_ns, raw_body)  # the input is left as read
+    none = on_camera_clock(seq, ClockConfig(offset="none"))
+    np.testing.assert_array_equal(none.seq.imu.stamps_ns, raw_body)
+    assert none.event.details == {"offset_s": 0.0, "mode": "none", "foot_offset_s": 0.0}
+
+
+def test_auto_on_a_still_sequence_is_unobservable_and_applies_nothing(tmp_path):
+    seq = Sequence.open(write_tiny_sequence(tmp_path / "s", n_frames=12))
+    clock = on_camera_clock(seq, ClockConfig())
+    assert clock.observable is False and clock.offset_s == 0.0
+    np.testing.assert_array_equal(clock.seq.imu.stamps_ns, seq.imu.stamps_ns)
+    assert clock.event.details["source"] == "images" and clock.event.details["observable"] is False
+
+
+@pytest.fixture(scope="module")
+def offset_walk(tmp_path_factory):
+    from hybrid_tio.sim.config import SimConfig
+    from hybrid_tio.sim.simulate import simulate_sequence
+
+    out = tmp_path_factory.mktemp("walk") / "walk"
+    return simulate_sequence(SimConfig(scenario="library", duration_s=28.0, seed=3, time_offset_imu_s=1.5), out,
+                             progress=False)
+
+
+@pytest.mark.slow
+def test_zupt_on_a_misaligned_walk_moves_onto_the_camera_clock_and_its_ate_drops(offset_walk, tmp_path):
+    """The estimated offset (~1.5 s) is what run.json and its time_offset event record, the output stamps
+    move by exactly it, and against ground truth the error drops versus the raw clock."""
+    from hybrid_tio.app.runner import RunOptions, run
+    from hybrid_tio.eval.metrics import evaluate_result
+
+    gt = Sequence.open(offset_walk).groundtruth
+    rec, traj, ate = {}, {}, {}
+    for name in ("none", "auto"):
+        rec[name] = run("zupt", offset_walk, tmp_path / name, RunOptions(params={"clock.offset": name}))
+        traj[name] = read_tum(tmp_path / name / "trajectory.tum")
+        ate[name] = evaluate_result(gt, traj[name]).summary()["ate_rmse_m"]
+    on_disk = json.loads((tmp_path / "auto" / "run.json").read_text())
+    offset = on_disk["time_offset_s"]
+    assert offset == pytest.approx(1.5, abs=0.03) and on_disk["time_offset_observable"] is True
+    assert on_disk["foot_time_offset_s"] == offset
+    (ev,) = [e for e in on_disk["events"] if e["type"] == "time_offset"]
+    assert ev["offset_s"] == offset and ev["source"] == "images"
+    assert rec["none"]["time_offset_s"] == 0.0 and rec["none"]["time_offset_observable"] is None
+    assert len(traj["auto"].stamps_s) == len(traj["none"].stamps_s)
+    np.testing.assert_allclose(traj["none"].stamps_s - traj["auto"].stamps_s, offset, atol=1e-6)
+    assert ate["auto"] < 0.7 * ate["none"]
