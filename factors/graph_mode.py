@@ -91,13 +91,15 @@ def _nuc_freezes(seq: Sequence, meas: list[RelativePose],
 
 
 def _time_offset(seq: Sequence, meas: list[RelativePose], from_images: OffsetEstimate | None,
-                 cfg: GraphConfig) -> tuple[float, RunEvent]:
+                 cfg: GraphConfig, imu_free: bool) -> tuple[float, RunEvent]:
     """The camera-IMU offset (s) to apply and its event: fixed, from the images, or from the measurements
-    when the images leave it unobservable."""
+    when the images leave it unobservable and the measurements do not read the IMU (``imu_free``: the
+    oracle). The network's rotations follow the IMU clock, so they always 'find' an offset near 0: a 12 s
+    walk with +1.2 s gave -0.007 s, marked observable; without the images the offset stays unobservable."""
     if cfg.time_offset.mode == "fixed":
         return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed")
     est, used_source = from_images, "images"
-    if est is None or not est.observable:
+    if (est is None or not est.observable) and (imu_free or est is None):
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
     return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source)
 
@@ -142,7 +144,7 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         net_seq.imu = shift_imu(seq.imu, from_images.offset_s)
     meas, events, source = measurement_source(net_seq, opts, cfg)
     meas, nuc_events = _nuc_freezes(seq, meas, cfg)
-    offset, offset_event = _time_offset(seq, meas, from_images, cfg)
+    offset, offset_event = _time_offset(seq, meas, from_images, cfg, imu_free=opts.oracle is not None)
     events += [*nuc_events, offset_event]
     imu = shift_imu(seq.imu, offset)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None
