@@ -10,6 +10,7 @@
 Draws come from the generator the caller passes (derived from the seed, stage, epoch and step), so a
 resumed run repeats an uninterrupted one.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

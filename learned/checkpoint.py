@@ -4,6 +4,7 @@ A weights file carries ``model_config`` (the ``ModelConfig`` tree as JSON) in it
 checks the file against the model it is loaded into: input size, missing/unexpected tensors and
 shapes; any mismatch is a ``DataError`` naming the file and the difference.
 """
+
 from __future__ import annotations
 
 import json
@@ -67,10 +68,16 @@ def check_state(path: Path, model: nn.Module, state: dict[str, torch.Tensor]) ->
     missing = sorted(set(want) - set(state))
     extra = sorted(set(state) - set(want))
     if missing or extra:
-        raise DataError(path, f"checkpoint does not match the model: missing {missing[:5]}{'...' if len(missing) > 5 else ''}, unexpected {extra[:5]}{'...' if len(extra) > 5 else ''}")
+        raise DataError(
+            path,
+            f"checkpoint does not match the model: missing {missing[:5]}{'...' if len(missing) > 5 else ''}, "
+            f"unexpected {extra[:5]}{'...' if len(extra) > 5 else ''}",
+        )
     for k, v in want.items():
         if tuple(state[k].shape) != tuple(v.shape):
-            raise DataError(path, f"checkpoint tensor {k} has shape {tuple(state[k].shape)}, the model needs {tuple(v.shape)}")
+            raise DataError(
+                path, f"checkpoint tensor {k} has shape {tuple(state[k].shape)}, the model needs {tuple(v.shape)}"
+            )
 
 
 def load_weights(path: str | Path, model: nn.Module, cfg: ModelConfig) -> dict[str, Any]:
@@ -79,7 +86,11 @@ def load_weights(path: str | Path, model: nn.Module, cfg: ModelConfig) -> dict[s
     state, meta = _read(path)
     saved = _config_from_meta(path, meta)
     if (saved.width, saved.height) != (cfg.width, cfg.height):
-        raise DataError(path, f"checkpoint was trained for input {saved.width}x{saved.height} px but the model is built for {cfg.width}x{cfg.height} px")
+        raise DataError(
+            path,
+            f"checkpoint was trained for input {saved.width}x{saved.height} px "
+            f"but the model is built for {cfg.width}x{cfg.height} px",
+        )
     check_state(path, model, state)
     model.load_state_dict(state)
     return meta
@@ -97,15 +108,27 @@ def _flatten_optim(sd: dict) -> tuple[dict[str, torch.Tensor], dict]:
     return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
 
 
-def save_train_state(path: str | Path, models: dict[str, nn.Module], optimizer: torch.optim.Optimizer, scheduler: Any, meta: dict[str, Any]) -> None:
+def save_train_state(
+    path: str | Path,
+    models: dict[str, nn.Module],
+    optimizer: torch.optim.Optimizer,
+    scheduler: Any,
+    meta: dict[str, Any],
+) -> None:
     """Resumable state: several models' weights, optimizer and LR-scheduler state, and ``meta`` (epoch ...)."""
     tensors = {f"model/{name}/{k}": v for name, m in models.items() for k, v in m.state_dict().items()}
     opt_tensors, opt_meta = _flatten_optim(optimizer.state_dict())
     tensors.update(opt_tensors)
-    _save(Path(path), tensors, {"kind": "train_state", "optim": opt_meta, "scheduler": scheduler.state_dict() if scheduler else None, **meta})
+    _save(
+        Path(path),
+        tensors,
+        {"kind": "train_state", "optim": opt_meta, "scheduler": scheduler.state_dict() if scheduler else None, **meta},
+    )
 
 
-def load_train_state(path: str | Path, models: dict[str, nn.Module], optimizer: torch.optim.Optimizer, scheduler: Any) -> dict[str, Any]:
+def load_train_state(
+    path: str | Path, models: dict[str, nn.Module], optimizer: torch.optim.Optimizer, scheduler: Any
+) -> dict[str, Any]:
     """Restore what ``save_train_state`` wrote into freshly built objects; returns the metadata."""
     path = Path(path)
     tensors, meta = _read(path)
@@ -113,7 +136,7 @@ def load_train_state(path: str | Path, models: dict[str, nn.Module], optimizer: 
         raise DataError(path, "not a training-state checkpoint")
     for name, m in models.items():
         pre = f"model/{name}/"
-        state = {k[len(pre):]: v for k, v in tensors.items() if k.startswith(pre)}
+        state = {k[len(pre) :]: v for k, v in tensors.items() if k.startswith(pre)}
         check_state(path, m, state)
         m.load_state_dict(state)
     om = meta["optim"]

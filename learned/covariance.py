@@ -6,6 +6,7 @@ Network space: the label vector ``y = [t (m), euler (rad)]`` of the thermal came
 ``[log_sigma_min, log_sigma_max]`` (so Sigma can never become singular or infinite) and 15 free
 off-diagonal entries, row-major over the strict lower triangle.
 """
+
 from __future__ import annotations
 
 import numpy as np

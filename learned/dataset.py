@@ -8,6 +8,7 @@ Frames are sub-sampled by a stride chosen from the camera rate so that pairs are
 * labels from ground truth interpolated at the two frame stamps (``hybrid_tio.learned.labels``).
 A training sample is a cut of ``cut_length`` consecutive pairs (paper: 8).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -56,12 +57,19 @@ class SequenceData:
     def __init__(self, seq: Sequence, width: int, height: int, need_rgb: bool = False):
         cam = seq.sensors.thermal
         if (cam.width, cam.height) != (width, height):
-            raise DataError(seq.root / "sequence.yaml", f"thermal images are {cam.width}x{cam.height} px but the model input is {width}x{height} px")
+            raise DataError(
+                seq.root / "sequence.yaml",
+                f"thermal images are {cam.width}x{cam.height} px but the model input is {width}x{height} px",
+            )
         if need_rgb:
             if seq.rgb is None or seq.sensors.rgb is None:
                 raise DataError(seq.root / "sequence.yaml", "the teacher and hallucination stages need an rgb/ stream")
             if (seq.sensors.rgb.width, seq.sensors.rgb.height) != (width, height):
-                raise DataError(seq.root / "sequence.yaml", f"rgb images are {seq.sensors.rgb.width}x{seq.sensors.rgb.height} px but the model input is {width}x{height} px")
+                raise DataError(
+                    seq.root / "sequence.yaml",
+                    f"rgb images are {seq.sensors.rgb.width}x{seq.sensors.rgb.height} px "
+                    f"but the model input is {width}x{height} px",
+                )
         self.seq = seq
         self.stamps_ns = seq.thermal.stamps_ns
         self._thermal: dict[int, np.ndarray] = {}
@@ -119,7 +127,9 @@ class Batch:
 class PairDataset:
     """Cuts over a list of sequences, with batch assembly."""
 
-    def __init__(self, seqs: list[Sequence], width: int, height: int, imu_samples: int, cfg: DataConfig, need_rgb: bool = False):
+    def __init__(
+        self, seqs: list[Sequence], width: int, height: int, imu_samples: int, cfg: DataConfig, need_rgb: bool = False
+    ):
         if not seqs:
             raise ValueError("no sequences given")
         self.data = [SequenceData(s, width, height, need_rgb) for s in seqs]
@@ -142,7 +152,7 @@ class PairDataset:
                     continue
                 start = int(rng.integers(0, min(L, n_pairs - L + 1)))
                 for j in range(start, n_pairs - L + 1, L):
-                    cuts.append(Cut(si, chain[j:j + L + 1]))
+                    cuts.append(Cut(si, chain[j : j + L + 1]))
         order = rng.permutation(len(cuts))
         return [cuts[i] for i in order]
 
@@ -153,7 +163,7 @@ class PairDataset:
         for si, strides in enumerate(self.strides):
             for s in strides:
                 chain = self.data[si].chain(s)
-                out += [Cut(si, chain[j:j + L + 1]) for j in range(0, len(chain) - L, L)]
+                out += [Cut(si, chain[j : j + L + 1]) for j in range(0, len(chain) - L, L)]
         return out
 
     def _pair_labels(self, si: int, i0: int, i1: int, camera: str) -> np.ndarray:
@@ -165,18 +175,31 @@ class PairDataset:
             T_bc = (seq.sensors.rgb if camera == "rgb" else seq.sensors.thermal).T_body_sensor
             t = ns_to_s(d.stamps_ns[[i0, i1]])
             if t[0] < gt.stamps_s[0] - 1e-9 or t[1] > gt.stamps_s[-1] + 1e-9:
-                raise DataError(seq.root / "groundtruth.tum", "ground truth does not cover the frame stamps", t_ns=int(d.stamps_ns[i0]))
+                raise DataError(
+                    seq.root / "groundtruth.tum",
+                    "ground truth does not cover the frame stamps",
+                    t_ns=int(d.stamps_ns[i0]),
+                )
             self._labels[key] = labels_between(gt, t[:1], t[1:], T_bc)[0]
         return self._labels[key]
 
     def raw_imu_windows(self, cuts: list[Cut]) -> np.ndarray:
         """Unnormalised IMU windows (M, samples, 7) of all pairs of ``cuts`` (for statistics)."""
-        out = [imu_window(self.data[c.seq].seq.imu, int(self.data[c.seq].stamps_ns[a]), int(self.data[c.seq].stamps_ns[b]), self.imu_samples)
-               for c in cuts for a, b in zip(c.frames[:-1], c.frames[1:])]
+        out = [
+            imu_window(
+                self.data[c.seq].seq.imu,
+                int(self.data[c.seq].stamps_ns[a]),
+                int(self.data[c.seq].stamps_ns[b]),
+                self.imu_samples,
+            )
+            for c in cuts
+            for a, b in zip(c.frames[:-1], c.frames[1:])
+        ]
         return np.stack(out)
 
-    def batch(self, cuts: list[Cut], norm: Normalisation, labels: bool = True,
-              imu_shift_ns: np.ndarray | None = None) -> Batch:
+    def batch(
+        self, cuts: list[Cut], norm: Normalisation, labels: bool = True, imu_shift_ns: np.ndarray | None = None
+    ) -> Batch:
         """Assemble normalised inputs (and labels) for ``cuts``; ``imu_shift_ns[j]`` (ns) moves the IMU
         windows of cut j along the IMU clock (clock-offset augmentation; labels stay on the frames)."""
         th, imu, ys, rgb, ysr = [], [], [], [], []
@@ -185,14 +208,33 @@ class PairDataset:
             frames = norm.thermal(np.stack([d.thermal(int(i)) for i in c.frames]))
             th.append(np.stack([frames[:-1], frames[1:]], axis=1))
             st = d.stamps_ns + (0 if imu_shift_ns is None else int(imu_shift_ns[j]))
-            w = np.stack([imu_window(d.seq.imu, int(st[a]), int(st[b]), self.imu_samples) for a, b in zip(c.frames[:-1], c.frames[1:])])
+            w = np.stack(
+                [
+                    imu_window(d.seq.imu, int(st[a]), int(st[b]), self.imu_samples)
+                    for a, b in zip(c.frames[:-1], c.frames[1:])
+                ]
+            )
             imu.append(norm.imu(w))
             if labels:
-                ys.append(np.stack([self._pair_labels(c.seq, int(a), int(b), "thermal") for a, b in zip(c.frames[:-1], c.frames[1:])]))
+                ys.append(
+                    np.stack(
+                        [
+                            self._pair_labels(c.seq, int(a), int(b), "thermal")
+                            for a, b in zip(c.frames[:-1], c.frames[1:])
+                        ]
+                    )
+                )
             if self.need_rgb:
                 r = norm.rgb(np.stack([d.rgb(int(i)) for i in c.frames]))
                 rgb.append(np.concatenate([r[:-1], r[1:]], axis=1))
                 if labels:
-                    ysr.append(np.stack([self._pair_labels(c.seq, int(a), int(b), "rgb") for a, b in zip(c.frames[:-1], c.frames[1:])]))
+                    ysr.append(
+                        np.stack(
+                            [
+                                self._pair_labels(c.seq, int(a), int(b), "rgb")
+                                for a, b in zip(c.frames[:-1], c.frames[1:])
+                            ]
+                        )
+                    )
         f32 = lambda xs: np.stack(xs).astype(np.float32) if xs else None  # noqa: E731
         return Batch(f32(th), f32(imu), f32(ys) if labels else None, f32(rgb), f32(ysr))

@@ -1,4 +1,5 @@
 """Feature encoders: FlowNetSimple through conv6 on an image pair, grid average pooling, IMU LSTM."""
+
 from __future__ import annotations
 
 import math

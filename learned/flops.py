@@ -1,4 +1,5 @@
 """Analytic operation count of one forward pass per frame pair (multiply-adds x 2)."""
+
 from __future__ import annotations
 
 import torch

@@ -12,6 +12,7 @@ FlowNet's level weights. Only the encoder weights are kept (``flow.safetensors``
 Ψ_T, Ψ_H and the teacher's Ψ_V. Frames are normalised per pair (mean/std of the pair), since
 training-split statistics do not exist yet at this stage.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -52,7 +53,9 @@ class FlowPretrainConfig:
     """Pairs per step."""
 
 
-def render_flow_pairs(cfg: FlowPretrainConfig, width: int, height: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def render_flow_pairs(
+    cfg: FlowPretrainConfig, width: int, height: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pairs (M, 2, H, W) float32 normalised, flow (M, 2, H, W) px, valid (M, 1, H, W) float32)."""
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.flow import flow_between
@@ -65,7 +68,9 @@ def render_flow_pairs(cfg: FlowPretrainConfig, width: int, height: int, seed: in
     pairs, flows, valids = [], [], []
     for k, scenario in enumerate(cfg.scenarios):
         s = FLOW_SEED_BASE + 1000 * seed + k
-        sim = SimConfig(scenario=scenario, seed=s, cameras=dataclasses.replace(CameraRigConfig(), width=width, height=height))
+        sim = SimConfig(
+            scenario=scenario, seed=s, cameras=dataclasses.replace(CameraRigConfig(), width=width, height=height)
+        )
         rng = np.random.default_rng(s)
         duration = 1.0 + cfg.pairs_per_scene * cfg.spacing_s
         scene = build_scene(scenario, rng, sim.scene)
@@ -76,7 +81,10 @@ def render_flow_pairs(cfg: FlowPretrainConfig, width: int, height: int, seed: in
         for i in range(cfg.pairs_per_scene):
             t0 = 0.5 + i * cfg.spacing_s
             T0, T1 = (P @ sensor.T_body_sensor for P in body.poses(np.array([t0, t0 + cfg.gap_s])))
-            imgs = [camera.render(t, cast(scene, T, sensor.K, width, height, t), scene, 0.0).astype(np.float32) for t, T in ((t0, T0), (t0 + cfg.gap_s, T1))]
+            imgs = [
+                camera.render(t, cast(scene, T, sensor.K, width, height, t), scene, 0.0).astype(np.float32)
+                for t, T in ((t0, T0), (t0 + cfg.gap_s, T1))
+            ]
             flow, valid = flow_between(scene, T0, T1, sensor.K, width, height, t0)
             pair = np.stack(imgs)
             pairs.append((pair - pair.mean()) / max(float(pair.std()), 1.0))
@@ -116,8 +124,14 @@ def multiscale_epe(preds: list[torch.Tensor], flow: torch.Tensor, valid: torch.T
     return loss
 
 
-def pretrain_encoder(encoder: FlowNetSEncoder, channels: list[int], data: tuple[np.ndarray, np.ndarray, np.ndarray],
-                     cfg: FlowPretrainConfig, seed: int, on_epoch=None) -> list[float]:
+def pretrain_encoder(
+    encoder: FlowNetSEncoder,
+    channels: list[int],
+    data: tuple[np.ndarray, np.ndarray, np.ndarray],
+    cfg: FlowPretrainConfig,
+    seed: int,
+    on_epoch=None,
+) -> list[float]:
     """Train ``encoder`` (+ throw-away heads) on flow pairs; returns the mean loss of each epoch."""
     pairs, flow, valid = (torch.from_numpy(a) for a in data)
     torch.manual_seed(seed)
@@ -128,7 +142,7 @@ def pretrain_encoder(encoder: FlowNetSEncoder, channels: list[int], data: tuple[
         order = torch.from_numpy(np.random.default_rng([seed, epoch]).permutation(len(pairs)))
         ep = []
         for k in range(0, len(order) - cfg.batch + 1, cfg.batch):
-            idx = order[k:k + cfg.batch]
+            idx = order[k : k + cfg.batch]
             x = pairs[idx].repeat_interleave(3, dim=1)
             loss = multiscale_epe(heads(encoder, x), flow[idx], valid[idx])
             opt.zero_grad(set_to_none=True)

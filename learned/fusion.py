@@ -1,4 +1,5 @@
 """Fusion of the modality features: selective (soft-mask) fusion or plain concatenation."""
+
 from __future__ import annotations
 
 import torch

@@ -1,4 +1,5 @@
 """Size and cost of a network preset/variant: what ``hybrid-tio model-info`` prints."""
+
 from __future__ import annotations
 
 import torch
@@ -13,4 +14,8 @@ def model_info(cfg: ModelConfig, teacher: bool = False) -> dict:
     model = build(cfg, teacher=teacher).eval()
     x = torch.zeros(1, 1, 6 if teacher else 2, cfg.height, cfg.width)
     imu = torch.zeros(1, 1, cfg.imu_samples, 7)
-    return {"params": count_params(model), "gflop_per_frame": round(gflop_per_pair(model, x, imu), 4), "input_size": [cfg.width, cfg.height]}
+    return {
+        "params": count_params(model),
+        "gflop_per_frame": round(gflop_per_pair(model, x, imu), 4),
+        "input_size": [cfg.width, cfg.height],
+    }

@@ -5,6 +5,7 @@ at k-1, metres; rotation as Euler ``[roll, pitch, yaw]`` with ``R = Rz(yaw) Ry(p
 radians. Labels are relative rotations between frames about 0.2 s apart, so they stay far from the
 +-180 deg wrap and the +-90 deg pitch singularity however far the platform has turned in total.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -6,6 +6,7 @@ loss is ``H_1(t) + alpha s^2 H_{1/s}(r)`` with ``s = 180/pi``, i.e. a rotation w
 ``0.001 * s^2 ~ 3.283`` and a rotation Huber threshold of 1 deg = 0.01745 rad: exactly the paper's
 loss, evaluated on radians. ``PoseLossConfig`` defaults to that.
 """
+
 from __future__ import annotations
 
 import math
@@ -43,7 +44,9 @@ def pose_loss(t_hat: torch.Tensor, r_hat: torch.Tensor, y: torch.Tensor, cfg: Po
     return (lt + cfg.rot_weight * lr).mean()
 
 
-def hallucination_loss(a_h: torch.Tensor, a_v: torch.Tensor, kind: Literal["huber", "l2"] = "huber", delta: float = 1.0) -> torch.Tensor:
+def hallucination_loss(
+    a_h: torch.Tensor, a_v: torch.Tensor, kind: Literal["huber", "l2"] = "huber", delta: float = 1.0
+) -> torch.Tensor:
     """Paper eq. (5): discrepancy between hallucinated and (frozen) teacher visual features.
 
     ``huber``: Huber (delta = 1) on each feature's error, summed over features, averaged over pairs;

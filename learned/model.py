@@ -9,6 +9,7 @@ Inputs (all normalised by ``hybrid_tio.learned.normalisation``):
 Outputs per pair: ``t`` (m) and ``r`` (Euler rad) of the thermal (or RGB) camera's relative pose
 ``T_{k-1}^-1 T_k``, and the Cholesky factor ``L`` of its covariance in ``[t, euler]`` space.
 """
+
 from __future__ import annotations
 
 import torch
@@ -57,7 +58,9 @@ class VisualBranch(nn.Module):
 
 def _check_input(cfg: ModelConfig, x: torch.Tensor, what: str) -> None:
     if x.shape[-1] != cfg.width or x.shape[-2] != cfg.height:
-        raise ValueError(f"{what} input is {x.shape[-1]}x{x.shape[-2]} px but the model was built for {cfg.width}x{cfg.height} px")
+        raise ValueError(
+            f"{what} input is {x.shape[-1]}x{x.shape[-2]} px but the model was built for {cfg.width}x{cfg.height} px"
+        )
 
 
 class DeepTIO(nn.Module):
@@ -77,9 +80,13 @@ class DeepTIO(nn.Module):
             if branch is not None:
                 dims.append(branch.out_dim)
         self.fusion = SelectiveFusion(dims) if v.selective else ConcatFusion(dims)
-        self.regressor = PoseRegressor(self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout)
+        self.regressor = PoseRegressor(
+            self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout
+        )
 
-    def forward(self, thermal: torch.Tensor, imu: torch.Tensor, state: LstmState | None = None) -> dict[str, torch.Tensor | LstmState]:
+    def forward(
+        self, thermal: torch.Tensor, imu: torch.Tensor, state: LstmState | None = None
+    ) -> dict[str, torch.Tensor | LstmState]:
         """See the module docstring. Returns t, r, L, log_diag, masks, a_H_teacher_grid, state."""
         _check_input(self.cfg, thermal, "thermal")
         N, S = thermal.shape[:2]
@@ -120,7 +127,9 @@ class VINet(nn.Module):
         self.visual = VisualBranch(cfg, cfg.encoder.pooled_rows)
         self.imu = ImuEncoder(cfg.imu_samples, cfg.imu_hidden)
         self.fusion = ConcatFusion([self.visual.out_dim, self.imu.out_dim])
-        self.regressor = PoseRegressor(self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout)
+        self.regressor = PoseRegressor(
+            self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout
+        )
 
     def visual_features(self, rgb: torch.Tensor) -> torch.Tensor:
         """a_V (N, S, d) from RGB pairs (N, S, 6, H, W)."""
@@ -128,7 +137,9 @@ class VINet(nn.Module):
         N, S = rgb.shape[:2]
         return self.visual(rgb.flatten(0, 1))[1].unflatten(0, (N, S))
 
-    def forward(self, rgb: torch.Tensor, imu: torch.Tensor, state: LstmState | None = None) -> dict[str, torch.Tensor | LstmState]:
+    def forward(
+        self, rgb: torch.Tensor, imu: torch.Tensor, state: LstmState | None = None
+    ) -> dict[str, torch.Tensor | LstmState]:
         a_v = self.visual_features(rgb)
         N, S = rgb.shape[:2]
         fused, _ = self.fusion([a_v.flatten(0, 1), standardise(self.imu(imu.flatten(0, 1)))])

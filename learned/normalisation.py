@@ -10,6 +10,7 @@ RGB: per-channel mean/std of 0..255 values. IMU: per-channel mean/std of gyro (r
 (m s^-2) and dt (s) over all training windows; a std floor keeps a constant channel (single-rate
 dt) finite: ``std >= 0.05 |mean| + 1e-6``.
 """
+
 from __future__ import annotations
 
 import json
@@ -72,8 +73,12 @@ def _floored(mean: np.ndarray, std: np.ndarray) -> np.ndarray:
     return np.maximum(std, 0.05 * np.abs(mean) + 1e-6)
 
 
-def compute(thermal_frames: list[np.ndarray], rgb_frames: list[np.ndarray], imu_windows: np.ndarray,
-            thermal_mode: ThermalMode = "global") -> Normalisation:
+def compute(
+    thermal_frames: list[np.ndarray],
+    rgb_frames: list[np.ndarray],
+    imu_windows: np.ndarray,
+    thermal_mode: ThermalMode = "global",
+) -> Normalisation:
     """Statistics from training frames (uint16 (H, W), uint8 (H, W, 3)) and windows (N, samples, 7)."""
     if not thermal_frames:
         raise ValueError("no training thermal frames to compute normalisation from")
@@ -84,8 +89,15 @@ def compute(thermal_frames: list[np.ndarray], rgb_frames: list[np.ndarray], imu_
     else:
         rgb_mean, rgb_std = np.full(3, 127.5), np.full(3, 64.0)
     w = imu_windows.reshape(-1, imu_windows.shape[-1])
-    return Normalisation(float(th.mean()), float(max(th.std(), 1.0)), rgb_mean.tolist(), rgb_std.tolist(),
-                         w.mean(0).tolist(), _floored(w.mean(0), w.std(0)).tolist(), thermal_mode)
+    return Normalisation(
+        float(th.mean()),
+        float(max(th.std(), 1.0)),
+        rgb_mean.tolist(),
+        rgb_std.tolist(),
+        w.mean(0).tolist(),
+        _floored(w.mean(0), w.std(0)).tolist(),
+        thermal_mode,
+    )
 
 
 def save(path: str | Path, norm: Normalisation) -> None:

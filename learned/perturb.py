@@ -18,6 +18,7 @@ every estimator reads the view exactly as it reads the original. Cases (``CASES`
 Randomness comes from ``seed`` only, so a view is reproducible and a frame decodes to the same pixels
 every time it is loaded.
 """
+
 from __future__ import annotations
 
 import copy
@@ -73,7 +74,12 @@ class StaticStream(ImageStream):
 
 def still_imu(imu: ImuData) -> ImuData:
     """Same stamps; gyro 0 rad/s and the specific force held at its mean (m/s^2) at every sample."""
-    return ImuData(imu.stamps_ns.copy(), np.zeros_like(imu.gyro), np.repeat(imu.accel.mean(0, keepdims=True), len(imu), 0), list(imu.gaps))
+    return ImuData(
+        imu.stamps_ns.copy(),
+        np.zeros_like(imu.gyro),
+        np.repeat(imu.accel.mean(0, keepdims=True), len(imu), 0),
+        list(imu.gaps),
+    )
 
 
 def shuffle_imu_windows(imu: ImuData, edges_ns: np.ndarray, rng: np.random.Generator) -> ImuData:
@@ -89,7 +95,7 @@ def shuffle_imu_windows(imu: ImuData, edges_ns: np.ndarray, rng: np.random.Gener
     st = imu.stamps_ns
     cut = np.searchsorted(st, edges, side="left")
     perm = rng.permutation(len(edges) - 1)
-    stamps, gyro, accel = [st[:cut[0]]], [imu.gyro[:cut[0]]], [imu.accel[:cut[0]]]
+    stamps, gyro, accel = [st[: cut[0]]], [imu.gyro[: cut[0]]], [imu.accel[: cut[0]]]
     for k, src in enumerate(perm):
         sl = slice(cut[src], cut[src + 1])
         t = st[sl] - edges[src] + edges[k]
@@ -97,15 +103,15 @@ def shuffle_imu_windows(imu: ImuData, edges_ns: np.ndarray, rng: np.random.Gener
         stamps.append(t[keep])
         gyro.append(imu.gyro[sl][keep])
         accel.append(imu.accel[sl][keep])
-    stamps.append(st[cut[-1]:])
-    gyro.append(imu.gyro[cut[-1]:])
-    accel.append(imu.accel[cut[-1]:])
+    stamps.append(st[cut[-1] :])
+    gyro.append(imu.gyro[cut[-1] :])
+    accel.append(imu.accel[cut[-1] :])
     return ImuData(np.concatenate(stamps), np.concatenate(gyro), np.concatenate(accel), [])
 
 
 def network_edges(seq: Sequence, stride: int) -> np.ndarray:
     """Stamps (ns) of the network frames 0, stride, 2 stride, ... of the thermal stream."""
-    return seq.thermal.stamps_ns[::max(1, int(stride))]
+    return seq.thermal.stamps_ns[:: max(1, int(stride))]
 
 
 def perturbed(seq: Sequence, case: str, stride: int, seed: int = 0) -> Sequence:
@@ -136,9 +142,12 @@ def perturbed(seq: Sequence, case: str, stride: int, seed: int = 0) -> Sequence:
 
 def describe(case: str) -> str:
     """One line for tables: what the case changes."""
-    return {"real": "unchanged", "thermal_shuffled": "thermal frames in random time order",
-            "thermal_static": f"first thermal frame + noise ({THERMAL_NOISE_COUNTS} counts)",
-            "rgb_shuffled": "RGB frames in random time order", "rgb_static": f"first RGB frame + noise ({RGB_NOISE_LEVELS} levels)",
-            "imu_zeroed": "IMU still: gyro 0, specific force at its mean",
-            "imu_shuffled": "IMU windows permuted across pairs"}[case]
-
+    return {
+        "real": "unchanged",
+        "thermal_shuffled": "thermal frames in random time order",
+        "thermal_static": f"first thermal frame + noise ({THERMAL_NOISE_COUNTS} counts)",
+        "rgb_shuffled": "RGB frames in random time order",
+        "rgb_static": f"first RGB frame + noise ({RGB_NOISE_LEVELS} levels)",
+        "imu_zeroed": "IMU still: gyro 0, specific force at its mean",
+        "imu_shuffled": "IMU windows permuted across pairs",
+    }[case]

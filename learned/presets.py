@@ -5,6 +5,7 @@ two FlowNetSimple encoders through conv6 (1024 channels), average-pooled to 2048
 IMU LSTM of 256 units over 20 samples (5120 features), selective fusion over the 9216-d
 concatenation, a 2-layer 512-unit pose LSTM and 128-64-3 heads with dropout 0.25.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -21,7 +22,8 @@ class EncoderConfig:
     """A FlowNetSimple-structured encoder (conv1 .. conv6) on a stacked image pair."""
 
     channels: list[int] = field(default_factory=lambda: list(FLOWNETS_CHANNELS))
-    """Output channels of the nine conv layers conv1..conv6; paper: FlowNetS (64, 128, 256, 256, 512, 512, 512, 512, 1024)."""
+    """Output channels of the nine conv layers conv1..conv6; paper: FlowNetS
+    (64, 128, 256, 256, 512, 512, 512, 512, 1024)."""
     pooled_rows: int = 1
     """Rows of the average-pooling grid over the conv6 activation (paper: 1)."""
     pooled_cols: int = 2
@@ -79,7 +81,9 @@ VARIANTS: dict[str, Variant] = {
     "imu_halluc": Variant(False, True, True, False, "IMU + hallucinated RGB, concatenation"),
     "imu_halluc_sf": Variant(False, True, True, True, "IMU + hallucinated RGB, selective fusion"),
     "all": Variant(True, True, True, False, "IMU + thermal + hallucinated RGB, concatenation (paper: 52 M)"),
-    "all_sf": Variant(True, True, True, True, "IMU + thermal + hallucinated RGB, selective fusion (DeepTIO, paper: 136 M)"),
+    "all_sf": Variant(
+        True, True, True, True, "IMU + thermal + hallucinated RGB, selective fusion (DeepTIO, paper: 136 M)"
+    ),
 }
 """Ablation variants. Capacity matching (paper Table I: same mark, same capacity): a fused variant
 with one visual encoder pools it over twice the rows, so the fused vector, the fusion masks and the
@@ -100,9 +104,18 @@ def paper() -> ModelConfig:
 
 def compact() -> ModelConfig:
     """CPU-trainable network at the simulator's compact size 128 x 96 (same structure, 1/8 widths)."""
-    return ModelConfig(preset="compact", width=128, height=96,
-                       encoder=EncoderConfig(channels=[16, 32, 64, 64, 96, 96, 128, 128, 128]),
-                       imu_samples=20, imu_hidden=16, regressor_hidden=128, regressor_layers=2, head_dims=[64, 32], dropout=0.25)
+    return ModelConfig(
+        preset="compact",
+        width=128,
+        height=96,
+        encoder=EncoderConfig(channels=[16, 32, 64, 64, 96, 96, 128, 128, 128]),
+        imu_samples=20,
+        imu_hidden=16,
+        regressor_hidden=128,
+        regressor_layers=2,
+        head_dims=[64, 32],
+        dropout=0.25,
+    )
 
 
 PRESETS = {"paper": paper, "compact": compact}
@@ -118,4 +131,3 @@ def preset(name: str, variant_name: str = "all_sf", size: tuple[int, int] | None
     if size is not None:
         cfg = dataclasses.replace(cfg, width=int(size[0]), height=int(size[1]))
     return cfg
-

@@ -1,4 +1,5 @@
 """Stateful pose regressor: a multi-layer LSTM over the pair sequence and decoupled FC heads."""
+
 from __future__ import annotations
 
 import torch
@@ -27,14 +28,18 @@ class PoseRegressor(nn.Module):
     call with the state thrown away, the public code's fault).
     """
 
-    def __init__(self, in_dim: int, hidden: int, layers: int, head_dims: list[int], dropout: float, cov_outputs: int = 21):
+    def __init__(
+        self, in_dim: int, hidden: int, layers: int, head_dims: list[int], dropout: float, cov_outputs: int = 21
+    ):
         super().__init__()
         self.lstm = nn.LSTM(in_dim, hidden, num_layers=layers, batch_first=True)
         self.trans = mlp_head(hidden, head_dims, 3, dropout)
         self.rot = mlp_head(hidden, head_dims, 3, dropout)
         self.cov = mlp_head(hidden, head_dims, cov_outputs, dropout)
 
-    def forward(self, x: torch.Tensor, state: LstmState | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, LstmState]:
+    def forward(
+        self, x: torch.Tensor, state: LstmState | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, LstmState]:
         """(N, S, in_dim) -> translation (N, S, 3) m, Euler (N, S, 3) rad, covariance params (N, S, 21), state."""
         h, state = self.lstm(x, state)
         return self.trans(h), self.rot(h), self.cov(h), state

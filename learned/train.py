@@ -14,35 +14,43 @@ seeds derived from (seed, s, e) only, so a resumed run repeats an uninterrupted 
 Under ``torchrun`` each rank takes an equal share of every global batch and DistributedDataParallel
 averages the gradients (gloo on CPU, nccl on GPU); rank 0 writes the files.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import os
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 import torch
 import torch.distributed as dist
-from torch import nn
 from safetensors.torch import load_file, save_file
+from torch import nn
 from tqdm import tqdm
 
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import load_yaml, save_yaml, to_dict
-from hybrid_tio.core.errors import ConfigError
+from hybrid_tio.core.errors import ConfigError, DataError
+from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.learned import augment, checkpoint, normalisation
-from hybrid_tio.learned.bundle import BundleConfig, save_bundle
 from hybrid_tio.learned.augment import ImuAugmentConfig
+from hybrid_tio.learned.bundle import BundleConfig, save_bundle
 from hybrid_tio.learned.dataset import Batch, DataConfig, PairDataset
 from hybrid_tio.learned.encoders import FlowNetSEncoder
-from hybrid_tio.learned.flow_pretrain import FlowHeads, FlowPretrainConfig, multiscale_epe, pretrain_encoder, render_flow_pairs
+from hybrid_tio.learned.flow_pretrain import (
+    FlowHeads,
+    FlowPretrainConfig,
+    multiscale_epe,
+    pretrain_encoder,
+    render_flow_pairs,
+)
 from hybrid_tio.learned.losses import PoseLossConfig, gaussian_nll, hallucination_loss, pose_loss
 from hybrid_tio.learned.model import DeepTIO, build
 from hybrid_tio.learned.normalisation import Normalisation
@@ -106,7 +114,8 @@ class TrainConfig:
     finetune: StageConfig = field(default_factory=lambda: StageConfig(epochs=20, optimizer="rmsprop", lr=1e-4))
     """Alternately freeze selective fusion (even epochs) and the regressor (odd epochs)."""
     imu_augment: ImuAugmentConfig = field(default_factory=ImuAugmentConfig)
-    """IMU dropout and clock-offset corruption of training cuts (teacher, odometry, finetune; ``hybrid_tio.learned.augment``)."""
+    """IMU dropout and clock-offset corruption of training cuts (teacher, odometry, finetune;
+    ``hybrid_tio.learned.augment``)."""
     bf16_autocast: bool = False
     """Run the training forward passes under bf16 autocast (weights, gradients and optimiser stay fp32)."""
     grad_clip: float = 10.0
@@ -168,7 +177,13 @@ def _seed(*parts: int) -> int:
 def git_revision() -> str:
     """``git describe`` of the source tree, or ``unknown``."""
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=10)
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -206,7 +221,15 @@ def spread(cuts: list, limit: int) -> list:
     return [cuts[i] for i in np.linspace(0, len(cuts) - 1, limit).astype(int)]
 
 
-def pose_errors(model: nn.Module, ds: PairDataset, norm: Normalisation, teacher: bool, device: torch.device, limit: int = 0, batch: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def pose_errors(
+    model: nn.Module,
+    ds: PairDataset,
+    norm: Normalisation,
+    teacher: bool,
+    device: torch.device,
+    limit: int = 0,
+    batch: int = 8,
+) -> tuple[np.ndarray, np.ndarray]:
     """Errors e (M, 6) and covariances (M, 6, 6) in label space over the deterministic cuts of ``ds``
     (at most ``limit`` of them, evenly spaced; 0 = all)."""
     model.eval()
@@ -214,7 +237,7 @@ def pose_errors(model: nn.Module, ds: PairDataset, norm: Normalisation, teacher:
     cuts = spread(ds.all_cuts(), limit)
     with torch.no_grad():
         for i in range(0, len(cuts), batch):
-            b = ds.batch(cuts[i:i + batch], norm)
+            b = ds.batch(cuts[i : i + batch], norm)
             if teacher:
                 out, y = model(_tensor(b.rgb, device), _tensor(b.imu, device)), b.y_rgb
             else:
@@ -226,40 +249,66 @@ def pose_errors(model: nn.Module, ds: PairDataset, norm: Normalisation, teacher:
     return np.concatenate(es).astype(np.float64), np.concatenate(covs)
 
 
-def image_dependence(model: nn.Module, seqs: list[Sequence], cfg: TrainConfig, norm: Normalisation, device: torch.device,
-                     limit: int = 0) -> dict[str, float]:
+def image_dependence(
+    model: nn.Module, seqs: list[Sequence], cfg: TrainConfig, norm: Normalisation, device: torch.device, limit: int = 0
+) -> dict[str, float]:
     """Per-pair label-space RMSE of DeepTIO on ``seqs`` with the real thermal frames and with them shuffled
     in time (``hybrid_tio.learned.perturb``), and their ratios (shuffled / real; 1 = the images are ignored):
     ``{t_rmse_m, r_rmse_deg, shuffled_t_rmse_m, shuffled_r_rmse_deg, t_ratio, r_ratio}``."""
     m = cfg.model
-    real = calibration_metrics(*pose_errors(model, PairDataset(seqs, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit))
+    real = calibration_metrics(
+        *pose_errors(model, PairDataset(seqs, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit)
+    )
     views = [perturbed(s, "thermal_shuffled", 1, cfg.seed) for s in seqs]
-    shuf = calibration_metrics(*pose_errors(model, PairDataset(views, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit))
-    return {"t_rmse_m": real["t_rmse_m"], "r_rmse_deg": real["r_rmse_deg"], "shuffled_t_rmse_m": shuf["t_rmse_m"],
-            "shuffled_r_rmse_deg": shuf["r_rmse_deg"], "t_ratio": shuf["t_rmse_m"] / real["t_rmse_m"],
-            "r_ratio": shuf["r_rmse_deg"] / real["r_rmse_deg"]}
+    shuf = calibration_metrics(
+        *pose_errors(model, PairDataset(views, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit)
+    )
+    return {
+        "t_rmse_m": real["t_rmse_m"],
+        "r_rmse_deg": real["r_rmse_deg"],
+        "shuffled_t_rmse_m": shuf["t_rmse_m"],
+        "shuffled_r_rmse_deg": shuf["r_rmse_deg"],
+        "t_ratio": shuf["t_rmse_m"] / real["t_rmse_m"],
+        "r_ratio": shuf["r_rmse_deg"] / real["r_rmse_deg"],
+    }
 
 
 def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float | None]:
     """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof, ``core.nees``)."""
-    return {"t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())), "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
-            **consistency(nees(e, cov), 6)}
+    return {
+        "t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
+        "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
+        **consistency(nees(e, cov), 6),
+    }
 
 
 # ------------------------------------------------------------------------------------ the run
 class Run:
     """One run folder and the data it trains on."""
 
-    def __init__(self, cfg: TrainConfig, data_root: Path, out: Path, resume: bool, dist_: Dist | None = None, progress: bool = True):
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        data_root: Path,
+        out: Path,
+        resume: bool,
+        dist_: Dist | None = None,
+        progress: bool = True,
+    ):
         self.cfg = cfg
         self.out = Path(out)
         self.resume = resume
         self.d = dist_ or init_distributed()
         self.progress = progress and self.d.main
-        self.device = torch.device(f"cuda:{self.d.rank % max(torch.cuda.device_count(), 1)}" if torch.cuda.is_available() else "cpu")
+        self.device = torch.device(
+            f"cuda:{self.d.rank % max(torch.cuda.device_count(), 1)}" if torch.cuda.is_available() else "cpu"
+        )
         splits = read_manifest(data_root)
+        if not splits["val"]:  # early stopping, the checkpoint choice and recalibration need held-out data
+            raise DataError(Path(data_root) / "manifest.yaml", "the validation split is empty (a training split "
+                            "is no stand-in: recalibrating on it would fit the covariance to data the model saw)")
         self.train_seqs = [Sequence.open(p) for p in splits["train"]]
-        self.val_seqs = [Sequence.open(p) for p in (splits["val"] or splits["train"])]
+        self.val_seqs = [Sequence.open(p) for p in splits["val"]]
         self.out.mkdir(parents=True, exist_ok=True)
         self._record_config()
         self._datasets: dict[tuple[str, bool], PairDataset] = {}
@@ -280,7 +329,14 @@ class Run:
         key = (split, rgb)
         if key not in self._datasets:
             seqs = self.train_seqs if split == "train" else self.val_seqs
-            self._datasets[key] = PairDataset(seqs, self.cfg.model.width, self.cfg.model.height, self.cfg.model.imu_samples, self.cfg.data, need_rgb=rgb)
+            self._datasets[key] = PairDataset(
+                seqs,
+                self.cfg.model.width,
+                self.cfg.model.height,
+                self.cfg.model.imu_samples,
+                self.cfg.data,
+                need_rgb=rgb,
+            )
         return self._datasets[key]
 
     def _normalisation(self) -> Normalisation:
@@ -301,9 +357,18 @@ class Run:
         return norm
 
     # -- generic epoch loop
-    def _epochs(self, stage: str, sc: StageConfig, models: dict[str, nn.Module], params: list[nn.Parameter],
-                step_loss: Callable[[Batch, int], torch.Tensor], validate: Callable[[], dict[str, float]],
-                ds: PairDataset, before_epoch: Callable[[int], None] | None = None, corrupt_imu: bool = False) -> None:
+    def _epochs(
+        self,
+        stage: str,
+        sc: StageConfig,
+        models: dict[str, nn.Module],
+        params: list[nn.Parameter],
+        step_loss: Callable[[Batch, int], torch.Tensor],
+        validate: Callable[[], dict[str, float]],
+        ds: PairDataset,
+        before_epoch: Callable[[int], None] | None = None,
+        corrupt_imu: bool = False,
+    ) -> None:
         state_path = self.out / f"state_{stage}.safetensors"
         opt, sched = _make_optimizer(params, sc)
         start = 0
@@ -328,10 +393,18 @@ class Run:
                 raise ConfigError(f"stage {stage}: {len(cuts)} cuts are fewer than one batch of {sc.batch_cuts}")
             losses = []
             t_steps = time.perf_counter()
-            bar = tqdm(range(n_steps), desc=f"{stage} {epoch + 1}/{sc.epochs}", disable=not self.progress, mininterval=2.0, leave=False)
+            bar = tqdm(
+                range(n_steps),
+                desc=f"{stage} {epoch + 1}/{sc.epochs}",
+                disable=not self.progress,
+                mininterval=2.0,
+                leave=False,
+            )
             for k in bar:
-                mine = cuts[k * sc.batch_cuts:(k + 1) * sc.batch_cuts][self.d.rank::self.d.world]
-                loss = self._step_loss(step_loss, ds, mine, epoch, corrupt_imu, _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k))
+                mine = cuts[k * sc.batch_cuts : (k + 1) * sc.batch_cuts][self.d.rank :: self.d.world]
+                loss = self._step_loss(
+                    step_loss, ds, mine, epoch, corrupt_imu, _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k)
+                )
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_([p for p in params if p.grad is not None], self.cfg.grad_clip)
@@ -343,14 +416,30 @@ class Run:
             sched.step()
             metrics = validate()
             if self.d.main:
-                self._append_metrics({"stage": stage, "epoch": epoch, "lr": lr, "train_loss": float(np.mean(losses)), **metrics, "pairs_per_s": pairs_per_s,
-                                     "wall_s": time.perf_counter() - t0})
+                self._append_metrics(
+                    {
+                        "stage": stage,
+                        "epoch": epoch,
+                        "lr": lr,
+                        "train_loss": float(np.mean(losses)),
+                        **metrics,
+                        "pairs_per_s": pairs_per_s,
+                        "wall_s": time.perf_counter() - t0,
+                    }
+                )
                 checkpoint.save_train_state(state_path, models, opt, sched, {"stage": stage, "epoch": epoch})
             if self.d.world > 1:
                 dist.barrier()
 
-    def _step_loss(self, step_loss: Callable[[Batch, int], torch.Tensor], ds: PairDataset, cuts: list, epoch: int, corrupt_imu: bool,
-                   seed: int) -> torch.Tensor:
+    def _step_loss(
+        self,
+        step_loss: Callable[[Batch, int], torch.Tensor],
+        ds: PairDataset,
+        cuts: list,
+        epoch: int,
+        corrupt_imu: bool,
+        seed: int,
+    ) -> torch.Tensor:
         """One batch's loss: IMU corruption (``imu_augment``) where the stage reads the IMU, bf16 autocast if set."""
         if corrupt_imu and self.cfg.imu_augment.active():
             c = augment.draw(self.cfg.imu_augment, len(cuts), np.random.default_rng(seed))
@@ -407,9 +496,12 @@ class Run:
 
     def _odo_validate(self, model: nn.Module, teacher: bool) -> Callable[[], dict[str, float]]:
         def run() -> dict[str, float]:
-            e, cov = pose_errors(model, self.dataset("val", teacher), self.norm, teacher, self.device, self.cfg.max_val_cuts)
+            e, cov = pose_errors(
+                model, self.dataset("val", teacher), self.norm, teacher, self.device, self.cfg.max_val_cuts
+            )
             model.train()
             return {f"val_{k}": v for k, v in calibration_metrics(e, cov).items()}
+
         return run
 
     # -- stages
@@ -420,11 +512,26 @@ class Run:
         if fc.epochs > 0:
             t0 = time.perf_counter()
             data = render_flow_pairs(fc, m.width, m.height, self.cfg.seed)
-            zero = float(multiscale_epe([torch.zeros(len(data[1]), 2, *s) for s in _level_sizes(encoder, m)], torch.from_numpy(data[1]), torch.from_numpy(data[2])))
+            zero = float(
+                multiscale_epe(
+                    [torch.zeros(len(data[1]), 2, *s) for s in _level_sizes(encoder, m)],
+                    torch.from_numpy(data[1]),
+                    torch.from_numpy(data[2]),
+                )
+            )
 
             def record(epoch: int, loss: float) -> None:
                 if self.d.main:
-                    self._append_metrics({"stage": "flow", "epoch": epoch, "lr": fc.lr, "train_loss": loss, "zero_flow_loss": zero, "wall_s": time.perf_counter() - t0})
+                    self._append_metrics(
+                        {
+                            "stage": "flow",
+                            "epoch": epoch,
+                            "lr": fc.lr,
+                            "train_loss": loss,
+                            "zero_flow_loss": zero,
+                            "wall_s": time.perf_counter() - t0,
+                        }
+                    )
 
             pretrain_encoder(encoder, m.encoder.channels, data, fc, _seed(self.cfg.seed, 0, 1), record)
         if self.d.main:
@@ -439,11 +546,24 @@ class Run:
         warm = cfg.uncertainty.nll_warmup_epochs
 
         def loss(b: Batch, epoch: int) -> torch.Tensor:
-            return odometry_loss(ddp(_tensor(b.rgb, self.device), _tensor(b.imu, self.device)), _tensor(b.y_rgb, self.device), epoch >= warm, cfg)
+            return odometry_loss(
+                ddp(_tensor(b.rgb, self.device), _tensor(b.imu, self.device)),
+                _tensor(b.y_rgb, self.device),
+                epoch >= warm,
+                cfg,
+            )
 
         model.train()
-        self._epochs("teacher", sc, {"teacher": model}, list(model.parameters()), loss, self._odo_validate(model, True), self.dataset("train", True),
-                     corrupt_imu=True)
+        self._epochs(
+            "teacher",
+            sc,
+            {"teacher": model},
+            list(model.parameters()),
+            loss,
+            self._odo_validate(model, True),
+            self.dataset("train", True),
+            corrupt_imu=True,
+        )
         self._save_stage("teacher", model)
 
     def hallucination(self) -> None:
@@ -471,14 +591,27 @@ class Run:
             ds = self.dataset("val", True)
             cuts = spread(ds.all_cuts(), self.cfg.max_val_cuts)
             with torch.no_grad():
-                vals = [float(hallucination_loss(*features(ds.batch(cuts[i:i + 8], self.norm)), kind)) for i in range(0, len(cuts), 8)]
+                vals = [
+                    float(hallucination_loss(*features(ds.batch(cuts[i : i + 8], self.norm)), kind))
+                    for i in range(0, len(cuts), 8)
+                ]
             return {"val_halluc_loss": float(np.mean(vals))}
 
         model.train()
-        self._epochs("hallucination", self.cfg.hallucination, {"model": model}, list(model.halluc.parameters()), loss, validate, self.dataset("train", True))
+        self._epochs(
+            "hallucination",
+            self.cfg.hallucination,
+            {"model": model},
+            list(model.halluc.parameters()),
+            loss,
+            validate,
+            self.dataset("train", True),
+        )
         self._save_stage("hallucination", model)
 
-    def _odometry_like(self, stage: str, init_from: str | None, sc: StageConfig, always_nll: bool, alternate: bool) -> None:
+    def _odometry_like(
+        self, stage: str, init_from: str | None, sc: StageConfig, always_nll: bool, alternate: bool
+    ) -> None:
         model: DeepTIO = self._new(teacher=False)
         if init_from:
             self._load_stage(init_from, model)
@@ -494,13 +627,24 @@ class Run:
 
         def loss(b: Batch, epoch: int) -> torch.Tensor:
             out = ddp(_tensor(b.thermal, self.device), _tensor(b.imu, self.device))
-            return odometry_loss(out, _tensor(b.y, self.device), always_nll or epoch >= cfg.uncertainty.nll_warmup_epochs, cfg)
+            return odometry_loss(
+                out, _tensor(b.y, self.device), always_nll or epoch >= cfg.uncertainty.nll_warmup_epochs, cfg
+            )
 
         model.train()
         if model.halluc is not None:
             model.halluc.eval()
-        self._epochs(stage, sc, {"model": model}, params, loss, self._odo_validate(model, False), self.dataset("train", False), before,
-                     corrupt_imu=True)
+        self._epochs(
+            stage,
+            sc,
+            {"model": model},
+            params,
+            loss,
+            self._odo_validate(model, False),
+            self.dataset("train", False),
+            before,
+            corrupt_imu=True,
+        )
         self._save_stage(stage, model)
 
     def odometry(self) -> None:
@@ -523,15 +667,28 @@ class Run:
             teacher = self._new(teacher=True)
             self._load_stage("teacher", teacher)
         if self.d.main:
-            save_bundle(self.out / "model", BundleConfig(model=self.cfg.model, data=self.cfg.data, cov_scale=scale), model, self.norm, teacher)
+            save_bundle(
+                self.out / "model",
+                BundleConfig(model=self.cfg.model, data=self.cfg.data, cov_scale=scale),
+                model,
+                self.norm,
+                teacher,
+            )
         dep = image_dependence(model, self.val_seqs, self.cfg, self.norm, self.device, self.cfg.max_val_cuts)
-        return {**{f"val_{k}": v for k, v in before.items()}, "cov_scale": scale, "val_coverage95_calibrated": after["coverage95"],
-                "val_shuffled_thermal_t_ratio": dep["t_ratio"], "val_shuffled_thermal_r_ratio": dep["r_ratio"]}
+        return {
+            **{f"val_{k}": v for k, v in before.items()},
+            "cov_scale": scale,
+            "val_coverage95_calibrated": after["coverage95"],
+            "val_shuffled_thermal_t_ratio": dep["t_ratio"],
+            "val_shuffled_thermal_r_ratio": dep["r_ratio"],
+        }
 
 
 def _level_sizes(encoder: FlowNetSEncoder, m: ModelConfig) -> list[tuple[int, int]]:
     with torch.no_grad():
-        return [tuple(p.shape[-2:]) for p in FlowHeads(m.encoder.channels)(encoder, torch.zeros(1, 6, m.height, m.width))]
+        return [
+            tuple(p.shape[-2:]) for p in FlowHeads(m.encoder.channels)(encoder, torch.zeros(1, 6, m.height, m.width))
+        ]
 
 
 def _save_state(path: Path, module: nn.Module) -> None:
@@ -539,7 +696,9 @@ def _save_state(path: Path, module: nn.Module) -> None:
         save_file({k: v.contiguous() for k, v in module.state_dict().items()}, str(tmp))
 
 
-def train(stage: str, cfg: TrainConfig, data: Path, out: Path, resume: bool = False, progress: bool = True) -> dict[str, float] | None:
+def train(
+    stage: str, cfg: TrainConfig, data: Path, out: Path, resume: bool = False, progress: bool = True
+) -> dict[str, float] | None:
     """Run ``stage`` (or ``all``: every stage the variant needs, then packaging) into ``out``."""
     if stage != "all" and stage not in STAGES:
         raise ConfigError(f"unknown stage {stage!r}; choose from {list(STAGES) + ['all']}")

@@ -5,6 +5,7 @@ random batch of ``batch_cuts`` cuts of ``cut_length`` pairs, alternating step by
 changing machine load hits both alike; the figures are medians over ``steps`` timed steps each, after
 one warm-up step. ``samples_per_s`` counts frame pairs (``batch_cuts * cut_length`` per step).
 """
+
 from __future__ import annotations
 
 import time
@@ -18,8 +19,9 @@ from hybrid_tio.learned.model import build
 from hybrid_tio.learned.presets import ModelConfig
 
 
-def train_step_rates(cfg: ModelConfig, batch_cuts: int = 4, cut_length: int = 8, steps: int = 10,
-                     seed: int = 0) -> dict:
+def train_step_rates(
+    cfg: ModelConfig, batch_cuts: int = 4, cut_length: int = 8, steps: int = 10, seed: int = 0
+) -> dict:
     """``{preset, batch_pairs, threads, bf16_native, fp32_steps_per_s, bf16_steps_per_s, fp32_samples_per_s,
     bf16_samples_per_s, bf16_speedup}`` for the network ``cfg``."""
     g = torch.Generator().manual_seed(seed)
@@ -51,8 +53,14 @@ def train_step_rates(cfg: ModelConfig, batch_cuts: int = 4, cut_length: int = 8,
             times[name].append(step(name))
     rate = {k: 1.0 / float(np.median(v)) for k, v in times.items()}
     pairs = batch_cuts * cut_length
-    return {"preset": cfg.preset, "batch_pairs": pairs, "threads": torch.get_num_threads(),
-            "bf16_native": cpu_has_bf16(),
-            "fp32_steps_per_s": round(rate["fp32"], 3), "bf16_steps_per_s": round(rate["bf16"], 3),
-            "fp32_samples_per_s": round(rate["fp32"] * pairs, 2), "bf16_samples_per_s": round(rate["bf16"] * pairs, 2),
-            "bf16_speedup": round(rate["bf16"] / rate["fp32"], 3)}
+    return {
+        "preset": cfg.preset,
+        "batch_pairs": pairs,
+        "threads": torch.get_num_threads(),
+        "bf16_native": cpu_has_bf16(),
+        "fp32_steps_per_s": round(rate["fp32"], 3),
+        "bf16_steps_per_s": round(rate["bf16"], 3),
+        "fp32_samples_per_s": round(rate["fp32"] * pairs, 2),
+        "bf16_samples_per_s": round(rate["bf16"] * pairs, 2),
+        "bf16_speedup": round(rate["bf16"] / rate["fp32"], 3),
+    }
