@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from hybrid_tio.core.config_tree import positive, require, with_overrides
+from hybrid_tio.factors.graph.sensor_config import WheelFactorConfig
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
 
 
@@ -277,6 +278,11 @@ class GraphConfig:
     """NUC freezes."""
     time_offset: TimeOffsetConfig = field(default_factory=TimeOffsetConfig)
     """Camera-IMU time offset."""
+    sensors: str | None = None
+    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot`` (``run --sensors``); None: every one the
+    sequence has (``factors.graph.sensor_selection``). A sensor the sequence lacks is a ``DataError``."""
+    wheel: WheelFactorConfig = field(default_factory=WheelFactorConfig)
+    """Wheel odometry factors (robot)."""
 
 
 def graph_config_from_params(params: dict[str, Any] | None) -> GraphConfig:

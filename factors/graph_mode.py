@@ -33,6 +33,8 @@ from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.clock import camera_clock_offset, offset_event
 from hybrid_tio.factors.graph.fusion import FusionResult, fuse
 from hybrid_tio.factors.graph.propagation import imu_rate_poses
+from hybrid_tio.factors.graph.sensor_selection import sensors_to_use
+from hybrid_tio.factors.graph.sensor_sources import sensor_sources
 from hybrid_tio.factors.graph_config import GraphConfig, graph_config_from_params
 from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, widen
 from hybrid_tio.factors.oracle import oracle_relative_poses, parse_oracle_sigmas
@@ -136,29 +138,33 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     cfg = graph_config_from_params(opts.params)
     if seq.imu is None or len(seq.imu) < 2:
         raise DataError(seq.root / "imu" / "data.csv", "graph mode needs the body IMU: fewer than 2 samples")
+    used = sensors_to_use(seq, cfg.sensors)
     # The offset from the images comes first, so that the network reads IMU windows of the right time.
     from_images = _offset_from_images(seq, cfg)
     net_seq = seq
     if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
         net_seq = copy.copy(seq)
         net_seq.imu = shift_imu(seq.imu, from_images.offset_s)
-    meas, events, source = measurement_source(net_seq, opts, cfg)
+    meas, events, source = measurement_source(net_seq, opts, cfg) if "thermal" in used else ([], [], None)
     meas, nuc_events = _nuc_freezes(seq, meas, cfg)
     offset, offset_event = _time_offset(seq, meas, from_images, cfg, imu_free=opts.oracle is not None)
     events += [*nuc_events, offset_event]
     imu = shift_imu(seq.imu, offset)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None
     wheel = (seq.wheel, seq.sensors.wheel) if has_wheel else None
-    res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel)
+    extra = sensor_sources(seq, used, cfg)
+    res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel, sources=tuple(extra.values()))
     events += res.events
-    if not res.relposes_fused:
-        events.append(event(EventType.WARNING, None, message=f"not one relative pose was fused ({len(meas)} offered): "
-                            "status failed, the trajectory is IMU dead reckoning"))
+    extra_fused = {f"{name}_factors": s.fused for name, s in extra.items()}
+    if "thermal" in used and not res.relposes_fused:
+        rest = "" if any(extra_fused.values()) else ": status failed, the trajectory is IMU dead reckoning"
+        events.append(event(EventType.WARNING, None,
+                            message=f"not one relative pose was fused ({len(meas)} offered){rest}"))
     stamps = np.array([ns_to_s(s.t_ns) for s in res.states])
     info = {"model": source, "keyframes": len(res.states), "time_offset_s": offset, "measurements_offered": len(meas),
-            "measurements_used": res.relposes_fused, **_timing_info(res)}
+            "measurements_used": res.relposes_fused, "sensors_used": list(used), **extra_fused, **_timing_info(res)}
     covariances = (stamps, np.array([s.pose_cov for s in res.states]), np.array([s.vel_cov for s in res.states]))
-    status = "ok" if res.relposes_fused else "failed"
+    status = "ok" if res.relposes_fused or any(extra_fused.values()) else "failed"
     return EstimatorOutput(trajectory=_trajectory(res, imu, seq, opts, cfg), status=status,
                            events=sorted(events, key=lambda e: (e.t_s is None, e.t_s or 0.0)), measurements=meas,
                            keyframe_covariances=covariances, info=info, config=cfg)

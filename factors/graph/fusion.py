@@ -135,9 +135,10 @@ class _Fusion:
 
 
 def fuse(imu: ImuData, sensor: ImuSensor, meas: list[RelativePose], cfg: GraphConfig, *,
-         wheel: tuple[WheelData, WheelSensor] | None = None) -> FusionResult:
+         wheel: tuple[WheelData, WheelSensor] | None = None, sources: tuple[FactorSource, ...] = ()) -> FusionResult:
     """Run the sliding-window fusion. ``imu`` is on the camera time axis; ``meas`` are body relative poses;
-    ``wheel`` (robot: data and sensor, camera clock) vetoes standstills while the base drives.
+    ``wheel`` (robot: data and sensor, camera clock) vetoes standstills while the base drives; ``sources`` are
+    further factor sources (wheel odometry, foot IMU), called after the relative poses and standstills.
     Raises ``EstimationError`` when the IMU cannot carry a window (fewer than 2 samples or keyframes)."""
     if len(imu) < 2:
         raise EstimationError("graph mode needs IMU data: fewer than 2 IMU samples")
@@ -155,7 +156,7 @@ def fuse(imu: ImuData, sensor: ImuSensor, meas: list[RelativePose], cfg: GraphCo
     events += [event(EventType.RELPOSE_TOO_LONG, ns_to_s(m.t0_ns), ns_to_s(m.t1_ns))
                for m, long in zip(meas, too_long) if long]
     relposes = RelPoseSource([m for m, long in zip(meas, too_long) if not long], kf, cfg.relpose)
-    run = _Fusion(imu, sensor, kf, [relposes, StandstillSource(still, cfg.standstill)], cfg)
+    run = _Fusion(imu, sensor, kf, [relposes, StandstillSource(still, cfg.standstill), *sources], cfg)
     run.result.events = events
     run.start(imu, mask)
     for k in range(1, len(kf)):

@@ -60,6 +60,9 @@ def resolved_config(mode: str, params: dict[str, Any]) -> Any:
               help="graph: oracle relative poses from ground truth + noise with these standard deviations (rad, m).")
 @click.option("--camera", type=click.Choice(["rgb", "thermal"]), default="rgb", show_default=True,
               help="vio: camera to track features in.")
+@click.option("--sensors", type=str, default=None, metavar="NAME,...",
+              help="graph: sensors to fuse, from imu,thermal,wheel,foot (default: every one the sequence has); "
+                   "the same as --set sensors=NAME,...")
 @click.option("--imu-rate-output", is_flag=True, help="graph: also output IMU-rate poses propagated between keyframes.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for oracle noise.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
@@ -67,10 +70,14 @@ def resolved_config(mode: str, params: dict[str, Any]) -> Any:
 @click.option("--show-config", "show_config", type=click.Choice(sorted(CONFIG_TREES)), default=None, metavar="MODE",
               help="Print MODE's resolved config tree (defaults plus --set) with its field docs, and exit.")
 def run_cmd(mode: str | None, sequence: Path | None, out: Path | None, model: Path | None, measurements: Path | None,
-            oracle: str | None, camera: str, imu_rate_output: bool, seed: int, overrides: tuple[str, ...],
-            show_config: str | None) -> None:
+            oracle: str | None, camera: str, sensors: str | None, imu_rate_output: bool, seed: int,
+            overrides: tuple[str, ...], show_config: str | None) -> None:
     """Run MODE on a sequence; times in run.json are seconds, poses in metres/radians."""
     params = _parse_params(overrides)
+    if sensors is not None:
+        if mode != "graph" and show_config != "graph":
+            raise click.UsageError("--sensors is a graph option (--mode graph)")
+        params["sensors"] = sensors
     if show_config is not None:
         click.echo(describe(resolved_config(show_config, params)))
         return

@@ -1,0 +1,57 @@
+"""Config of the graph's optional sensors: the sensor selection, wheel odometry (robot) and the foot IMU (hand-held).
+
+Nodes of :class:`~hybrid_tio.factors.graph_config.GraphConfig` (``wheel``, ``foot``); override with dotted keys,
+e.g. ``{"wheel.slip_speed_fraction": 0.1}``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hybrid_tio.core.config_tree import positive, require
+
+GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot")
+"""Sensors the graph can fuse: the body IMU (always needed), the thermal camera (learned, oracle or file
+relative poses), wheel odometry (robot) and the foot IMU (hand-held)."""
+
+
+@dataclass
+class WheelFactorConfig:
+    """Wheel odometry preintegrated between consecutive keyframes (``factors.wheel_preintegration``) as a
+    ``BetweenFactorPose3`` on the body poses, through ``sensors.wheel.T_body_sensor``. Slip defaults from the
+    per-interval errors on the suite's robot train sequences (``benchmarks/wheel_noise.py``)."""
+
+    speed_noise_scale: float = 1.0
+    """Multiplier on ``sensors.wheel.speed_noise`` (white, per sample; density = sigma / sqrt(rate))."""
+    yaw_rate_noise_scale: float = 1.0
+    """Multiplier on ``sensors.wheel.yaw_rate_noise`` (white, per sample)."""
+    slip_speed_fraction: float = 0.05
+    """Sigma of the speed error held over a keyframe interval, fraction of the mean |v| (slip, wheel radius)."""
+    slip_yaw_rate_fraction: float = 0.03
+    """Sigma of the yaw-rate error held over an interval, fraction of the mean |yaw rate| (track width)."""
+    slip_yaw_rate_per_speed: float = 0.03
+    """Sigma of the yaw-rate error held over an interval per unit mean |v|, rad s^-1 per m s^-1 (slip)."""
+    position_floor_m: float = 2e-4
+    """Sigma added to each horizontal position axis per keyframe interval, m (chassis sway, contact-point motion;
+    without it a still or straight interval has a vanishing lateral variance: train-split NEES/3 1.9 with 0,
+    0.38 with 2e-4, 0.35 with 5e-4; share above the 95 % bound 0.12, 0.020, 0.019)."""
+    loose_rot_sigma_rad: float = 1.0
+    """Sigma on the relative roll and pitch, which the wheels do not observe, rad."""
+    loose_z_sigma_m: float = 1.0
+    """Sigma on the relative height, which the wheels do not observe, m."""
+    planar_prior: bool = True
+    """Planar-motion prior: relative roll, pitch and height of the base between keyframes are zero, with the
+    sigmas below instead of the loose ones (a robot on one floor; the chassis vibration is ~1e-4 rad, ~1e-5 m)."""
+    planar_rot_sigma_rad: float = 2e-3
+    """Sigma of the planar prior on the relative roll and pitch between keyframes, rad."""
+    planar_z_sigma_m: float = 2e-3
+    """Sigma of the planar prior on the relative height between keyframes, m."""
+    huber_k: float | None = 1.345
+    """Huber kernel width on the whitened error (a slip beyond the model is down-weighted); None: Gaussian."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "speed_noise_scale", "yaw_rate_noise_scale", "loose_rot_sigma_rad",
+                                      "loose_z_sigma_m", "planar_rot_sigma_rad", "planar_z_sigma_m") + [
+            *((n, getattr(self, n) >= 0, "must be >= 0") for n in
+              ("position_floor_m", "slip_speed_fraction", "slip_yaw_rate_fraction", "slip_yaw_rate_per_speed")),
+            ("huber_k", self.huber_k is None or self.huber_k > 0, "must be > 0 or null (Gaussian)")])
