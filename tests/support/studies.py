@@ -51,8 +51,9 @@ def write_mini_suite(root: Path) -> Path:
     entries = [e for e in plan_suite("smoke-mini", rig) if e.config.platform == "handheld"]
     for e in entries:
         simulate_sequence(e.config, root / e.name, progress=False)
-    doc = {"train": [e.name for e in entries if e.split == "train"], "val": [],
-           "test": [e.name for e in entries if e.split == "test"]}
+    train = [e.name for e in entries if e.split == "train"]
+    # two sequences only: validation reuses the training one (training refuses an empty validation split)
+    doc = {"train": train, "val": train, "test": [e.name for e in entries if e.split == "test"]}
     (root / "manifest.yaml").write_text(yaml.safe_dump(doc))
     return root
 
