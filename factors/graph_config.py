@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from hybrid_tio.core.config_tree import positive, require, with_overrides
+from hybrid_tio.factors.graph.camera_config import CameraFactorConfig
 from hybrid_tio.factors.graph.sensor_config import WheelFactorConfig
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
 
@@ -278,6 +279,8 @@ class GraphConfig:
     """NUC freezes."""
     time_offset: TimeOffsetConfig = field(default_factory=TimeOffsetConfig)
     """Camera-IMU time offset."""
+    camera: CameraFactorConfig = field(default_factory=CameraFactorConfig)
+    """Camera tracks as smart projection factors while the tracker is healthy (sensor ``rgb``)."""
     sensors: str | None = None
     """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot`` (``run --sensors``); None: every one the
     sequence has (``factors.graph.sensor_selection``). A sensor the sequence lacks is a ``DataError``."""

@@ -152,7 +152,7 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     imu = shift_imu(seq.imu, offset)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None
     wheel = (seq.wheel, seq.sensors.wheel) if has_wheel else None
-    extra = sensor_sources(seq, used, cfg)
+    extra = sensor_sources(seq, used, cfg, imu)
     res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel, sources=tuple(extra.values()))
     events += res.events
     extra_fused = {f"{name}_factors": s.fused for name, s in extra.items()}

@@ -10,6 +10,7 @@ re-initialises from the last good estimate (``start``) and records the event.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import gtsam
@@ -120,8 +121,10 @@ class KeyframeSmoother:
         self._new_smoother()
         return self.update(k, state, prior_factors(k, state, pose_cov, vel_cov, bias_cov), state_values(k, state))
 
-    def update(self, k: int, guess: KeyState, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> str | None:
-        """Add key ``k`` (values for X, V, B in ``values``) with ``graph``. Returns an error message on failure.
+    def update(self, k: int, guess: KeyState, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
+               remove: Sequence[int] = ()) -> str | None:
+        """Add key ``k`` (values for X, V, B in ``values``) with ``graph``, removing the factors at the slots
+        ``remove`` (``new_factor_indices`` of earlier updates). Returns an error message on failure.
 
         Keys older than ``output_delay_s`` are reported first (estimate and marginals); keys that GTSAM
         marginalises in this update (older than newest - lag, with 1 ms to spare for float rounding)
@@ -135,7 +138,7 @@ class KeyframeSmoother:
         if leaving:
             self._drop(leaving)
         try:
-            self._isam_update(graph, values, {X(k): t_s, V(k): t_s, B(k): t_s})
+            self._isam_update(graph, values, {X(k): t_s, V(k): t_s, B(k): t_s}, list(remove))
             est = KeyState(
                 guess.t_ns,
                 self.smoother.calculateEstimatePose3(X(k)).matrix(),
@@ -147,8 +150,13 @@ class KeyframeSmoother:
         self.current[k] = est
         return None
 
-    def _isam_update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float]) -> None:
-        self.smoother.update(graph, values, stamps)
+    def _isam_update(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, stamps: dict[int, float],
+                     remove: list[int]) -> None:
+        self.smoother.update(graph, values, stamps, remove)
+
+    def new_factor_indices(self) -> list[int]:
+        """Slots the last update gave its new factors, in their order in its graph."""
+        return [int(i) for i in self.smoother.getISAM2Result().getNewFactorsIndices()]
 
     def last_marginals(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Pose, velocity and bias marginals of key ``k`` in the window, or None if GTSAM cannot give them."""

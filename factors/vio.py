@@ -27,8 +27,6 @@ world frame is the start's gravity-aligned body frame (yaw 0, origin at the firs
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, V, X
@@ -44,6 +42,7 @@ from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.baseline_config import VioConfig
 from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.factors.preintegration import LongImuGap, bias_prior_noise, integrate_window, make_preintegration_params
+from hybrid_tio.factors.smart_tracks import SmartFactorSettings, SmartTracks
 from hybrid_tio.factors.standstill import imu_still_mask, standstill_factors, still_intervals
 from hybrid_tio.factors.strapdown import gyro_rotation, saturation_events, static_init, static_init_event
 from hybrid_tio.factors.vio_frontend import KltTracker, to_gray
@@ -67,24 +66,10 @@ def select_camera(seq: Sequence, camera: str) -> tuple[ImageStream, CameraSensor
     return stream, cam
 
 
-def smart_params(cfg: VioConfig, width: int) -> gtsam.SmartProjectionParams:
-    """Kimera-like smart-factor settings (outlier threshold scaled to the image width)."""
-    p = gtsam.SmartProjectionParams()
-    p.setLinearizationMode(gtsam.LinearizationMode.HESSIAN)
-    p.setDegeneracyMode(gtsam.DegeneracyMode.ZERO_ON_DEGENERACY)
-    p.setLandmarkDistanceThreshold(cfg.landmark_distance_threshold)
-    p.setDynamicOutlierRejectionThreshold(cfg.outlier_threshold_frac * width)
-    return p
-
-
-@dataclass
-class _Track:
-    obs: list[tuple[int, np.ndarray]] = field(default_factory=list)
-    """(keyframe index, pixel) observations."""
-    slot: int | None = None
-    """Index of its smart factor in the smoother's graph."""
-    frozen: bool = False
-    """No more observations: its first keyframe is about to leave the window."""
+def smart_settings(cfg: VioConfig) -> SmartFactorSettings:
+    """The smart-factor fields of the VIO config."""
+    return SmartFactorSettings(cfg.pixel_sigma, cfg.landmark_distance_threshold, cfg.outlier_threshold_frac,
+                               cfg.min_track_keyframes)
 
 
 class VioBackend:
@@ -93,14 +78,9 @@ class VioBackend:
     def __init__(self, seq: Sequence, cam: CameraSensor, cfg: VioConfig):
         self.seq, self.cfg = seq, cfg
         self.params = make_preintegration_params(seq.sensors.imu, integration_sigma=cfg.integration_sigma)
-        fx, fy, cx, cy = cam.intrinsics
-        self.K = gtsam.Cal3_S2(fx, fy, 0.0, cx, cy)
-        self.body_P_cam = gtsam.Pose3(cam.T_body_sensor)
-        self.sp = smart_params(cfg, cam.width)
-        self.pix_noise = gtsam.noiseModel.Isotropic.Sigma(2, cfg.pixel_sigma)
+        self.smart = SmartTracks(cam, smart_settings(cfg), X)
         self.smoother = self._new_smoother()
         self.kf_ns: list[int] = []
-        self.tracks: dict[int, _Track] = {}
         self.poses: dict[int, np.ndarray] = {}
         self.state: gtsam.NavState | None = None
         self.bias = gtsam.imuBias.ConstantBias()
@@ -119,7 +99,7 @@ class VioBackend:
         rejected update): a tight pose prior, the usual velocity prior and a tight bias prior."""
         self.events.append(event(EventType.RECOVERY, ns_to_s(t_ns), message=" ".join(error.split())[:160]))
         self.smoother = self._new_smoother()
-        self.tracks = {}
+        self.smart.reset()
         c = self.cfg
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         iso = gtsam.noiseModel.Isotropic.Sigma
@@ -158,26 +138,24 @@ class VioBackend:
         values.insert(X(k), self.state.pose())
         values.insert(V(k), self.state.velocity())
         values.insert(B(k), self.bias)
-        remove, slots_for = self._vision(graph, k, ids, pts, t_ns) if use_vision else ([], [])
+        remove = self.smart.observe(graph, k, ids, pts, lambda j: self._in_window(j, t_ns)) if use_vision else []
         stamps = {X(k): ns_to_s(t_ns), V(k): ns_to_s(t_ns), B(k): ns_to_s(t_ns)}
         predicted, bias_before = self.state, self.bias
         try:
             self._update(graph, values, stamps, remove)
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystem and kin: restart, never crash
             self._restart(k, t_ns, str(exc))
-            slots_for = []
+        n_new = self.smart.pending()  # 0 after a restart
         est = self.smoother.calculateEstimate()
-        if slots_for and self._imu_error(k, est) > c.imu_consistency_max:
+        if n_new and self._imu_error(k, est) > c.imu_consistency_max:
             self.events.append(event(EventType.VISION_REJECTED, ns_to_s(t_ns), imu_error=self._imu_error(k, est)))
             self.state, self.bias = predicted, bias_before
             self._restart(k, t_ns, "vision inconsistent with the IMU")
             self._record(k)
             return False
-        if slots_for:
+        if n_new:
             new_idx = list(self.smoother.getISAM2Result().getNewFactorsIndices())
-            first = graph.size() - len(slots_for)
-            for j, tid in enumerate(slots_for):
-                self.tracks[tid].slot = int(new_idx[first + j])
+            self.smart.placed(new_idx[graph.size() - n_new:graph.size()])
         self._record(k)
         return True
 
@@ -235,32 +213,6 @@ class VioBackend:
         self.state = gtsam.NavState(est.atPose3(X(k)), est.atVector(V(k)))
         for j in [j for j in self.imu_factors if not est.exists(X(j - 1))]:
             del self.imu_factors[j]
-
-    def _vision(self, graph: gtsam.NonlinearFactorGraph, k: int, ids: np.ndarray, pts: np.ndarray,
-                now_ns: int) -> tuple[list[int], list[int]]:
-        """Record observations and (re)build smart factors; returns (factor slots to remove, track ids in add order)."""
-        remove, added = [], []
-        for tid, pt in zip(ids.tolist(), pts):
-            tr = self.tracks.setdefault(tid, _Track())
-            if tr.frozen:
-                continue
-            if not self._in_window(tr.obs[0][0] if tr.obs else k, now_ns):
-                tr.frozen = True
-                continue
-            tr.obs.append((k, np.asarray(pt, np.float64)))
-            if len(tr.obs) < self.cfg.min_track_keyframes:
-                continue
-            f = gtsam.SmartProjectionPoseFactorCal3_S2(self.pix_noise, self.K, self.body_P_cam, self.sp)
-            for kk, z in tr.obs:
-                f.add(gtsam.Point2(*z), X(kk))
-            if tr.slot is not None:
-                remove.append(tr.slot)
-            graph.add(f)
-            added.append(tid)
-        alive = set(ids.tolist())
-        # ended tracks keep their last factor
-        self.tracks = {tid: tr for tid, tr in self.tracks.items() if tid in alive}
-        return remove, added
 
 
 class LossMonitor:

@@ -121,11 +121,11 @@ def test_forced_smoother_exception_recovers_and_run_continues(monkeypatch):
     calls = {"n": 0}
     original = KeyframeSmoother._isam_update
 
-    def flaky(self, graph, values, stamps):
+    def flaky(self, graph, values, stamps, remove):
         calls["n"] += 1
         if calls["n"] == 20:
             raise RuntimeError("Indeterminant linear system detected while working near variable x19")
-        return original(self, graph, values, stamps)
+        return original(self, graph, values, stamps, remove)
 
     monkeypatch.setattr(KeyframeSmoother, "_isam_update", flaky)
     res = fuse(imu, sensor, oracle(gt, rng), GraphConfig())

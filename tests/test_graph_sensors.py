@@ -42,12 +42,11 @@ def robot_seq(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_default_is_every_fusable_sensor_and_declared_ones_are_checked(robot_seq: Path):
     seq = Sequence.open(robot_seq)
     assert available_sensors(seq) == ("imu", "thermal", "wheel", "rgb")
-    assert sensors_to_use(seq, None) == ("imu", "thermal", "wheel")
+    assert sensors_to_use(seq, None) == ("imu", "thermal", "wheel", "rgb")
     assert sensors_to_use(seq, "wheel, imu") == ("imu", "wheel")
+    assert sensors_to_use(seq, "rgb,imu") == ("imu", "rgb")
     with pytest.raises(DataError, match=r"sequence\.yaml.*'foot' was declared"):
         sensors_to_use(seq, "imu,foot")
-    with pytest.raises(ConfigError, match="does not fuse"):
-        sensors_to_use(seq, "imu,rgb")
     with pytest.raises(ConfigError, match="needs the body IMU"):
         sensors_to_use(seq, "thermal,wheel")
     with pytest.raises(ConfigError, match="unknown"):

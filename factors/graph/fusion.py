@@ -21,7 +21,7 @@ from hybrid_tio.core.sequence import ImuData, WheelData
 from hybrid_tio.factors.graph.propagation import ImuPropagator
 from hybrid_tio.factors.graph.recovery import cut_priors, recover, restart
 from hybrid_tio.factors.graph.sources import RelPoseSource, StandstillSource
-from hybrid_tio.factors.graph.step import FactorSource, KeyframeStep
+from hybrid_tio.factors.graph.step import FactorSource, KeyframeStep, ReplacingFactorSource
 from hybrid_tio.factors.graph_config import GraphConfig, PriorConfig
 from hybrid_tio.factors.smoother import B, KeyframeSmoother, KeyState, V, X, state_values
 from hybrid_tio.factors.standstill import imu_still_mask, runs_of, still_intervals
@@ -118,10 +118,14 @@ class _Fusion:
             values = state_values(k, step.guess)
             for source in self.sources:
                 self.result.events += source.add_to(step, graph, values)
-            err = self.sm.update(k, step.guess, graph, values)
+            replacing = [s for s in self.sources if isinstance(s, ReplacingFactorSource)]
+            err = self.sm.update(k, step.guess, graph, values, [i for s in replacing for i in s.factors_to_remove()])
             if err:
                 self.result.events.append(recover(self.sm, k_prev, k, step.guess, err, self.cfg.prior))
                 self.window_start_ns = t
+            else:
+                for s in replacing:
+                    s.placed(self.sm.new_factor_indices())
         self.result.update_s.append(time.perf_counter() - tic)
         self.result.update_cpu_s.append(time.process_time() - cpu)
 

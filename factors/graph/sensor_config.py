@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 from hybrid_tio.core.config_tree import positive, require
 
-GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot")
+GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot", "rgb")
 """Sensors the graph can fuse: the body IMU (always needed), the thermal camera (learned, oracle or file
-relative poses), wheel odometry (robot) and the foot IMU (hand-held)."""
+relative poses), wheel odometry (robot), the foot IMU (hand-held) and the RGB camera's tracks as smart
+projection factors while it tracks (``camera_source``; ``camera.camera: thermal`` takes the thermal tracks)."""
 
 
 @dataclass

@@ -1,8 +1,8 @@
 """Which sensors ``run --mode graph`` fuses: declared (``GraphConfig.sensors``, ``run --sensors``), never guessed.
 
 By default every sensor the sequence has that the graph can use (``GRAPH_SENSORS``); a declared sensor the
-sequence lacks is a ``DataError`` naming it and the ``sequence.yaml``; an unknown name, one the graph cannot fuse
-(``rgb``) or a list without the body IMU is a ``ConfigError``.
+sequence lacks is a ``DataError`` naming it and the ``sequence.yaml``; an unknown name or a list without the body
+IMU is a ``ConfigError``.
 """
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.graph.sensor_config import GRAPH_SENSORS
 
-KNOWN_SENSORS = (*GRAPH_SENSORS, "rgb")
-"""Every sensor a sequence can carry (``docs/format.md``)."""
+KNOWN_SENSORS = GRAPH_SENSORS
+"""Every sensor a sequence can carry (``docs/format.md``); the graph fuses them all."""
 
 
 def available_sensors(seq: Sequence) -> tuple[str, ...]:
@@ -49,8 +49,4 @@ def sensors_to_use(seq: Sequence, declared: str | None) -> tuple[str, ...]:
         if name not in have:
             raise DataError(seq.root / "sequence.yaml", f"sensor {name!r} was declared (--sensors {declared}) but "
                             f"this sequence has no usable {name} stream (it has: {', '.join(have)})")
-    not_fused = [n for n in names if n not in GRAPH_SENSORS]
-    if not_fused:
-        raise ConfigError(f"graph sensors {declared!r}: the graph does not fuse {not_fused} "
-                          f"(it fuses {', '.join(GRAPH_SENSORS)})")
     return tuple(n for n in GRAPH_SENSORS if n in names)

@@ -5,7 +5,7 @@ A new measurement type (wheel, foot, camera) is one class with ``add_to``; the f
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import gtsam
 
@@ -43,4 +43,23 @@ class FactorSource(Protocol):
     def add_to(self, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> list[RunEvent]:
         """Add this source's factors touching key ``step.k`` to ``graph`` (and any new variables to
         ``values``); return the events of this step (rejections, skips)."""
+        ...
+
+
+@runtime_checkable
+class ReplacingFactorSource(Protocol):
+    """A source that replaces factors it added earlier (smart factors, which cannot change in place): the fusion
+    removes ``factors_to_remove()`` (asked after ``add_to``) with the step's update and then hands the update's new
+    factor slots to ``placed``."""
+
+    def add_to(self, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> list[RunEvent]:
+        """As :meth:`FactorSource.add_to`."""
+        ...
+
+    def factors_to_remove(self) -> list[int]:
+        """Smoother slots of this source's factors to remove with this step's update."""
+        ...
+
+    def placed(self, new_factor_indices: list[int]) -> None:
+        """The slots of every factor of this step's graph, in graph order, after a successful update."""
         ...

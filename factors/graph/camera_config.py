@@ -1,0 +1,44 @@
+"""Config of the graph's camera source (``factors/graph/camera_source.py``): node ``camera`` of
+:class:`~hybrid_tio.factors.graph_config.GraphConfig`; override with dotted keys, e.g. ``{"camera.max_landmarks": 30}``.
+The front end is the VIO's (``FrontendConfig`` defaults); the smart-factor fields mean what ``VioConfig``'s do.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from hybrid_tio.core.config_tree import positive, require
+
+
+@dataclass
+class CameraFactorConfig:
+    """KLT tracks of one camera as smart projection factors on the graph's keyframe poses, while tracking is healthy."""
+
+    camera: Literal["rgb", "thermal"] = "rgb"
+    """Which camera's tracks (the sensor key ``rgb`` of ``--sensors`` switches the source on)."""
+    keyframe_s: float = 0.2
+    """Shortest spacing of the graph keyframes that get observations, s (the VIO's keyframe spacing)."""
+    stamp_tolerance_s: float = 1.0e-3
+    """A graph keyframe gets observations only from a camera frame within this of its stamp, s."""
+    max_landmarks: int = 40
+    """Smart factors (re)built per camera keyframe, the longest tracks first: bounds the update."""
+    min_tracked: int = 15
+    """Fewer features surviving from the previous camera keyframe marks the tracker lost."""
+    recover_keyframes: int = 3
+    """Consecutive healthy camera keyframes needed before the factors return."""
+    pixel_sigma: float = 1.0
+    """Smart-factor pixel noise, px."""
+    landmark_distance_threshold: float = 20.0
+    """Smart-factor landmark distance limit, m."""
+    outlier_threshold_frac: float = 8.0 / 752.0
+    """Smart-factor dynamic outlier rejection threshold, fraction of the image width."""
+    min_track_keyframes: int = 3
+    """Keyframe observations before a track's smart factor enters the graph."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "keyframe_s", "max_landmarks", "pixel_sigma", "landmark_distance_threshold",
+                                      "outlier_threshold_frac", "recover_keyframes") + [
+            ("stamp_tolerance_s", self.stamp_tolerance_s >= 0, "must be >= 0 s"),
+            ("min_tracked", self.min_tracked >= 0, "must be >= 0"),
+            ("min_track_keyframes", self.min_track_keyframes >= 2, "must be >= 2 keyframes")])

@@ -1,0 +1,103 @@
+"""Camera tracks in the graph: the shared smart-factor bookkeeping (cap, replacement slots, freezing) and the
+camera source (factors only while the tracker is healthy, bounded per keyframe, never worse on a benign run)."""
+import numpy as np
+import pytest
+
+from hybrid_tio.core.conventions import make_T
+from hybrid_tio.core.events import EventType
+from hybrid_tio.core.sensors import CameraSensor
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.trajectory import Trajectory
+from hybrid_tio.eval.metrics import evaluate_result
+from hybrid_tio.factors.graph.camera_config import CameraFactorConfig
+from hybrid_tio.factors.graph.camera_source import CameraSource
+from hybrid_tio.factors.graph.fusion import fuse
+from hybrid_tio.factors.graph_config import GraphConfig
+from hybrid_tio.factors.oracle import oracle_relative_poses
+from hybrid_tio.factors.smart_tracks import SmartFactorSettings, SmartTracks
+from hybrid_tio.factors.smoother import X
+from tests.support.sequences import write_moving_sequence
+
+CAM = CameraSensor(rate_hz=15.0, width=64, height=48, intrinsics=[32.0, 32.0, 32.0, 24.0],
+                   T_body_sensor=make_T(np.eye(3), [0.1, 0.0, 0.0]))
+
+
+def _pts(n: int) -> np.ndarray:
+    return np.arange(2 * n, dtype=np.float64).reshape(n, 2) + 10.0
+
+
+def test_smart_tracks_cap_the_factors_longest_first_and_replace_them_by_their_slots():
+    st = SmartTracks(CAM, SmartFactorSettings(1.0, 20.0, 0.01, min_track_keyframes=2), X, max_factors=2)
+    import gtsam
+
+    def observe(k, ids, in_window=lambda j: True):
+        g = gtsam.NonlinearFactorGraph()
+        remove = st.observe(g, k, np.array(ids), _pts(len(ids)), in_window)
+        return g, remove
+
+    g, remove = observe(0, [1, 2, 3])
+    assert g.size() == 0 and remove == []  # one observation each: no factor yet
+    g, remove = observe(1, [1, 2, 3, 4])
+    assert g.size() == 2 and remove == []  # three tracks qualify, the cap keeps tracks 1 and 2 (ties by id)
+    assert [list(g.at(i).keys()) for i in range(2)] == [[X(0), X(1)]] * 2
+    st.placed([10, 11])
+    g, remove = observe(2, [1, 3, 4])  # track 2 ended: its factor stays in the graph
+    assert remove == [10]  # track 1 is rebuilt (its old factor goes); track 3 had none
+    assert [list(g.at(i).keys()) for i in range(2)] == [[X(0), X(1), X(2)]] * 2  # tracks 1 and 3
+    st.placed([20, 21])
+    assert sorted(st.live_slots()) == [20, 21]
+    g, remove = observe(3, [1, 3, 4], in_window=lambda j: j != 0)  # key 0 is about to leave the window
+    assert g.size() == 1 and remove == [] and sorted(st.live_slots()) == []  # 1 and 3 frozen; 4 rebuilt
+    with pytest.raises(ValueError):
+        st.placed([30, 31])  # one factor was added, not two
+
+
+class _DarkAfter:
+    """An image stream that goes black from ``t_ns`` on (the tracker finds no features)."""
+
+    def __init__(self, stream, t_ns: int):
+        self.stream, self.t_ns, self.stamps_ns = stream, t_ns, stream.stamps_ns
+
+    def __len__(self) -> int:
+        return len(self.stream)
+
+    def load(self, i: int) -> np.ndarray:
+        img = self.stream.load(i)
+        return np.zeros_like(img) if self.stamps_ns[i] >= self.t_ns else img
+
+
+@pytest.fixture(scope="module")
+def circle(tmp_path_factory):
+    return Sequence.open(write_moving_sequence(tmp_path_factory.mktemp("c") / "circle", seconds=4.0))
+
+
+def _run(seq, source):
+    meas = oracle_relative_poses(seq.groundtruth, seq.thermal.stamps_ns, 0.02, 0.02, np.random.default_rng(0))
+    res = fuse(seq.imu, seq.sensors.imu, meas, GraphConfig(), sources=(source,) if source else ())
+    est = Trajectory(np.array([s.t_ns / 1e9 for s in res.states]), np.array([s.pose for s in res.states]))
+    return res, evaluate_result(seq.groundtruth, est).summary()["ate_rmse_m"]
+
+
+def test_camera_source_adds_bounded_factors_only_while_tracking_is_healthy(circle):
+    dark_ns = int(circle.rgb.stamps_ns[0]) + 2_000_000_000
+    src = CameraSource(_DarkAfter(circle.rgb, dark_ns), circle.sensors.rgb, circle.imu,
+                       CameraFactorConfig(max_landmarks=10))
+    res, _ = _run(circle, src)
+    (lost,) = [e for e in res.events if e.type is EventType.LOST]
+    assert lost.details["camera"] == "rgb" and lost.details["tracked"] == 0
+    assert lost.t_s == pytest.approx(dark_ns / 1e9, abs=0.25)  # the first camera keyframe in the dark
+    before = [h for h in src.history if h[0] < lost.t_s * 1e9 - 1]
+    at = [h for h in src.history if abs(h[0] - lost.t_s * 1e9) < 1]
+    after = [h for h in src.history if h[0] > lost.t_s * 1e9 + 1]
+    assert sum(h[1] for h in before) > 0 and max(h[1] for h in before) <= 10
+    assert at[0][1] == 0 and at[0][2] > 0  # losing track removes the live factors...
+    assert after and all(h[1] == 0 and h[2] == 0 for h in after)  # ...and no factor enters while lost
+    assert src.fused == sum(h[1] for h in src.history) and src.removed == sum(h[2] for h in src.history)
+
+
+def test_graph_with_the_camera_source_matches_or_beats_the_graph_without_it(circle):
+    src = CameraSource(circle.rgb, circle.sensors.rgb, circle.imu, CameraFactorConfig())
+    _, with_camera = _run(circle, src)
+    _, without = _run(circle, None)
+    assert src.fused > 0
+    assert with_camera <= without + 1e-6
