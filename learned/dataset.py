@@ -197,6 +197,12 @@ class PairDataset:
         ]
         return np.stack(out)
 
+    def cut_labels(self, cut: Cut, camera: str = "thermal") -> np.ndarray:
+        """(S, 6) labels [t (m), euler (rad)] of the ``camera``'s relative poses over the pairs of ``cut``."""
+        return np.stack(
+            [self._pair_labels(cut.seq, int(a), int(b), camera) for a, b in zip(cut.frames[:-1], cut.frames[1:])]
+        )
+
     def batch(
         self, cuts: list[Cut], norm: Normalisation, labels: bool = True, imu_shift_ns: np.ndarray | None = None
     ) -> Batch:
@@ -216,25 +222,11 @@ class PairDataset:
             )
             imu.append(norm.imu(w))
             if labels:
-                ys.append(
-                    np.stack(
-                        [
-                            self._pair_labels(c.seq, int(a), int(b), "thermal")
-                            for a, b in zip(c.frames[:-1], c.frames[1:])
-                        ]
-                    )
-                )
+                ys.append(self.cut_labels(c, "thermal"))
             if self.need_rgb:
                 r = norm.rgb(np.stack([d.rgb(int(i)) for i in c.frames]))
                 rgb.append(np.concatenate([r[:-1], r[1:]], axis=1))
                 if labels:
-                    ysr.append(
-                        np.stack(
-                            [
-                                self._pair_labels(c.seq, int(a), int(b), "rgb")
-                                for a, b in zip(c.frames[:-1], c.frames[1:])
-                            ]
-                        )
-                    )
+                    ysr.append(self.cut_labels(c, "rgb"))
         f32 = lambda xs: np.stack(xs).astype(np.float32) if xs else None  # noqa: E731
         return Batch(f32(th), f32(imu), f32(ys) if labels else None, f32(rgb), f32(ysr))
