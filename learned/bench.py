@@ -5,7 +5,7 @@ One *round* feeds a fixed random sequence of ``pairs`` frame pairs, from a zero 
 paths: eager fp32 and the fast path, each once online (``pairs`` calls of one pair) and once batched
 (one call of ``pairs`` pairs). Every path carries the pose-LSTM state from call to call, as
 ``hybrid_tio.learned.inference`` does along a sequence. After each round, bf16 GEMMs (fp32 where the
-CPU has no native bf16) of ``GEMM_N``^3 run until they have taken a quarter of the time so far.
+CPU has no native bf16) of ``GEMM_N``^3 run until they have taken a quarter of the time so far (on the same clock).
 
 Per path: ``*_ms_per_pair_median`` and ``*_ms_per_pair_p95`` over all calls (a batched call's time
 divided by its pairs), ``*_pairs_per_s`` = 1000 / median. Times are wall-clock (``clock="wall"``), or
@@ -142,14 +142,14 @@ def bench_config(cfg: ModelConfig, pairs: int, min_s: float, min_rounds: int, se
     for mode in paths.values():  # warm-up: first calls pack weights and allocate
         for run in mode.values():
             run(seq)
-    t_start, rounds = time.perf_counter(), 0
-    while rounds < min_rounds or time.perf_counter() - t_start < min_s:
+    t_start, rounds = timer(), 0
+    while rounds < min_rounds or timer() - t_start < min_s:
         for mode, runs in paths.items():
             for name, run in runs.items():
                 out, dt = run(seq)
                 outputs.setdefault((mode, name), out)
                 secs.setdefault((mode, name), []).extend(dt)
-        while gemm_s < GEMM_SHARE * (time.perf_counter() - t_start):
+        while gemm_s < GEMM_SHARE * (timer() - t_start):  # the same clock, or CPU time never catches up
             t0 = timer()
             torch.mm(a, b)
             dt = timer() - t0

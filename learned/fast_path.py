@@ -19,6 +19,7 @@ import torch
 from torch import nn
 
 from hybrid_tio.learned.model import VisualBranch
+from hybrid_tio.learned.regressor import PoseRegressor
 
 _mkldnn = torch.ops.mkldnn
 _LSTM_MODE = 2
@@ -151,40 +152,71 @@ def pack_for_inference(model: nn.Module) -> int:
     return swapped
 
 
-class SharedInputEncoders(nn.Module):
-    """Several conv stacks of one structure applied to the same input, run as one stack: the first
-    convolution stacks their filters, every later one is a grouped convolution (group k = stack k).
-    Half the oneDNN calls for DeepTIO's thermal and hallucination encoders (both see the thermal pair):
-    at the compact size the calls, not the arithmetic, dominate."""
+def _joint_layer(mods: tuple[nn.Module, ...], first: bool) -> nn.Module:
+    """One layer computing ``mods`` (the same layer of several stacks) side by side: the first layer
+    stacks their filters; later convolutions are grouped (group k = stack k), later linear layers
+    block-diagonal. Element-wise layers (activations, dropout) are shared as they are."""
+    m0 = mods[0]
+    if isinstance(m0, nn.Conv2d):
+        n = len(mods)
+        joint = nn.Conv2d(m0.in_channels * (1 if first else n), m0.out_channels * n, m0.kernel_size, m0.stride,
+                          m0.padding, groups=1 if first else n, bias=m0.bias is not None, dtype=m0.weight.dtype)
+        joint.weight.copy_(torch.cat([m.weight for m in mods]))
+        joint = joint.to(memory_format=torch.channels_last)
+    elif isinstance(m0, nn.Linear):
+        outs, ins = [m.out_features for m in mods], [m.in_features for m in mods]
+        joint = nn.Linear(ins[0] if first else sum(ins), sum(outs), bias=m0.bias is not None, dtype=m0.weight.dtype)
+        joint.weight.zero_()
+        for k, m in enumerate(mods):
+            rows = slice(sum(outs[:k]), sum(outs[:k + 1]))
+            cols = slice(None) if first else slice(sum(ins[:k]), sum(ins[:k + 1]))
+            joint.weight[rows, cols] = m.weight
+    else:
+        return copy.deepcopy(m0)
+    if m0.bias is not None:
+        joint.bias.copy_(torch.cat([m.bias for m in mods]))
+    return joint
+
+
+def _weighted(stack: nn.Sequential) -> list[nn.Module]:
+    return [m for m in stack if isinstance(m, (nn.Conv2d, nn.Linear))]
+
+
+class SharedInputStacks(nn.Module):
+    """Several ``nn.Sequential`` stacks of one structure, applied to the same input, run as one stack
+    (see ``_joint_layer``). DeepTIO's thermal and hallucination encoders both see the thermal pair, and
+    the pose regressor's three heads the LSTM output: at the compact size the oneDNN calls, not the
+    arithmetic, dominate, and this halves (encoders) or thirds (heads) them."""
 
     def __init__(self, stacks: list[nn.Sequential]):
         super().__init__()
-        layers: list[nn.Module] = []
-        for k, mods in enumerate(zip(*stacks)):
-            first = mods[0]
-            if not isinstance(first, nn.Conv2d):
-                layers.append(copy.deepcopy(first))
-                continue
-            n = len(mods)
-            conv = nn.Conv2d(first.in_channels * (1 if k == 0 else n), first.out_channels * n, first.kernel_size,
-                             first.stride, first.padding, groups=1 if k == 0 else n, bias=first.bias is not None,
-                             dtype=first.weight.dtype)
-            conv.weight.copy_(torch.cat([m.weight for m in mods]))
-            if first.bias is not None:
-                conv.bias.copy_(torch.cat([m.bias for m in mods]))
-            layers.append(conv.to(memory_format=torch.channels_last))
-        self.net = nn.Sequential(*layers)
-        self.splits = [[m for m in s if isinstance(m, nn.Conv2d)][-1].out_channels for s in stacks]
+        weighted = [_weighted(s) for s in stacks]
+        with torch.no_grad():
+            self.net = nn.Sequential(*(_joint_layer(mods, k == 0) for k, mods in enumerate(zip(*stacks)))).eval()
+        self.dim = 1 if isinstance(weighted[0][-1], nn.Conv2d) else -1
+        self.splits = [w[-1].weight.shape[0] for w in weighted]
         self.users = len(stacks)
         self._input: torch.Tensor | None = None
         self._outputs: tuple[torch.Tensor, ...] = ()
         self._left = 0
 
+    @staticmethod
+    def compatible(stacks: list[nn.Sequential]) -> bool:
+        """Same layer types; convolutions of equal shapes; linear layers chained on a common input."""
+        if len({tuple(type(m) for m in s) for s in stacks}) != 1:
+            return False
+        for k, mods in enumerate(zip(*(_weighted(s) for s in stacks))):
+            if isinstance(mods[0], nn.Conv2d) and len({tuple(m.weight.shape) for m in mods}) != 1:
+                return False
+            if k == 0 and len({m.weight.shape[1] for m in mods}) != 1:
+                return False
+        return True
+
     def output(self, x: torch.Tensor, index: int) -> torch.Tensor:
         """Stack ``index``'s output for ``x``; all stacks run on the first request for an input, and the
         result is dropped once every stack has fetched its share."""
         if self._input is not x:
-            self._input, self._outputs, self._left = x, self.net(x).split(self.splits, dim=1), self.users
+            self._input, self._outputs, self._left = x, self.net(x).split(self.splits, dim=self.dim), self.users
         out = self._outputs[index]
         self._left -= 1
         if self._left == 0:
@@ -192,10 +224,10 @@ class SharedInputEncoders(nn.Module):
         return out
 
 
-class EncoderView(nn.Module):
-    """Stands in for one encoder of a :class:`SharedInputEncoders`."""
+class StackView(nn.Module):
+    """Stands in for one stack of a :class:`SharedInputStacks`."""
 
-    def __init__(self, shared: SharedInputEncoders, index: int):
+    def __init__(self, shared: SharedInputStacks, index: int):
         super().__init__()
         self.shared, self.index = shared, index
 
@@ -203,19 +235,27 @@ class EncoderView(nn.Module):
         return self.shared.output(x, self.index)
 
 
-def share_visual_encoders(model: nn.Module) -> bool:
-    """Run DeepTIO's thermal and hallucination encoders (same input, same structure) as one
-    :class:`SharedInputEncoders`, **in place**; False when the model does not have both."""
+def share_inputs(model: nn.Module) -> int:
+    """Run, **in place**, the stacks that DeepTIO / VINet apply to one input as one
+    :class:`SharedInputStacks` each: the thermal and hallucination encoders, and the regressor's
+    translation, rotation and covariance heads. Returns the number of shared groups formed."""
+    groups: list[tuple[list[nn.Module], list[str]]] = []
     thermal, halluc = getattr(model, "thermal", None), getattr(model, "halluc", None)
-    if not isinstance(thermal, VisualBranch) or not isinstance(halluc, VisualBranch):
-        return False
-    stacks = [thermal.encoder.net, halluc.encoder.net]
-    if [tuple(m.weight.shape) for m in stacks[0] if isinstance(m, nn.Conv2d)] != \
-            [tuple(m.weight.shape) for m in stacks[1] if isinstance(m, nn.Conv2d)]:
-        return False
-    shared = SharedInputEncoders(stacks)
-    thermal.encoder, halluc.encoder = EncoderView(shared, 0), EncoderView(shared, 1)
-    return True
+    if isinstance(thermal, VisualBranch) and isinstance(halluc, VisualBranch):
+        groups.append(([model.thermal.encoder, model.halluc.encoder], ["net", "net"]))
+    regressor = getattr(model, "regressor", None)
+    if isinstance(regressor, PoseRegressor):
+        groups.append(([regressor, regressor, regressor], ["trans", "rot", "cov"]))
+    formed = 0
+    for owners, attrs in groups:
+        stacks = [getattr(o, a) for o, a in zip(owners, attrs)]
+        if not SharedInputStacks.compatible(stacks):
+            continue
+        shared = SharedInputStacks(stacks)
+        for k, (owner, attr) in enumerate(zip(owners, attrs)):
+            setattr(owner, attr, StackView(shared, k))
+        formed += 1
+    return formed
 
 
 class FastModel(nn.Module):
@@ -231,7 +271,7 @@ class FastModel(nn.Module):
         self.dtype = torch.bfloat16 if self.bf16 else torch.float32
         self.model = model.eval().to(dtype=self.dtype, memory_format=torch.channels_last)
         with torch.no_grad():
-            self.shared_encoders = pack and torch.backends.mkldnn.is_available() and share_visual_encoders(self.model)
+            self.shared_groups = share_inputs(self.model) if pack and torch.backends.mkldnn.is_available() else 0
             self.packed_modules = pack_for_inference(self.model) if pack else 0
 
     def forward(self, *args, **kwargs):

@@ -12,7 +12,7 @@ from torch import nn
 
 from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.learned.bench import bench_config
-from hybrid_tio.learned.fast_path import FastModel, PackedConv2d, PackedLinear, PackedLSTM, SharedInputEncoders
+from hybrid_tio.learned.fast_path import FastModel, PackedConv2d, PackedLinear, PackedLSTM, SharedInputStacks
 from hybrid_tio.learned.model import DeepTIO, build
 from tests.support.models import tiny_model_config
 
@@ -50,10 +50,12 @@ def test_every_conv_linear_and_lstm_is_packed_and_activations_fused(eager):
     fast = FastModel(copy.deepcopy(eager), bf16=False)
     kinds = (nn.Conv2d, nn.Linear, nn.LSTM)
     convs = sum(isinstance(m, nn.Conv2d) for m in eager.modules())
-    assert convs == 2 * 9 and fast.shared_encoders  # the two FlowNetS encoders become one grouped stack
-    expected = sum(isinstance(m, kinds) for m in eager.modules()) - convs // 2
+    heads = [sum(isinstance(m, nn.Linear) for m in h.modules()) for h in (eager.regressor.trans, eager.regressor.rot,
+                                                                          eager.regressor.cov)]
+    assert convs == 2 * 9 and heads == [2, 2, 2] and fast.shared_groups == 2  # the encoders, and the heads
+    expected = sum(isinstance(m, kinds) for m in eager.modules()) - convs // 2 - 2 * 2
     assert fast.packed_modules == expected
-    assert not any(isinstance(m, kinds + (nn.LeakyReLU,)) for m in fast.model.modules())
+    assert not any(isinstance(m, kinds + (nn.LeakyReLU, nn.ReLU)) for m in fast.model.modules())
     packed = [m for m in fast.model.modules() if isinstance(m, (PackedConv2d, PackedLinear, PackedLSTM))]
     assert len(packed) == expected
     fused = [m for m in packed if isinstance(m, PackedConv2d) and m.post[0] == "leaky_relu"]
@@ -65,12 +67,25 @@ def test_shared_encoders_give_each_encoder_its_own_output(eager):
     pair6 = th.flatten(0, 1).repeat_interleave(3, dim=1)
     with torch.inference_mode():
         ref = [eager.thermal.encoder(pair6), eager.halluc.encoder(pair6)]
-        shared = SharedInputEncoders([eager.thermal.encoder.net, eager.halluc.encoder.net])
+        shared = SharedInputStacks([eager.thermal.encoder.net, eager.halluc.encoder.net])
         assert shared.output(pair6, 1).shape == ref[1].shape  # any order; the stack runs once per input
         assert shared._left == 1
         torch.testing.assert_close(shared.output(pair6, 0), ref[0], rtol=1e-5, atol=1e-6)
         assert shared._input is None  # dropped once both encoders fetched their share
         torch.testing.assert_close(shared.output(pair6, 1), ref[1], rtol=1e-5, atol=1e-6)
+
+
+def test_shared_heads_are_block_diagonal_and_give_each_head_its_output():
+    torch.manual_seed(3)
+    heads = [nn.Sequential(nn.Linear(6, 5), nn.ReLU(), nn.Linear(5, 4), nn.ReLU(), nn.Linear(4, n)) for n in (3, 3, 21)]
+    shared = SharedInputStacks(heads)
+    second = shared.net[2]
+    assert second.weight.shape == (12, 15) and torch.count_nonzero(second.weight[:4, 5:]) == 0  # off-block zeros
+    h = torch.randn(2, 7, 6)
+    with torch.no_grad():
+        for k, head in enumerate(heads):
+            torch.testing.assert_close(shared.output(h, k), head(h), rtol=1e-6, atol=1e-6)
+    assert not SharedInputStacks.compatible([heads[0], nn.Sequential(nn.Linear(7, 5), nn.ReLU())])
 
 
 @pytest.mark.parametrize("bf16, tol", [(False, 1e-5), (True, 2e-2)])
@@ -104,7 +119,7 @@ def test_online_one_pair_per_call_equals_batched_for_the_same_sequence(eager, bf
 
 def test_unpacked_fast_path_keeps_the_eager_modules(eager):
     fast = FastModel(copy.deepcopy(eager), bf16=False, pack=False)
-    assert fast.packed_modules == 0 and not fast.shared_encoders
+    assert fast.packed_modules == 0 and not fast.shared_groups
     assert any(isinstance(m, nn.LSTM) for m in fast.model.modules())
     th, imu, state = _sequence(eager.cfg)
     with torch.inference_mode():
