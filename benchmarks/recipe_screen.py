@@ -7,6 +7,16 @@ dependence that ``train`` prints (per-pair RMSE with the validation thermal fram
 the images are ignored). Recipes marked ``flow`` start their encoders from ``--flow`` (a ``flow.safetensors``).
 
     python benchmarks/recipe_screen.py --data runs/g/mini --out runs/g/rec --flow runs/g/train/run/flow.safetensors
+
+The small suite of the 2026-12-16 screening (hand-held, seeds outside every suite; ``manifest.yaml`` with
+``train: [tr_corridor, tr_office, tr_library, tr_apartment]``, ``val: [va_corridor, va_office]``, ``test: []``):
+
+    hybrid-tio simulate --scenario corridor --duration 45 --seed 9201 --out runs/g/mini/tr_corridor
+    hybrid-tio simulate --scenario office --duration 45 --seed 9202 --out runs/g/mini/tr_office
+    hybrid-tio simulate --scenario library --duration 45 --seed 9203 --out runs/g/mini/tr_library
+    hybrid-tio simulate --scenario apartment --duration 45 --seed 9204 --out runs/g/mini/tr_apartment
+    hybrid-tio simulate --scenario corridor --duration 40 --seed 9205 --out runs/g/mini/va_corridor
+    hybrid-tio simulate --scenario office --duration 40 --seed 9206 --out runs/g/mini/va_office
 """
 
 from __future__ import annotations
@@ -56,6 +66,11 @@ RECIPES: dict[str, tuple[str, list[str], bool]] = {
     "T_global": ("thermal", STRIDE1, False),
     "T_perframe": ("thermal", STRIDE1 + PER_FRAME, False),
     "TF_thermal": ("thermal", STRIDE1 + PER_FRAME, True),
+    "TF_thermal_long": (
+        "thermal",
+        STRIDE1 + PER_FRAME + ["--set", "odometry.epochs=24", "--set", "odometry.lr_step_epochs=8"],
+        True,
+    ),
     "TF_imu": ("imu_thermal_sf", STRIDE1 + PER_FRAME + ["--set", "imu_augment.dropout=0.3"], True),
 }
 """name -> (variant, extra ``--set`` options, encoders from the flow pre-training)."""
