@@ -1,13 +1,19 @@
 """Fast CPU inference: weights stored once in bfloat16 where the CPU has native bf16 (AVX512-BF16 or
 AMX-BF16, fp32 otherwise), channels_last convolutions, and oneDNN kernels with pre-packed weights.
 
-At one pair per call (online use) the eager model spends most of its time outside the convolutions:
+At one pair per call (online use) the eager model spends much of its time outside the arithmetic:
 ``nn.LSTM`` re-orders its weights into oneDNN's layout on every call (the paper model's 20 M-weight
-pose LSTM: about 70 ms of a 330 ms call), linear layers re-pack theirs, and every LeakyReLU is a
-separate pass over the activation. ``pack_for_inference`` swaps those leaf modules for ones that hold
-pre-packed weights and fuse the activation into the oneDNN primitive; the model's own ``forward``
-is unchanged, so the fast path computes exactly what the model defines. Outputs t, r and L are
-always float32 (the covariance factor is assembled in fp32).
+pose LSTM, one pair, one core of the loaded project machine: 69 ms, against 6 ms with packed weights),
+linear layers re-pack theirs, and every LeakyReLU is a separate pass over the activation. Two steps,
+both in place, leave the model's own ``forward`` unchanged, so the fast path computes what the model
+defines:
+
+* ``share_inputs``: stacks applied to the same input (the thermal and hallucination encoders; the
+  three regressor heads) run as one grouped / block-diagonal stack, with fewer, larger oneDNN calls;
+* ``pack_for_inference``: Conv2d, Linear and LSTM become modules holding pre-packed weights, with a
+  following LeakyReLU or ReLU fused into the oneDNN primitive.
+
+Outputs t, r and L are always float32 (the covariance factor is assembled in fp32).
 """
 from __future__ import annotations
 

@@ -25,6 +25,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from hybrid_tio.app.executor import Executor, LocalExecutor, run_tasks
 from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import save_yaml, to_dict
@@ -337,20 +338,25 @@ def _standstill(seq: Sequence, scored: dict[str, dict], methods: list[MethodSpec
 # --- the study ------------------------------------------------------------------------------------
 
 
+def _study_sequence_task(job: tuple[Path, list[MethodSpec], ZuptStudyConfig, Path | None, Path]) -> tuple[dict, int]:
+    root, methods, cfg, model, out_dir = job
+    return _study_sequence(Sequence.open(root), methods, cfg, model, out_dir)
+
+
 def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path,
-              cfg: ZuptStudyConfig | None = None) -> dict:
-    """Run (cached) every method on every selected sequence; write ``zupt.md``, ``zupt.json`` and
-    ``plots/traj_<sequence>.png`` into ``out_dir``. Returns the JSON dict."""
+              cfg: ZuptStudyConfig | None = None, executor: Executor | None = None) -> dict:
+    """Run (cached) every method on every selected sequence, one task per sequence on ``executor`` (an
+    entered ``hybrid_tio.app.executor`` executor; default: this process); write ``zupt.md``,
+    ``zupt.json`` and ``plots/traj_<sequence>.png`` into ``out_dir``. Returns the JSON dict."""
     cfg = cfg or ZuptStudyConfig()
     methods = cfg.all_methods()
     out_dir = Path(out_dir)
     model = Path(model_dir) if model_dir is not None else None
     seqs = select_sequences(Path(data_dir), cfg)
-    per_seq, reused = [], 0
-    for seq in seqs:
-        entry, r = _study_sequence(seq, methods, cfg, model, out_dir)
-        per_seq.append(entry)
-        reused += r
+    tasks = [(seq.name, (seq.root, methods, cfg, model, out_dir)) for seq in seqs]
+    done = run_tasks(executor or LocalExecutor(1), _study_sequence_task, tasks, what="zupt study sequences")
+    per_seq = [entry for entry, _ in done.values()]
+    reused = sum(r for _, r in done.values())
     names = [m.name for m in methods]
     rows = [f"{e['sequence']} ({e['condition']})" for e in per_seq]
     tabs = {key: _cross_table(title, key, per_seq, rows, names) for key, title in _CROSS_TABLES.items()}

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import click
 
+from hybrid_tio.app.executor import executor_options, make_executor
+
 
 @click.group("study")
 def study_group() -> None:
@@ -58,15 +60,20 @@ def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: st
 @click.option("--max-dt", "max_dt_s", type=float, default=0.02, show_default=True,
               help="Association tolerance between trajectory stamps, s.")
 @click.option("--no-plots", is_flag=True, help="Skip the per-sequence top-view plots (world x-y, m).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Sequences at a time: local processes (1: this process) or the CPUs of a local Ray instance.")
+@executor_options
 def zupt(data_dir: Path, model_dir: Path | None, out: Path, conditions: tuple[str, ...], with_benign: bool, split: str, extras: bool,
-         oracle: str | None, max_dt_s: float, no_plots: bool) -> None:
+         oracle: str | None, max_dt_s: float, no_plots: bool, workers: int, executor_kind: str,
+         ray_address: str | None) -> None:
     """Fig. 7(d) with ground truth: graph, DeepTIO, ZUPT INS and VIO in smoke; ATE (m, % of distance), sim3 scale, shape similarity."""
     from hybrid_tio.eval.studies.zupt import ZuptStudyConfig, run_study
 
     conds = list(dict.fromkeys(list(conditions) + (["benign"] if with_benign else [])))
     cfg = ZuptStudyConfig(conditions=conds, split=None if split == "all" else split, extras=extras, oracle=oracle, max_dt_s=max_dt_s,
                           plots=not no_plots)
-    res = run_study(data_dir, model_dir, out, cfg)
+    with make_executor(executor_kind, workers, ray_address) as ex:
+        res = run_study(data_dir, model_dir, out, cfg, executor=ex)
     failed = sum(m["status"] == "failed" for s in res["sequences"] for m in s["methods"].values())
     click.echo(f"{len(res['sequences'])} sequences, {res['runs_total']} runs ({res['runs_reused']} reused, {failed} failed) -> {out / 'zupt.md'}")
 
