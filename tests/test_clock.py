@@ -55,12 +55,14 @@ def test_auto_on_a_still_sequence_is_unobservable_and_applies_nothing(tmp_path):
 
 @pytest.fixture(scope="module")
 def offset_walk(tmp_path_factory):
-    from hybrid_tio.sim.config import SimConfig
+    """36 s of library walk, thermal at 7.5 Hz: enough turning windows with enough evidence each for the image
+    estimate to be observable under the graph's thresholds (15 Hz halves the rotation per window)."""
+    from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
-    out = tmp_path_factory.mktemp("walk") / "walk"
-    return simulate_sequence(SimConfig(scenario="library", duration_s=28.0, seed=3, time_offset_imu_s=1.5), out,
-                             progress=False)
+    cfg = SimConfig(scenario="library", duration_s=36.0, seed=3, time_offset_imu_s=1.5,
+                    cameras=CameraRigConfig(thermal_rate_hz=7.5))
+    return simulate_sequence(cfg, tmp_path_factory.mktemp("walk") / "walk", progress=False)
 
 
 @pytest.mark.slow
