@@ -1,13 +1,16 @@
 """Camera rotation between frames from the images alone (global image shift), for time-offset search.
 
 The learned network reads the IMU itself, so its rotations follow the IMU's clock and cannot reveal a
-camera-IMU offset. This estimate uses only pixels: the per-pixel temporal mean (fixed-pattern noise,
-vignetting and stripes, which do not move with the scene) is removed, then the global shift between
-two frames comes from phase correlation. For small rotations of an OpenCV camera, a rotation
+camera-IMU offset. This estimate uses only pixels: a running per-pixel temporal mean (fixed-pattern noise,
+vignetting, stripes and the offset drift between NUCs, which do not move with the scene) is removed, then the
+global shift between two frames comes from phase correlation. For small rotations of an OpenCV camera, a rotation
 ``theta_y`` about its y axis shifts the image by ``du = -fx theta_y`` and ``theta_x`` about x by
 ``dv = fy theta_x``; roll about the optical axis is not observed (left at 0, with a large variance).
 """
 from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
 
 import cv2
 import numpy as np
@@ -17,17 +20,34 @@ from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import ImageStream
 from hybrid_tio.core.sensors import CameraSensor
 
-MAX_FRAMES_FOR_MEAN = 400
-"""Frames averaged (evenly spread) for the fixed-pattern estimate."""
+PATTERN_WINDOW = 31
+"""Frames (centred on each frame, fewer at the ends) averaged for its fixed-pattern estimate. The pattern drifts
+between NUCs, and a mean over the whole stream leaves that drift in: once the scene's edges are softened (the
+bolometer lag smears them while turning) phase correlation locks onto it and reads shifts near zero
+(tests/test_factors_image_rotation.py's misaligned walk then loses its offset)."""
 
 
-def _normalised(frames: list[np.ndarray], pattern: np.ndarray, window: np.ndarray) -> list[np.ndarray]:
-    out = []
-    for f in frames:
-        x = f.astype(np.float32) - pattern
-        x = (x - x.mean()) / max(float(x.std()), 1e-6)
-        out.append(x * window)
-    return out
+def _pattern_removed(stream: ImageStream) -> Iterator[np.ndarray]:
+    """Each frame (float32) minus the mean of the ``PATTERN_WINDOW`` frames around it, streaming (a running sum)."""
+    n, half = len(stream), PATTERN_WINDOW // 2
+    buf: deque[np.ndarray] = deque()
+    total: np.ndarray | None = None
+    lo = hi = 0  # buf holds frames [lo, hi)
+    for i in range(n):
+        while hi < min(n, i + half + 1):
+            f = stream.load(hi).astype(np.float32)
+            buf.append(f)
+            total = f.astype(np.float64) if total is None else total + f
+            hi += 1
+        while lo < i - half:
+            total -= buf.popleft()
+            lo += 1
+        yield buf[i - lo] - (total / len(buf)).astype(np.float32)
+
+
+def _normalised(x: np.ndarray, window: np.ndarray) -> np.ndarray:
+    x = (x - x.mean()) / max(float(x.std()), 1e-6)
+    return x * window
 
 
 def image_rotations(stream: ImageStream, camera: CameraSensor, stride: int = 1, min_response: float = 0.05) -> list[RelativePose]:
@@ -40,16 +60,17 @@ def image_rotations(stream: ImageStream, camera: CameraSensor, stride: int = 1, 
     n = len(stream)
     if n < 2:
         return []
-    pick = np.linspace(0, n - 1, min(n, MAX_FRAMES_FOR_MEAN)).round().astype(int)
-    pattern = np.mean([stream.load(int(i)).astype(np.float32) for i in pick], axis=0)
-    h, w = pattern.shape
-    window = cv2.createHanningWindow((w, h), cv2.CV_32F)
     fx, fy = camera.intrinsics[0], camera.intrinsics[1]
     cov_cam = np.diag([1e-4, 1e-4, 1e-4, 1.0, 1.0, 1.0])
     out: list[RelativePose] = []
-    prev = _normalised([stream.load(0)], pattern, window)[0]
-    for i in range(stride, n, stride):
-        cur = _normalised([stream.load(i)], pattern, window)[0]
+    frames = _pattern_removed(stream)
+    first = next(frames)
+    window = cv2.createHanningWindow((first.shape[1], first.shape[0]), cv2.CV_32F)
+    prev = _normalised(first, window)
+    for i, x in enumerate(frames, start=1):
+        if i % stride:
+            continue
+        cur = _normalised(x, window)
         (du, dv), response = cv2.phaseCorrelate(prev, cur)
         prev_i, prev = i - stride, cur
         if response < min_response:

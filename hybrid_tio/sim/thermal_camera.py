@@ -12,7 +12,8 @@ within a frame (about omega tau: 1 deg, 2.7 px of the compact 128 px / 45 deg im
 camera's orientation over the frame (``rotation_at``), ``render`` integrates that response over ``lag_subframes``
 sub-frame bins of the kernel (within ``4 tau`` of the frame time; the rest of the frame interval goes into the last
 bin), taking each bin's image as the frame's own, warped by the rotation since (the homography K R_a^T R_b K^-1:
-rotation dominates the image motion over milliseconds; translation parallax is ignored). Without ``rotation_at``
+rotation dominates the image motion over milliseconds; translation parallax is ignored; pixels that came into view
+within the bin keep the frame's own value). Without ``rotation_at``
 the update is the discrete first-order step, as from a still camera. Figure: ``python benchmarks/sim_fidelity.py``
 writes ``runs/sim_fidelity/bolometer_smear.png`` (measured mean shift against omega tau f).
 
@@ -222,8 +223,11 @@ class ThermalCamera:
         out = np.zeros_like(x)
         for Rb, wt in zip(R[1:], weights):
             H = K @ R[0].T @ Rb @ Kinv  # pixel of the frame at t_s seen at that earlier time
-            out += np.float32(wt) * cv2.warpPerspective(x, H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                                        borderMode=cv2.BORDER_REPLICATE)
+            past = cv2.warpPerspective(x, H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                       borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+            # what came into view since is not rendered: those pixels keep the frame's own value (a replicated
+            # border would be a pattern fixed in the image, which image-motion estimators lock onto)
+            out += np.float32(wt) * np.where(np.isnan(past), x, past)
         return out
 
     def render(self, t_s: float, hit: SurfaceHit, scene: Scene, smoke_density_per_m: float = 0.0,
