@@ -20,8 +20,10 @@ class CameraFactorConfig:
     """Shortest spacing of the graph keyframes that get observations, s (the VIO's keyframe spacing)."""
     stamp_tolerance_s: float = 1.0e-3
     """A graph keyframe gets observations only from a camera frame within this of its stamp, s."""
-    max_landmarks: int = 40
-    """Smart factors (re)built per camera keyframe, the longest tracks first: bounds the update."""
+    max_landmarks: int = 100
+    """Smart factors (re)built per camera keyframe, the longest tracks first: bounds the update. On a 40 s benign
+    corridor walk (seed 9302) ATE 0.58 / 0.39 / 0.28 m at 20 / 40 / 100 for 56 / 57 / 83 ms CPU per keyframe
+    (most of it the KLT front end)."""
     min_tracked: int = 15
     """Fewer features surviving from the previous camera keyframe marks the tracker lost."""
     recover_keyframes: int = 3
