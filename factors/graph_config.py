@@ -230,7 +230,7 @@ class TimeOffsetConfig:
     (``factors.image_rotation``), independent of the IMU; measurements: the relative poses fed to the
     graph. The network reads the IMU itself, so its rotations follow the IMU clock and hide an offset:
     use measurements only for IMU-free sources (the oracle). When the images leave the offset
-    unobservable (no texture, no turns) the measurements are tried next."""
+    unobservable (no texture, no turns) the oracle's measurements are tried next; the network's never."""
     value_s: float = 0.0
     """Offset used when ``mode`` is fixed, s."""
     search_s: float = 2.5
@@ -242,15 +242,27 @@ class TimeOffsetConfig:
     chi-square log-likelihood gap; a turn contributes ~20 per window); otherwise the motion does not
     make the offset observable and 0 is used (with an event)."""
     min_turning_windows: int = 100
-    """An estimate from the images also needs this many windows turning by more than ``turning_rad``: the offset is
-    seen only through rotation, and a short or mostly still stretch aliases (a 6 s walk with a 3 s
-    standstill gave a spurious -1.5 s; test-split hand-held sequences have 166-215)."""
+    """An estimate from the images also needs this many windows turning by more than ``turning_rad``: the
+    offset is seen only through rotation, and a short or mostly still stretch aliases. Checked with
+    ``min_separation_per_window`` on the suite's train and validation splits only
+    (``benchmarks/time_offset_thresholds.py data/suite``: 1872 estimates from 36 sequences, cropped to
+    8-40 s and shifted by -0.7..+1.9 s): 8-12 s hand-held crops turn in 45-73 windows and missed by
+    26-42 ms however strong their evidence; with 100 no 8-12 s crop passes."""
     turning_rad: float = 0.02
     """Rotation of a window that counts as turning, rad."""
     min_separation_per_window: float = 2.0
-    """The same gap per window must also reach this: a long sequence of weak evidence (a slow planar
-    robot, whose image shifts are dominated by parallax) must not pass on its length alone (on the
-    test split: hand-held 3.1-7.6, robot 0.5-1.3)."""
+    """The same gap per window must also reach this: a long stretch of weak evidence must not pass on
+    its length alone. On the hand-held train and validation estimates above (turning >= 100) every
+    estimate off by more than 35 ms (half a 15 Hz frame; aliases of 1-5 s) had at most 1.8, and all 225
+    at 2.0 or more were within 35 ms (worst 33 ms, median 5.6 ms)."""
+    images_on_robot: bool = False
+    """Trust the image estimate on a robot. Off: of the robot's train and validation estimates passing the
+    hand-held thresholds, 5 of 10 were 93-108 ms wrong, and the best robot-only thresholds (a gap of 6.25
+    per window) keep 1 of 1196 (a slow planar robot's image shifts are dominated by parallax), so a
+    robot's offset comes from an IMU-free source or is reported unobservable."""
+    measurements_imu_free: bool = False
+    """A ``--measurements`` file's rotations do not come from the IMU (e.g. an oracle's), so they may
+    carry the offset when the images do not. Off by default: a network's file follows the IMU clock."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""

@@ -101,8 +101,10 @@ def _time_offset(seq: Sequence, meas: list[RelativePose], from_images: OffsetEst
     if cfg.time_offset.mode == "fixed":
         return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed")
     est, used_source = from_images, "images"
-    if (est is None or not est.observable) and (imu_free or est is None):
+    if (est is None or not est.observable) and (imu_free or cfg.time_offset.source == "measurements"):
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
+    if est is None:  # the images are not trusted on this platform and the measurements read the IMU
+        est = OffsetEstimate(0.0, False, 1.0, 0.0, 0)
     return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source)
 
 
@@ -140,14 +142,16 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         raise DataError(seq.root / "imu" / "data.csv", "graph mode needs the body IMU: fewer than 2 samples")
     used = sensors_to_use(seq, cfg.sensors)
     # The offset from the images comes first, so that the network reads IMU windows of the right time.
-    from_images = _offset_from_images(seq, cfg)
+    images_trusted = seq.platform != "robot" or cfg.time_offset.images_on_robot
+    from_images = _offset_from_images(seq, cfg) if images_trusted else None
     net_seq = seq
     if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
         net_seq = copy.copy(seq)
         net_seq.imu = shift_imu(seq.imu, from_images.offset_s)
     meas, events, source = measurement_source(net_seq, opts, cfg) if "thermal" in used else ([], [], None)
     meas, nuc_events = _nuc_freezes(seq, meas, cfg)
-    offset, offset_event = _time_offset(seq, meas, from_images, cfg, imu_free=opts.oracle is not None)
+    imu_free = opts.oracle is not None or (opts.measurements is not None and cfg.time_offset.measurements_imu_free)
+    offset, offset_event = _time_offset(seq, meas, from_images, cfg, imu_free=imu_free)
     events += [*nuc_events, offset_event]
     imu = shift_imu(seq.imu, offset)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None

@@ -283,7 +283,9 @@ def _fused_for(seq: Sequence, sdir: Path, model: Path | None, recal: cal.Recalib
     for variant, csv in (("raw", raw_csv), (cfg.primary, recal_csv)):
         rdir = sdir / f"graph_{variant}"
         try:
-            _, hit = cached_run("graph", seq.root, rdir, RunOptions(model=model, measurements=csv))
+            # the oracle's relative poses do not read the IMU: they may carry the time offset
+            params = {"time_offset.measurements_imu_free": True} if cfg.oracle is not None else {}
+            _, hit = cached_run("graph", seq.root, rdir, RunOptions(model=model, measurements=csv, params=params))
         except Exception as exc:
             notes.append(f"graph ({variant}) failed on {seq.name}: {exc}")
             continue

@@ -1,0 +1,138 @@
+"""Choose the image-based time-offset estimator's trust thresholds on training and validation data.
+
+For every train/validation sequence of a suite (``manifest.yaml``), the thermal-image rotations
+(``factors.image_rotation``) are computed once; then for crops of several lengths and for extra IMU
+clock shifts (the recorded IMU stamps moved by ``delta``: true offset = the sequence's + ``delta``)
+the offset is searched with every trust threshold off, and its evidence is recorded: windows turning by
+more than ``turning_rad``, the likelihood gap per window, the total gap, and the error against the truth.
+
+The thresholds printed, per platform, are the grid point that accepts no estimate with an error above
+``--tolerance`` and keeps the most good ones (a wrong offset is worse than none: the graph then uses zero and says the
+offset is unobservable); the gap per window is then multiplied by ``--margin``. With them, the
+estimates kept are shown per platform and crop length.
+
+Usage::
+
+    python benchmarks/time_offset_thresholds.py data/suite [--tolerance 0.035] [--json out.json]
+    python benchmarks/time_offset_thresholds.py --sequences TRAIN_SEQ...
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from hybrid_tio.core.conventions import NS_PER_S, so3_log
+from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.factors.graph_config import TimeOffsetConfig
+from hybrid_tio.factors.image_rotation import image_rotations
+from hybrid_tio.factors.time_offset import estimate_time_offset, shift_imu
+
+CROPS_S: tuple[float | None, ...] = (8.0, 12.0, 20.0, 40.0, None)
+"""Crop lengths, s (None: the whole sequence); short crops stand for short recordings."""
+DELTAS_S: tuple[float, ...] = (0.0, 1.2, -0.7, 1.9)
+"""Extra IMU clock shifts, s (the suite's misaligned sequences have 1-2 s)."""
+STARTS = 3
+"""Crops of one length per sequence, evenly spread."""
+
+
+def evidence(seq: Sequence, cfg: TimeOffsetConfig) -> list[dict]:
+    """Offset estimates with all trust thresholds off, for every crop and shift of ``seq``."""
+    rots = image_rotations(seq.thermal, seq.sensors.thermal)
+    truth = float(seq.truth.get("time_offset_imu_s", 0.0))
+    open_cfg = dataclasses.replace(cfg, min_separation=0.0, min_separation_per_window=0.0)
+    t_end = np.array([m.t1_ns for m in rots]) / NS_PER_S
+    t0, t1 = t_end[0], t_end[-1]
+    rows = []
+    for crop in CROPS_S:
+        length = t1 - t0 if crop is None else crop
+        if length > t1 - t0 + 1e-9:
+            continue
+        starts = [t0] if crop is None else np.linspace(t0, t1 - length, STARTS)
+        for s in starts:
+            sel = [m for m, t in zip(rots, t_end) if s <= t <= s + length]
+            for delta in DELTAS_S:
+                imu = shift_imu(seq.imu, -delta)  # recorded stamps + delta
+                est = estimate_time_offset(sel, imu, open_cfg)
+                turning = sum(1 for m in sel if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
+                error = est.offset_s - (truth + delta) if est.observable else float("nan")
+                rows.append({"sequence": seq.name, "platform": seq.platform, "crop_s": float(length),
+                             "start_s": float(s), "delta_s": delta, "windows": len(sel), "turning": turning,
+                             "separation": est.separation, "per_window": est.separation / max(len(sel), 1),
+                             "inside": est.observable, "error_s": error})
+    return rows
+
+
+def accepted(rows: list[dict], min_turning: int, per_window: float, total: float) -> np.ndarray:
+    """Mask of the estimates the thresholds would mark observable."""
+    return np.array([r["inside"] and r["turning"] >= min_turning and r["per_window"] >= per_window
+                     and r["separation"] >= total for r in rows], dtype=bool)
+
+
+def choose(rows: list[dict], tolerance: float, total: float) -> tuple[int, float]:
+    """The grid point (min_turning, per_window) with no accepted error above ``tolerance`` that keeps
+    the most good estimates (ties: the larger thresholds)."""
+    good = np.array([r["inside"] and abs(r["error_s"]) <= tolerance for r in rows])
+    best = None
+    for n in range(0, 301, 10):
+        for pw in np.arange(0.0, 10.01, 0.25):
+            acc = accepted(rows, n, pw, total)
+            if (acc & ~good).any():
+                continue
+            key = (int((acc & good).sum()), n, pw)
+            if best is None or key[0] > best[0]:
+                best = key
+    return (best[1], float(best[2])) if best else (300, 10.0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("suite", type=Path, nargs="?", help="suite folder with manifest.yaml (train + validation used)")
+    ap.add_argument("--sequences", type=Path, nargs="*", default=[], help="or: these training sequences")
+    ap.add_argument("--tolerance", type=float, default=0.035,
+                    help="largest error of a trusted estimate, s (default: about half a 15 Hz frame interval)")
+    ap.add_argument("--margin", type=float, default=1.0, help="multiplier on the gap per window found")
+    ap.add_argument("--json", type=Path, default=None, help="write every estimate here")
+    ap.add_argument("--from-json", type=Path, default=None, help="reuse the estimates a previous run wrote with --json")
+    args = ap.parse_args()
+    cfg = TimeOffsetConfig()
+    if args.from_json is not None:
+        rows = json.loads(args.from_json.read_text())
+        paths = sorted({r["sequence"] for r in rows})
+    else:
+        if args.suite is not None:
+            splits = read_manifest(args.suite)
+            paths = [*splits.get("train", []), *splits.get("val", [])]
+        else:
+            paths = args.sequences
+        if not paths:
+            ap.error("give a suite folder or --sequences")
+        rows = [r for path in paths for r in evidence(Sequence.open(path), cfg)]
+    print(f"{len(rows)} estimates from {len(paths)} sequences ({args.suite or 'listed'}), "
+          f"load average {os.getloadavg()[0]:.1f}")
+    good = np.array([r["inside"] and abs(r["error_s"]) <= args.tolerance for r in rows])
+    for platform in sorted({r["platform"] for r in rows}):
+        sel = [r for r in rows if r["platform"] == platform]
+        mask = np.array([r["platform"] == platform for r in rows])
+        n, pw = choose(sel, args.tolerance, cfg.min_separation)
+        acc = mask & accepted(rows, n, pw * args.margin, cfg.min_separation)
+        err = np.array([abs(r["error_s"]) for r in rows])[acc]
+        worst = 1e3 * (err.max() if err.size else float("nan"))
+        print(f"  {platform}: thresholds with no accepted error above {1e3 * args.tolerance:.0f} ms: "
+              f"min_turning_windows {n}, min_separation_per_window {pw:.2f} (x{args.margin}: {pw * args.margin:.2f}); "
+              f"{int(acc.sum())} of {int(mask.sum())} accepted ({int((mask & good).sum())} good), worst {worst:.1f} ms")
+        for crop in CROPS_S[:-1]:
+            c = mask & np.array([r["crop_s"] == crop for r in rows])
+            print(f"    {crop:g} s crops: {int((c & acc).sum())} of {int(c.sum())} accepted, "
+                  f"{int((c & good).sum())} good")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
