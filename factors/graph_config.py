@@ -10,6 +10,7 @@ from typing import Any, Literal
 
 from hybrid_tio.core.config_tree import positive, require, with_overrides
 from hybrid_tio.factors.graph.camera_config import CameraFactorConfig
+from hybrid_tio.factors.graph.foot_config import FootFactorConfig
 from hybrid_tio.factors.graph.sensor_config import WheelFactorConfig
 from hybrid_tio.factors.zv_detectors import DetectorParams, ZvDetectorConfig
 
@@ -298,6 +299,8 @@ class GraphConfig:
     sequence has (``factors.graph.sensor_selection``). A sensor the sequence lacks is a ``DataError``."""
     wheel: WheelFactorConfig = field(default_factory=WheelFactorConfig)
     """Wheel odometry factors (robot)."""
+    foot: FootFactorConfig = field(default_factory=FootFactorConfig)
+    """Foot IMU factors (hand-held): foot points at the stances, their displacements and the body-foot separation."""
 
 
 def graph_config_from_params(params: dict[str, Any] | None) -> GraphConfig:

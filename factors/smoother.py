@@ -123,8 +123,10 @@ class KeyframeSmoother:
 
     def update(self, k: int, guess: KeyState, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
                remove: Sequence[int] = ()) -> str | None:
-        """Add key ``k`` (values for X, V, B in ``values``) with ``graph``, removing the factors at the slots
-        ``remove`` (``new_factor_indices`` of earlier updates). Returns an error message on failure.
+        """Add key ``k`` (values for X, V, B in ``values``, and any other new variables of the factor sources:
+        every new variable is stamped with key ``k``'s time, so it leaves the window with it) with ``graph``,
+        removing the factors at the slots ``remove`` (``new_factor_indices`` of earlier updates). Returns an error
+        message on failure.
 
         Keys older than ``output_delay_s`` are reported first (estimate and marginals); keys that GTSAM
         marginalises in this update (older than newest - lag, with 1 ms to spare for float rounding)
@@ -138,7 +140,7 @@ class KeyframeSmoother:
         if leaving:
             self._drop(leaving)
         try:
-            self._isam_update(graph, values, {X(k): t_s, V(k): t_s, B(k): t_s}, list(remove))
+            self._isam_update(graph, values, {key: t_s for key in values.keys()}, list(remove))
             est = KeyState(
                 guess.t_ns,
                 self.smoother.calculateEstimatePose3(X(k)).matrix(),

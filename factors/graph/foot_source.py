@@ -1,0 +1,125 @@
+"""The foot IMU in the graph (hand-held): one foot point ``F(j)`` (world, m) per stance of the foot ZUPT-INS.
+
+The foot ZUPT-INS (``factors.zupt_ins`` with the stance detector of ``factors.zv_detectors``, ``ZuptConfig``
+defaults) runs once over the foot IMU, moved onto the camera clock by the body IMU's offset (the two IMUs share a
+clock). At each stance midpoint it gives the foot position in its own frame (yaw 0 at its start). When a keyframe
+follows a stance, ``F(j)`` enters the graph with
+
+- the separation factors to that keyframe's body pose (``foot_factors``: a Gaussian anchor and the bound), and
+- a ``BetweenFactorPoint3`` from the previous foot point: the ZUPT-INS displacement rotated into the world by the
+  heading of the ZUPT-INS frame, the least-squares angle between recent foot and body displacements, with an
+  across-track sigma ``heading_sigma_rad`` x length (the heading comes from the body, distance and height from the
+  foot). Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import gtsam
+import numpy as np
+
+from hybrid_tio.core.events import RunEvent
+from hybrid_tio.core.sensors import ImuSensor
+from hybrid_tio.core.sequence import ImuData
+from hybrid_tio.factors.baseline_config import ZuptConfig
+from hybrid_tio.factors.foot_factors import anchor_factor, bound_factor, separation
+from hybrid_tio.factors.graph.foot_config import FootFactorConfig
+from hybrid_tio.factors.graph.step import KeyframeStep
+from hybrid_tio.factors.smoother import X
+from hybrid_tio.factors.strapdown import static_init
+from hybrid_tio.factors.zupt_ins import run_filter
+from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
+
+F = gtsam.symbol_shorthand.F
+"""Foot point keys, one per stance."""
+
+
+def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The foot ZUPT-INS at the midpoint of each detected stance after its static start: stamps (ns), positions
+    (n, 3) in its frame (m) and position sigmas (n, 3)."""
+    cfg = ZuptConfig()
+    init = static_init(imu, sensor, cfg.init, where)
+    sa, sg = resolve_sigmas(cfg.detector, sensor.accel_noise_density, sensor.gyro_noise_density, sensor.rate_hz)
+    _, zv = detect(imu.accel, imu.gyro, sensor.rate_hz, sa, sg, cfg.detector)
+    starts, ends = runs(zv)
+    keep = starts > init.index
+    mids = (imu.stamps_ns[starts[keep]] + imu.stamps_ns[ends[keep] - 1]) // 2
+    if len(mids) == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+    res = run_filter(imu, sensor, zv, init, mids.astype(np.int64), cfg.ekf)
+    return res["t_ns"], res["p"], res["sigma"][:, :3]
+
+
+def heading(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Least-squares angle (rad) rotating the foot displacements onto the body displacements (horizontal):
+    ``atan2(sum f x b, sum f . b)`` over the (foot, body) pairs."""
+    cross = sum(f[0] * b[1] - f[1] * b[0] for f, b in pairs)
+    dot = sum(f[0] * b[0] + f[1] * b[1] for f, b in pairs)
+    return float(np.arctan2(cross, dot))
+
+
+def displacement_in_world(d: np.ndarray, var_growth: np.ndarray, psi: float,
+                          cfg: FootFactorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """A ZUPT-frame displacement (m) rotated by ``psi`` about z, and its world covariance (m^2): the filter's sigma
+    growth, a fraction of the length and a floor per axis, plus the heading's across-track term."""
+    c, s = np.cos(psi), np.sin(psi)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    length = float(np.linalg.norm(d))
+    per_axis = (np.maximum(var_growth, 0.0) + (cfg.displacement_sigma_fraction * length) ** 2
+                + cfg.displacement_floor_m**2)
+    d_w = Rz @ d
+    across = np.array([-d_w[1], d_w[0], 0.0])  # horizontal, perpendicular, |across| = horizontal length
+    cov = Rz @ np.diag(per_axis) @ Rz.T + cfg.heading_sigma_rad**2 * np.outer(across, across)
+    return d_w, cov
+
+
+class FootSource:
+    """Foot points at the stances of the foot ZUPT-INS, with separation and displacement factors.
+
+    ``fused`` counts the foot points added, ``chained`` the displacement factors."""
+
+    def __init__(self, imu: ImuData, sensor: ImuSensor, cfg: FootFactorConfig, where: str):
+        self.cfg = cfg
+        self.t_ns, self.p, self.sigma = stance_positions(imu, sensor, where)
+        self.offset_xy = np.array([cfg.offset_x_m, cfg.offset_y_m])
+        self.anchor_sigmas = np.array([cfg.anchor_sigma_xy_m, cfg.anchor_sigma_xy_m, cfg.anchor_sigma_z_m])
+        self.next = 0
+        self.last: tuple[int, int, np.ndarray] | None = None
+        """(stance index, body key, body position) of the newest foot point in the graph."""
+        self.strides: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=cfg.heading_strides)
+        self.fused = 0
+        """Foot points added to the graph."""
+        self.chained = 0
+        """Displacement factors added."""
+
+    def add_to(self, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> list[RunEvent]:
+        """Add the foot points of the stances since the previous keyframe, tied to key ``step.k``."""
+        while self.next < len(self.t_ns) and self.t_ns[self.next] <= step.t_ns:
+            j = self.next
+            self.next += 1
+            if self.t_ns[j] < step.prev.t_ns:
+                continue  # its keyframe interval was skipped (an IMU cut): no body key to tie it to
+            self._add_foot(j, step, graph, values)
+        return []
+
+    def _add_foot(self, j: int, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """Foot point ``F(j)`` at its anchor centre, its separation factors to ``X(step.k)``, and the displacement
+        from the previous foot point when that one is still in the window and the heading is known."""
+        cfg, body = self.cfg, step.guess.pose
+        values.insert(F(j), -separation(body, np.zeros(3), self.offset_xy, cfg.height_m)[0])  # the anchor centre
+        graph.add(anchor_factor(X(step.k), F(j), self.offset_xy, cfg.height_m, self.anchor_sigmas))
+        graph.add(bound_factor(X(step.k), F(j), self.offset_xy, cfg.height_m, cfg.r_max_m, cfg.bound_sigma_m))
+        self.fused += 1
+        if self.last is not None and step.smoother.in_window(self.last[1], step.t_ns):
+            i, _, body_i = self.last
+            d = self.p[j] - self.p[i]
+            if np.linalg.norm(d[:2]) > cfg.min_stride_m:
+                self.strides.append((d[:2], body[:2, 3] - body_i[:2]))
+            if len(self.strides) >= cfg.min_strides:
+                d_w, cov = displacement_in_world(d, self.sigma[j] ** 2 - self.sigma[i] ** 2,
+                                                 heading(list(self.strides)), cfg)
+                graph.add(gtsam.BetweenFactorPoint3(F(i), F(j), d_w, gtsam.noiseModel.Gaussian.Covariance(cov)))
+                self.chained += 1
+        else:
+            self.strides.clear()  # the chain starts again (first stance, or the window restarted)
+        self.last = (j, step.k, body[:3, 3].copy())

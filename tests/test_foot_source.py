@@ -1,0 +1,51 @@
+"""The foot IMU in the graph: heading and displacement maths with exact values, and the source end to end on a
+short simulated walk."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hybrid_tio.app.runner import RunOptions, run
+from hybrid_tio.core.trajectory import read_tum
+from hybrid_tio.eval.metrics import evaluate_result
+from hybrid_tio.factors.graph.foot_config import FootFactorConfig
+from hybrid_tio.factors.graph.foot_source import displacement_in_world, heading
+from hybrid_tio.sim.config import CameraRigConfig, SimConfig
+from hybrid_tio.sim.simulate import simulate_sequence
+
+
+def test_heading_is_the_rotation_from_foot_to_body_displacements():
+    rng = np.random.default_rng(0)
+    psi = 0.3
+    R = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
+    foot = rng.normal(size=(5, 2))
+    assert heading([(f, 1.7 * R @ f) for f in foot]) == pytest.approx(psi, abs=1e-14)
+
+
+def test_displacement_is_rotated_with_an_across_track_heading_term():
+    cfg = FootFactorConfig(displacement_sigma_fraction=0.0, displacement_floor_m=0.01, heading_sigma_rad=0.1)
+    d_w, cov = displacement_in_world(np.array([2.0, 0.0, 0.1]), np.array([1e-4, 4e-4, 0.0]), np.pi / 2, cfg)
+    np.testing.assert_allclose(d_w, [0.0, 2.0, 0.1], atol=1e-15)
+    # axes swap under the 90 deg turn; across-track (world x) gets (0.1 rad x 2 m)^2
+    expected = np.diag([4e-4 + 1e-4 + 0.04, 1e-4 + 1e-4, 1e-4])
+    np.testing.assert_allclose(cov, expected, atol=1e-15)
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    cfg = SimConfig(duration_s=12.0, seed=5, cameras=CameraRigConfig(width=32, height=24, write_rgb=False))
+    return simulate_sequence(cfg, tmp_path_factory.mktemp("walk") / "seq", progress=False)
+
+
+def test_foot_points_enter_the_graph_and_keep_it_at_least_as_accurate(walk, tmp_path):
+    gt = read_tum(walk / "groundtruth.tum")
+    ate, recs = {}, {}
+    for sensors in ("imu,thermal", "imu,thermal,foot"):
+        recs[sensors] = run("graph", walk, tmp_path / sensors,
+                            RunOptions(oracle="0.005,0.05", seed=1, params={"sensors": sensors}))
+        est = read_tum(tmp_path / sensors / "trajectory.tum")
+        ate[sensors] = float(np.sqrt(np.mean(evaluate_result(gt, est).ate_errors_m ** 2)))
+    rec = recs["imu,thermal,foot"]
+    assert rec["status"] == "ok" and rec["sensors_used"] == ["imu", "thermal", "foot"]
+    assert rec["foot_factors"] >= 5  # about one stance of the instrumented foot per second of walking
+    assert ate["imu,thermal,foot"] < ate["imu,thermal"]
