@@ -126,11 +126,8 @@ def save_train_state(
     )
 
 
-def load_train_state(
-    path: str | Path, models: dict[str, nn.Module], optimizer: torch.optim.Optimizer, scheduler: Any
-) -> dict[str, Any]:
-    """Restore what ``save_train_state`` wrote into freshly built objects; returns the metadata."""
-    path = Path(path)
+def _read_train_state(path: Path, models: dict[str, nn.Module]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Tensors and metadata of a training state, with its model weights loaded into ``models``."""
     tensors, meta = _read(path)
     if meta.get("kind") != "train_state":
         raise DataError(path, "not a training-state checkpoint")
@@ -139,6 +136,20 @@ def load_train_state(
         state = {k[len(pre) :]: v for k, v in tensors.items() if k.startswith(pre)}
         check_state(path, m, state)
         m.load_state_dict(state)
+    return tensors, meta
+
+
+def load_train_state_models(path: str | Path, models: dict[str, nn.Module]) -> dict[str, Any]:
+    """Only the model weights of a training state (a run in progress, for evaluation); returns the metadata."""
+    return _read_train_state(Path(path), models)[1]
+
+
+def load_train_state(
+    path: str | Path, models: dict[str, nn.Module], optimizer: torch.optim.Optimizer, scheduler: Any
+) -> dict[str, Any]:
+    """Restore what ``save_train_state`` wrote into freshly built objects; returns the metadata."""
+    path = Path(path)
+    tensors, meta = _read_train_state(path, models)
     om = meta["optim"]
     st: dict[int, dict[str, Any]] = {}
     for k, v in tensors.items():

@@ -88,3 +88,19 @@ def test_train_state_round_trip(tmp_path):
     with pytest.raises(DataError, match="not a training-state checkpoint"):
         checkpoint.save_weights(tmp_path / "w.safetensors", m, cfg)
         checkpoint.load_train_state(tmp_path / "w.safetensors", {"model": m2}, opt2, sched2)
+
+
+def test_train_state_models_alone_for_a_run_in_progress(tmp_path):
+    cfg = tiny_model_config()
+    torch.manual_seed(0)
+    m = DeepTIO(cfg)
+    opt = torch.optim.RMSprop(m.parameters(), lr=1e-3)
+    checkpoint.save_train_state(tmp_path / "s.safetensors", {"model": m}, opt, None, {"epoch": 7})
+    torch.manual_seed(1)
+    m2 = DeepTIO(cfg)
+    assert not torch.equal(m2.regressor.trans[-1].weight, m.regressor.trans[-1].weight)
+    assert checkpoint.load_train_state_models(tmp_path / "s.safetensors", {"model": m2})["epoch"] == 7
+    for k, v in m.state_dict().items():
+        assert torch.equal(v, m2.state_dict()[k]), k
+    with pytest.raises(DataError, match="does not match"):
+        checkpoint.load_train_state_models(tmp_path / "s.safetensors", {"model": DeepTIO(tiny_model_config("imu"))})
