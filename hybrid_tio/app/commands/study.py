@@ -81,10 +81,12 @@ def zupt(data_dir: Path, model_dir: Path | None, out: Path, conditions: tuple[st
 def _mount_learning_studies() -> None:
     from hybrid_tio.app.commands.study_learning import ablation, rate
     from hybrid_tio.app.commands.study_sensitivity import sensitivity
+    from hybrid_tio.app.commands.study_sensors import sensors
 
     study_group.add_command(ablation)
     study_group.add_command(rate)
     study_group.add_command(sensitivity)
+    study_group.add_command(sensors)
 
 
 _mount_learning_studies()

@@ -1,0 +1,36 @@
+"""``study sensors``: the combinations it runs and its records on a tiny folder of sequences."""
+from __future__ import annotations
+
+import json
+
+from hybrid_tio.core.trajectory import read_tum
+from hybrid_tio.eval.metrics import evaluate
+from hybrid_tio.eval.studies.sensors import SensorStudyConfig, combinations, run_study
+from tests.support.cli import run_cli
+from tests.support.sequences import write_moving_sequence
+
+
+def test_combinations_add_each_sensor_alone_then_all():
+    assert combinations(("imu", "thermal")) == ["imu,thermal"]
+    assert combinations(("imu", "thermal", "wheel")) == ["imu,thermal", "imu,thermal,wheel"]
+    assert combinations(("imu", "thermal", "foot", "rgb")) == ["imu,thermal", "imu,thermal,foot", "imu,thermal,rgb",
+                                                               "imu,thermal,foot,rgb"]
+    assert combinations(("imu", "wheel")) == ["imu", "imu,wheel"]
+
+
+def test_study_records_ate_nees_and_time_per_combination_and_reuses_runs(tmp_path, capsys):
+    write_moving_sequence(tmp_path / "data" / "a", seconds=2.0, rgb=False)
+    cfg = SensorStudyConfig(oracle="0.005,0.02")
+    res = run_study(tmp_path / "data", None, tmp_path / "out", cfg)
+    row = res["sequences"]["a"]["graph imu,thermal"]
+    assert list(res["sequences"]["a"]) == ["graph imu,thermal"]  # no foot, wheel or RGB: no baseline
+    traj = read_tum(tmp_path / "out" / "runs" / "a" / "graph_imu,thermal" / "trajectory.tum")
+    gt = read_tum(tmp_path / "data" / "a" / "groundtruth.tum")
+    assert row["status"] == "ok" and row["ate_m"] == evaluate(gt, traj)["ate_rmse_m"] and row["pose_anees_over_6"] > 0
+    assert row["wall_s"] > 0 and row["update_ms_p95"] > 0 and not row["reused"]
+    assert json.loads((tmp_path / "out" / "sensors.json").read_text()) == res
+    assert "| graph imu,thermal |" in (tmp_path / "out" / "sensors.md").read_text()
+    code, out, _ = run_cli(["study", "sensors", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out"),
+                            "--oracle", "0.005,0.02"], capsys)
+    assert code == 0 and "1 sequences, 1 runs (0 failed)" in out
+    assert json.loads((tmp_path / "out" / "sensors.json").read_text())["sequences"]["a"]["graph imu,thermal"]["reused"]
