@@ -18,7 +18,7 @@ Figures:
 The graph reads pixels: NUC detection, the time offset from image shifts, and the network's input,
 so frame size changes the figures.
 
-Usage: ``python benchmarks/bench_graph.py [--duration 60] [--runs 10] [--out bench_graph.json]``
+Usage: ``python benchmarks/bench_graph.py [--duration 60] [--runs 10] [--sensors imu,thermal,foot] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -74,12 +74,14 @@ def timed_run(seq: Sequence, out: Path, opts: RunOptions) -> dict:
             "nuc_detected": freezes, "nuc_truth": truth, "nuc_precision": p, "nuc_recall": r}
 
 
-def timing(work: Path, duration_s: float) -> dict:
-    """The timing sequence run with the oracle source and with the shipped network."""
+def timing(work: Path, duration_s: float, sensors: str | None = None) -> dict:
+    """The timing sequence run with the oracle source and with the shipped network, fusing ``sensors``
+    (``run --sensors``; None: every sensor the sequence has)."""
     seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME))
-    return {"duration_s": seq.duration_s, "frame_px": list(MODEL_FRAME),
-            "oracle": timed_run(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0)),
-            "network": timed_run(seq, work / "long_network", RunOptions())}
+    params = {} if sensors is None else {"sensors": sensors}
+    return {"duration_s": seq.duration_s, "frame_px": list(MODEL_FRAME), "sensors": sensors,
+            "oracle": timed_run(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0, params=params)),
+            "network": timed_run(seq, work / "long_network", RunOptions(params=params))}
 
 
 def consistency(work: Path, runs: int, duration_s: float) -> dict:
@@ -110,10 +112,13 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=10, help="independent sequences for the NEES figure")
     ap.add_argument("--nees-duration", type=float, default=15.0, help="length of each NEES sequence, s")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
+    ap.add_argument("--sensors", default=None,
+                    help="timing runs fuse these (run --sensors); default: every sensor the sequence has")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         work = Path(tmp)
-        result = {"timing": timing(work, args.duration), "nees": consistency(work, args.runs, args.nees_duration)}
+        result = {"timing": timing(work, args.duration, args.sensors),
+                  "nees": consistency(work, args.runs, args.nees_duration)}
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
