@@ -2,14 +2,18 @@
 short simulated walk."""
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from hybrid_tio.app.runner import RunOptions, run
+from hybrid_tio.core.sensors import ImuSensor
+from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate_result
 from hybrid_tio.factors.graph.foot_config import FootFactorConfig
-from hybrid_tio.factors.graph.foot_source import displacement_in_world, heading
+from hybrid_tio.factors.graph.foot_source import FootSource, displacement_in_world, heading
 from hybrid_tio.sim.config import CameraRigConfig, SimConfig
 from hybrid_tio.sim.simulate import simulate_sequence
 
@@ -29,6 +33,18 @@ def test_displacement_is_rotated_with_an_across_track_heading_term():
     # axes swap under the 90 deg turn; across-track (world x) gets (0.1 rad x 2 m)^2
     expected = np.diag([4e-4 + 1e-4 + 0.04, 1e-4 + 1e-4, 1e-4])
     np.testing.assert_allclose(cov, expected, atol=1e-15)
+
+
+def test_a_foot_imu_that_never_stands_still_adds_nothing_and_says_why():
+    rng = np.random.default_rng(2)
+    t = np.arange(400, dtype=np.int64) * 5_000_000
+    imu = ImuData(t, rng.normal(0.0, 2.0, (400, 3)), rng.normal([0.0, 0.0, 9.8], 5.0, (400, 3)))
+    sensor = ImuSensor(rate_hz=200.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5, accel_noise_density=1e-3,
+                       accel_random_walk=1e-4)
+    source = FootSource(imu, sensor, FootFactorConfig(), "foot_imu/data.csv")
+    events = source.add_to(SimpleNamespace(t_ns=int(t[-1])), None, None)
+    assert source.fused == 0 and len(events) == 1 and "foot IMU not fused: foot_imu/data.csv" in events[0].message
+    assert source.add_to(SimpleNamespace(t_ns=int(t[-1])), None, None) == []  # reported once
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,8 @@ from collections import deque
 import gtsam
 import numpy as np
 
-from hybrid_tio.core.events import RunEvent
+from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.factors.baseline_config import ZuptConfig
@@ -76,11 +77,17 @@ def displacement_in_world(d: np.ndarray, var_growth: np.ndarray, psi: float,
 class FootSource:
     """Foot points at the stances of the foot ZUPT-INS, with separation and displacement factors.
 
-    ``fused`` counts the foot points added, ``chained`` the displacement factors."""
+    ``fused`` counts the foot points added, ``chained`` the displacement factors. A foot IMU the ZUPT-INS cannot
+    start on (no still window at its start) adds nothing; the first step reports it as a ``warning`` event."""
 
     def __init__(self, imu: ImuData, sensor: ImuSensor, cfg: FootFactorConfig, where: str):
         self.cfg = cfg
-        self.t_ns, self.p, self.sigma = stance_positions(imu, sensor, where)
+        self.pending: list[RunEvent] = []
+        try:
+            self.t_ns, self.p, self.sigma = stance_positions(imu, sensor, where)
+        except DataError as exc:
+            self.t_ns, self.p, self.sigma = np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+            self.pending.append(event(EventType.WARNING, None, message=f"foot IMU not fused: {exc}"))
         self.offset_xy = np.array([cfg.offset_x_m, cfg.offset_y_m])
         self.anchor_sigmas = np.array([cfg.anchor_sigma_xy_m, cfg.anchor_sigma_xy_m, cfg.anchor_sigma_z_m])
         self.next = 0
@@ -94,13 +101,14 @@ class FootSource:
 
     def add_to(self, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> list[RunEvent]:
         """Add the foot points of the stances since the previous keyframe, tied to key ``step.k``."""
+        events, self.pending = self.pending, []
         while self.next < len(self.t_ns) and self.t_ns[self.next] <= step.t_ns:
             j = self.next
             self.next += 1
             if self.t_ns[j] < step.prev.t_ns:
                 continue  # its keyframe interval was skipped (an IMU cut): no body key to tie it to
             self._add_foot(j, step, graph, values)
-        return []
+        return events
 
     def _add_foot(self, j: int, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
         """Foot point ``F(j)`` at its anchor centre, its separation factors to ``X(step.k)``, and the displacement
