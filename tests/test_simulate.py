@@ -323,3 +323,20 @@ def test_chains_fork_only_from_a_single_threaded_process():
     finally:
         stop.set()
         helper.join()
+
+
+def test_chain_pipes_hold_many_frames_on_linux():
+    import multiprocessing as mp
+
+    fcntl = pytest.importorskip("fcntl", reason="pipe sizes are a POSIX feature")
+    if not hasattr(fcntl, "F_GETPIPE_SZ"):
+        pytest.skip("F_GETPIPE_SZ is Linux-only")
+    from hybrid_tio.sim import simulate as sim_mod
+
+    recv, send = mp.Pipe(duplex=False)
+    before = fcntl.fcntl(send.fileno(), fcntl.F_GETPIPE_SZ)
+    sim_mod._widen(send)
+    after = fcntl.fcntl(send.fileno(), fcntl.F_GETPIPE_SZ)
+    recv.close()
+    send.close()
+    assert before < after <= sim_mod.PIPE_BYTES and after >= 30 * 96 * 128 * 3  # 30 compact RGB frames

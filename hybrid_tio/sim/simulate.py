@@ -198,6 +198,22 @@ def _chain(conn: Connection, stop, scene: Scene, T_world_body: np.ndarray, t_fra
         conn.close()
 
 
+PIPE_BYTES = 1 << 20
+"""Pipe buffer asked for per camera chain (Linux' default maximum): about 30 compact frames, so that a chain does not
+wait for this process to be scheduled at every frame on a loaded machine (the default 64 KiB holds two)."""
+
+
+def _widen(conn: Connection) -> None:
+    """Ask for a ``PIPE_BYTES`` pipe buffer where the system offers it (Linux); else keep the default."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: the chains run in threads there anyway
+        return
+    if hasattr(fcntl, "F_SETPIPE_SZ"):
+        with contextlib.suppress(OSError):
+            fcntl.fcntl(conn.fileno(), fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+
+
 def chains_in_processes() -> bool:
     """Camera chains in forked processes where that is safe; in threads where ``fork`` does not exist, inside
     daemonic pool workers (which may not have children) and in a process already running other threads (a fork
@@ -212,7 +228,7 @@ def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory,
 
     Each camera chain runs in its own forked process (threads where ``chains_in_processes`` says no): the chains are
     mostly short numpy calls, which in threads queue for the GIL. A chain sends its frames through a pipe, whose
-    buffer holds a few frames (bounded memory); this process encodes and writes them. Each camera has its own
+    buffer (``PIPE_BYTES``) bounds the frames in flight; this process encodes and writes them. Each camera has its own
     random stream, so the output does not depend on timing. Ctrl-C or an error stops the chains at once (threads:
     after their frame), and the folder stays unfinished (no ``sequence.yaml``).
     """
@@ -226,6 +242,7 @@ def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory,
     try:
         for stream, sensor, render, every in cameras:
             recv, send = mp.Pipe(duplex=False)
+            _widen(send)
             args = (send, stop, scene, T_wb, clock.t_frames, stamps, sensor, render, every, in_process)
             worker = (ctx.Process(target=_chain, args=args, daemon=True) if in_process
                       else threading.Thread(target=_chain, args=args, daemon=True))
