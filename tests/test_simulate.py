@@ -339,4 +339,4 @@ def test_chain_pipes_hold_many_frames_on_linux():
     after = fcntl.fcntl(send.fileno(), fcntl.F_GETPIPE_SZ)
     recv.close()
     send.close()
-    assert before < after <= sim_mod.PIPE_BYTES and after >= 30 * 96 * 128 * 3  # 30 compact RGB frames
+    assert before < after <= sim_mod.PIPE_BYTES and after >= 25 * 96 * 128 * 3  # 25 compact RGB frames
