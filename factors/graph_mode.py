@@ -157,7 +157,8 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None
     wheel = (seq.wheel, seq.sensors.wheel) if has_wheel else None
     extra = sensor_sources(seq, used, cfg, imu)
-    res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel, sources=tuple(extra.values()))
+    camera_keys = extra["rgb"].keyframe_stamps() if "rgb" in extra and "thermal" not in used else None
+    res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel, sources=tuple(extra.values()), keyframes_ns=camera_keys)
     events += res.events
     extra_fused = {f"{name}_factors": s.fused for name, s in extra.items()}
     if "thermal" in used and not res.relposes_fused:

@@ -101,3 +101,14 @@ def test_graph_with_the_camera_source_matches_or_beats_the_graph_without_it(circ
     _, without = _run(circle, None)
     assert src.fused > 0
     assert with_camera <= without + 1e-6
+
+
+def test_without_relative_poses_the_camera_frames_are_the_keyframes(circle):
+    """imu + rgb alone: no relative pose sets the keys, so the camera's frames (keyframe_s apart) must, else no
+    keyframe would coincide with a frame and the camera could add nothing."""
+    src = CameraSource(circle.rgb, circle.sensors.rgb, circle.imu, CameraFactorConfig())
+    stamps = src.keyframe_stamps()
+    np.testing.assert_array_equal(stamps, circle.rgb.stamps_ns[::3])  # 15 Hz frames, 0.2 s apart
+    res = fuse(circle.imu, circle.sensors.imu, [], GraphConfig(), sources=(src,), keyframes_ns=stamps)
+    assert src.fused > 0
+    assert {s.t_ns for s in res.states} >= set(stamps.tolist())

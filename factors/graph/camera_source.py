@@ -14,6 +14,7 @@ recovery) drops every track, whose factors went with the old window.
 from __future__ import annotations
 
 import gtsam
+import numpy as np
 
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.events import RunEvent
@@ -55,6 +56,15 @@ class CameraSource:
         self._remove: list[int] = []
         self._span = (0, 0)
         self._kf_pending = False
+
+    def keyframe_stamps(self) -> np.ndarray:
+        """Camera frame stamps ``keyframe_s`` apart (ns): the graph's keyframes when no relative poses set them."""
+        out: list[int] = []
+        half_frame = int(0.5e9 / self.cam.rate_hz)
+        for t in self.stream.stamps_ns.tolist():
+            if not out or t - out[-1] >= self.cfg.keyframe_s * 1e9 - half_frame:
+                out.append(int(t))
+        return np.array(out, np.int64)
 
     def _frame_at(self, t_ns: int) -> int | None:
         """Track every frame up to ``t_ns``; the index of the one at ``t_ns`` (within tolerance), else None."""

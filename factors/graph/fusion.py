@@ -41,11 +41,13 @@ class FusionResult:
     """Relative-pose factors that entered the graph (not gated, not skipped)."""
 
 
-def keyframe_times(meas: list[RelativePose], imu: ImuData,
-                   cfg: GraphConfig) -> tuple[np.ndarray, list[tuple[int, int]]]:
-    """Keyframe stamps (ns) inside the IMU's span and the measurement-free stretches filled by IMU-only keys."""
+def keyframe_times(meas: list[RelativePose], imu: ImuData, cfg: GraphConfig,
+                   extra_ns: np.ndarray | None = None) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """Keyframe stamps (ns) inside the IMU's span (the measurements' end points and ``extra_ns``) and the
+    stretches without either, filled by IMU-only keys."""
     lo, hi = int(imu.stamps_ns[0]), int(imu.stamps_ns[-1])
-    ends = np.unique(np.array([t for m in meas for t in (m.t0_ns, m.t1_ns)], dtype=np.int64))
+    ends = np.array([t for m in meas for t in (m.t0_ns, m.t1_ns)], dtype=np.int64)
+    ends = np.unique(np.concatenate([ends, np.asarray(extra_ns if extra_ns is not None else [], np.int64)]))
     ends = ends[(ends >= lo) & (ends <= hi)]
     period = int(cfg.smoother.imu_only_period_s * NS_PER_S)
     if len(ends) == 0:
@@ -139,14 +141,16 @@ class _Fusion:
 
 
 def fuse(imu: ImuData, sensor: ImuSensor, meas: list[RelativePose], cfg: GraphConfig, *,
-         wheel: tuple[WheelData, WheelSensor] | None = None, sources: tuple[FactorSource, ...] = ()) -> FusionResult:
+         wheel: tuple[WheelData, WheelSensor] | None = None, sources: tuple[FactorSource, ...] = (),
+         keyframes_ns: np.ndarray | None = None) -> FusionResult:
     """Run the sliding-window fusion. ``imu`` is on the camera time axis; ``meas`` are body relative poses;
     ``wheel`` (robot: data and sensor, camera clock) vetoes standstills while the base drives; ``sources`` are
-    further factor sources (wheel odometry, foot IMU), called after the relative poses and standstills.
+    further factor sources (wheel odometry, foot IMU), called after the relative poses and standstills;
+    ``keyframes_ns`` further keyframe stamps (camera clock, ns: the camera's frames when no relative poses set them).
     Raises ``EstimationError`` when the IMU cannot carry a window (fewer than 2 samples or keyframes)."""
     if len(imu) < 2:
         raise EstimationError("graph mode needs IMU data: fewer than 2 IMU samples")
-    kf, imu_only = keyframe_times(meas, imu, cfg)
+    kf, imu_only = keyframe_times(meas, imu, cfg, keyframes_ns)
     if len(kf) < 2:
         raise EstimationError(f"graph mode: the IMU spans {_span_s(imu):.3f} s, fewer than 2 keyframes fit inside it "
                               f"(IMU-only keyframes every {cfg.smoother.imu_only_period_s} s)")
