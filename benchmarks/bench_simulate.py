@@ -146,6 +146,7 @@ def run(args: argparse.Namespace) -> dict:
     with tempfile.TemporaryDirectory() as tmp, _StageTimer(sim_mod.camera_sensors(cfg)[0].K) as timer:
         out = args.out or Path(tmp) / "seq"
         before = _uptime()
+        chains_in = "processes" if sim_mod.chains_in_processes() else "threads"
         t0, c0 = time.perf_counter(), _cpu_s()
         sim_mod.simulate_sequence(cfg, out, progress=False)
         wall, cpu = time.perf_counter() - t0, _cpu_s() - c0
@@ -165,7 +166,7 @@ def run(args: argparse.Namespace) -> dict:
         "thermal_size": f"{rig.width}x{rig.height}", "thermal_rate_hz": rig.thermal_rate_hz,
         "rgb_size": f"{rig.rgb_width or rig.width}x{rig.rgb_height or rig.height}",
         "rgb_rate_hz": rig.thermal_rate_hz / rig.rgb_every, "duration_s": args.duration, "thermal_frames": frames,
-        "camera_chains_in": "processes" if sim_mod.chains_in_processes() else "threads",
+        "camera_chains_in": chains_in,
         "wall_s": round(wall, 3), "realtime_factor": round(args.duration / wall, 2), "cpu_s": round(cpu, 3),
         "realtime_factor_cpu": round(args.duration / cpu, 2), "uptime_before": before, "uptime_after": after,
         "load_average_1min": round(os.getloadavg()[0], 2), "ms_per_thermal_frame": round(1000 * wall / frames, 2),

@@ -340,3 +340,13 @@ def test_chain_pipes_hold_many_frames_on_linux():
     recv.close()
     send.close()
     assert before < after <= sim_mod.PIPE_BYTES and after >= 25 * 96 * 128 * 3  # 25 compact RGB frames
+
+
+def test_simulate_leaves_no_thread_behind(tmp_path):
+    """A later sequence in the same process may fork its chains again (a tqdm object, even disabled, would leave
+    tqdm's monitor thread running)."""
+    import threading
+
+    before = {t.ident for t in threading.enumerate()}
+    simulate_sequence(_cfg(duration_s=1.0), tmp_path / "a", progress=False)
+    assert {t.ident for t in threading.enumerate()} == before

@@ -251,8 +251,10 @@ def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory,
                 send.close()  # the child holds its own copy: EOF here once it exits
             workers.append(worker)
             streams[recv] = stream
-        with tqdm(total=len(stamps), desc=desc, unit="frame", leave=False,
-                  disable=(None if progress is None else not progress)) as bar:
+        # no tqdm object unless shown: even a disabled one starts tqdm's monitor thread, after which this process
+        # would no longer fork its chains (chains_in_processes)
+        show = sys.stderr.isatty() if progress is None else progress
+        with tqdm(total=len(stamps), desc=desc, unit="frame", leave=False) if show else contextlib.nullcontext() as bar:
             while streams:
                 for conn in wait(list(streams), timeout=0.5):
                     stream = streams[conn]
@@ -267,7 +269,7 @@ def _render_frames(writer: SequenceWriter, scene: Scene, body: SmoothTrajectory,
                         raise RuntimeError(f"the {stream} camera chain failed:\n{msg}")
                     else:
                         writer.add_frame(stream, *msg)
-                        if stream == "thermal":
+                        if stream == "thermal" and bar is not None:
                             bar.update()
     finally:  # done, interrupted or failed: stop every chain now (a process holds nothing this one needs)
         stop.set()
