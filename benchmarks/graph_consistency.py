@@ -10,9 +10,14 @@ keyframe (the gauge an inertial estimator cannot observe; ``hybrid_tio.eval.cali
 Keyframes of one run are correlated: the mean over keyframes estimates ANEES but has no chi-square
 bound; the bound printed is for the final keyframes of the independent sequences.
 
+By default the graph fuses every sensor the sequence has (wheel odometry on the robot, the foot IMU
+hand-held); ``--set sensors=imu,thermal`` isolates the IMU + oracle estimator. ``--true-offset`` gives it
+the true camera-IMU offset, separating the offset estimate's error from the fusion's consistency.
+
 Usage::
 
-    python benchmarks/graph_consistency.py [--oracle 0.005,0.02] [--duration 20] [--set smoother.lag_s=10]
+    python benchmarks/graph_consistency.py [--oracle 0.005,0.02] [--duration 30] [--true-offset]
+        [--set sensors=imu,thermal smoother.lag_s=10]
 """
 from __future__ import annotations
 
