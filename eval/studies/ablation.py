@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from hybrid_tio.app.executor import Executor, LocalExecutor, run_tasks
 from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import to_dict
@@ -393,10 +394,19 @@ BLIND_TEACHER = 0.01
 TABLE1_LABELS = {"vinet": "VINet", "fake_l2": "Fake VINet (L2)", "fake_huber": "Fake VINet (Huber)"}
 
 
+def _evaluate_variant_task(job: tuple[str, Path, Path, Path, bool, str, float]) -> tuple[dict, int, list[str]]:
+    """``evaluate_variant`` as a picklable task: its row, runs reused and notes."""
+    notes: list[str] = []
+    row, hit = evaluate_variant(*job, notes)
+    return row, hit, notes
+
+
 def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfig | None = None,
-              train_cache: str | Path | None = None, log: Log = no_log) -> dict:
+              train_cache: str | Path | None = None, log: Log = no_log, executor: Executor | None = None) -> dict:
     """Train (cached) and evaluate every variant; write ``ablation.md``, ``ablation.json`` and ``plots/``.
-    ``train_cache`` (default ``OUT/train``) may be shared with ``study rate``."""
+    ``train_cache`` (default ``OUT/train``) may be shared with ``study rate``. Training runs here; each
+    variant's test sequences are evaluated one task each on ``executor`` (an entered
+    ``hybrid_tio.app.executor`` executor; default: this process)."""
     cfg = cfg or AblationStudyConfig()
     for v in cfg.variants:
         variant(v)
@@ -429,12 +439,14 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: AblationStudyConfi
         vdir = ensure_trained(vu, manifest_dir, cache, record, log)
         log(f"evaluating {v} on {len(splits.test)} test sequence(s)")
         per_seq[v] = {}
-        for p in splits.test:
-            name = Sequence.open(p).name
-            row, hit = evaluate_variant(v, vdir, p, out_dir / "runs" / v / name, cfg.graph, cfg.align, cfg.max_dt_s,
-                                        notes)
+        names = [Sequence.open(p).name for p in splits.test]
+        tasks = [(name, (v, vdir, p, out_dir / "runs" / v / name, cfg.graph, cfg.align, cfg.max_dt_s))
+                 for p, name in zip(splits.test, names)]
+        done = run_tasks(executor or LocalExecutor(1), _evaluate_variant_task, tasks, what=f"{v} test sequences")
+        for name, (row, hit, task_notes) in done.items():
             reused_runs += hit
             eval_wall += float(row.get("eval_wall_s") or 0.0)
+            notes.extend(task_notes)
             per_seq[v][name] = row
     means = mean_rows(per_seq, METRICS3)
     claims3 = check_claims(means, CLAIMS_TABLE3, per_seq)

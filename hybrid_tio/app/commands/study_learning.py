@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from hybrid_tio.app.executor import executor_options, make_executor
+
 _DATA = dict(required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
              help="Suite folder with manifest.yaml (train/val/test lists), e.g. from `hybrid-tio simulate --suite paper`.")
 _BUDGET = dict(type=click.Choice(["quick", "full"]), default="quick", show_default=True,
@@ -32,15 +34,20 @@ def _log(msg: str) -> None:
 @click.option("--no-graph", is_flag=True, help="Skip the graph-mode ATE (m) runs.")
 @click.option("--no-table1", is_flag=True, help="Skip Table I (VINet vs Fake VINet RPE, m and deg) and its L2 hallucination encoder.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots (ATE in m per variant, RPE CDFs in m and deg).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Test sequences evaluated at a time: local processes (1: this process) or local Ray CPUs.")
+@executor_options
 def ablation(data_dir: Path, out: Path, budget_name: str, variants: str | None, platform: str, train_cache: Path | None,
-             no_graph: bool, no_table1: bool, no_plots: bool) -> None:
+             no_graph: bool, no_table1: bool, no_plots: bool, workers: int, executor_kind: str,
+             ray_address: str | None) -> None:
     """DeepTIO Table III (RPE t in m, r in deg, ATE in m, graph ATE in m, weights per variant) and Table I."""
     from hybrid_tio.eval.studies.ablation import AblationStudyConfig, budget, run_study
 
     cfg = AblationStudyConfig(budget=budget(budget_name), platform=platform, graph=not no_graph, table1=not no_table1, plots=not no_plots)  # type: ignore[arg-type]
     if variants:
         cfg.variants = [v.strip() for v in variants.split(",") if v.strip()]
-    res = run_study(data_dir, out, cfg, train_cache, log=_log)
+    with make_executor(executor_kind, workers, ray_address) as ex:
+        res = run_study(data_dir, out, cfg, train_cache, log=_log, executor=ex)
     held = sum(1 for c in res["claims_table3"] if c["holds"])
     tested = sum(1 for c in res["claims_table3"] if c["holds"] is not None)
     click.echo(f"{len(cfg.variants)} variants on {len(res['sequences']['test'])} test sequences; {held}/{tested} of the paper's "
