@@ -34,9 +34,11 @@ class FootFactorConfig:
     1-2 %), added to the growth of the filter's position sigma."""
     displacement_floor_m: float = 0.01
     """Floor on the displacement sigma per axis, m."""
-    heading_sigma_rad: float = 0.05
+    heading_sigma_rad: float = 0.02
     """Sigma of the ZUPT-INS-to-world heading used to rotate a displacement, rad (across-track sigma = this x
-    length): the heading comes from the body, the foot gives distance and height."""
+    length): the heading comes from the body (averaged over ``heading_strides``), the foot gives distance and
+    height. Graph ATE with the network on train hh_library_3 / validation hh_corridor_4: 0.232 / 0.256 m with
+    0.02, 0.286 / 0.308 m with 0.05, 0.378 m with 0.2 (ZUPT baseline 0.248 / 0.247 m)."""
     heading_strides: int = 10
     """Recent strides whose body and foot displacements give that heading (least-squares angle)."""
     min_strides: int = 3
