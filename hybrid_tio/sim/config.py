@@ -132,12 +132,16 @@ class SimConfig:
     def check(self) -> None:
         """Raise ``ConfigError`` naming the first field with an impossible value."""
         rig = self.cameras
-        rules = [("duration_s", self.duration_s > 0, "must be > 0 s"), ("imu_margin_s", self.imu_margin_s >= 0, "must be >= 0 s"),
+        rules = [("duration_s", self.duration_s > 0, "must be > 0 s"),
+                 ("imu_margin_s", self.imu_margin_s >= 0, "must be >= 0 s"),
                  ("smoke_density_per_m", self.smoke_density_per_m >= 0, "must be >= 0 m^-1"),
                  ("cameras.rgb_every", rig.rgb_every >= 1, "must be >= 1"),
-                 ("cameras.width/height", min(rig.width, rig.height, rig.rgb_width or 8, rig.rgb_height or 8) >= 8, "must be >= 8 px"),
-                 ("cameras.*_hfov_deg", 0 < rig.thermal_hfov_deg < 180 and 0 < rig.rgb_hfov_deg < 180, "must be in (0, 180) deg")]
-        rules += [(name, getattr(self, name) > 0, "must be > 0 Hz") for name in ("imu_rate_hz", "foot_imu_rate_hz", "wheel_rate_hz", "groundtruth_rate_hz")]
+                 ("cameras.width/height",
+                  min(rig.width, rig.height, rig.rgb_width or 8, rig.rgb_height or 8) >= 8, "must be >= 8 px"),
+                 ("cameras.*_hfov_deg",
+                  0 < rig.thermal_hfov_deg < 180 and 0 < rig.rgb_hfov_deg < 180, "must be in (0, 180) deg")]
+        rates = ("imu_rate_hz", "foot_imu_rate_hz", "wheel_rate_hz", "groundtruth_rate_hz")
+        rules += [(name, getattr(self, name) > 0, "must be > 0 Hz") for name in rates]
         rules.append(("cameras.thermal_rate_hz", rig.thermal_rate_hz > 0, "must be > 0 Hz"))
         for name, ok, why in rules:
             if not ok:
@@ -152,4 +156,4 @@ class SimConfig:
         return self.name or f"{self.scenario}_{self.platform}_{self.condition}_s{self.seed}"
 
 
-__all__ = ["SimConfig", "CameraRigConfig", "paper_rig", "R_BODY_CAM", "Platform", "Condition", "Scenario"]
+__all__ = ["R_BODY_CAM", "CameraRigConfig", "Condition", "Platform", "Scenario", "SimConfig", "paper_rig"]

@@ -272,4 +272,4 @@ def simulate_gait(ground: SmoothTrajectory, cfg: GaitConfig, rng: np.random.Gene
                           sway=sway, shock_scale=shock)
 
 
-__all__ = ["GaitConfig", "FootTrajectory", "simulate_gait"]
+__all__ = ["FootTrajectory", "GaitConfig", "simulate_gait"]

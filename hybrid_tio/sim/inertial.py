@@ -79,7 +79,8 @@ def _random_walk(rng: np.random.Generator, b0: np.ndarray, sigma: float, t_s: np
     return b0[None, :] + np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
 
 
-def imu_from_trajectory(traj: SmoothTrajectory, t_s: np.ndarray, cfg: ImuConfig | None = None, rng: np.random.Generator | None = None,
+def imu_from_trajectory(traj: SmoothTrajectory, t_s: np.ndarray, cfg: ImuConfig | None = None,
+                        rng: np.random.Generator | None = None,
                         initial_bias: tuple[np.ndarray, np.ndarray] | None = None) -> ImuSamples:
     """IMU samples at times ``t_s`` (s, increasing, roughly uniform) on ``traj``.
 
@@ -113,7 +114,8 @@ def imu_from_trajectory(traj: SmoothTrajectory, t_s: np.ndarray, cfg: ImuConfig 
 
 def imu_sensor(cfg: ImuConfig, rate_hz: float, T_body_sensor: np.ndarray | None = None) -> ImuSensor:
     """The ``sensors.imu`` / ``sensors.foot_imu`` description of an IMU simulated with ``cfg``."""
-    return ImuSensor(rate_hz=float(rate_hz), gyro_noise_density=cfg.gyro_noise_density, gyro_random_walk=cfg.gyro_random_walk,
+    return ImuSensor(rate_hz=float(rate_hz), gyro_noise_density=cfg.gyro_noise_density,
+                     gyro_random_walk=cfg.gyro_random_walk,
                      accel_noise_density=cfg.accel_noise_density, accel_random_walk=cfg.accel_random_walk,
                      T_body_sensor=np.eye(4) if T_body_sensor is None else np.asarray(T_body_sensor, dtype=np.float64),
                      saturation_gyro=cfg.saturation_gyro, saturation_accel=cfg.saturation_accel)

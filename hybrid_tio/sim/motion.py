@@ -96,7 +96,8 @@ class SmoothTrajectory:
     def _check(self, t_s) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
         if t.size and (t.min() < self.t_start - 1e-9 or t.max() > self.t_end + 1e-9):
-            raise ValueError(f"times [{t.min():.3f}, {t.max():.3f}] s outside the trajectory [{self.t_start:.3f}, {self.t_end:.3f}] s")
+            raise ValueError(f"times [{t.min():.3f}, {t.max():.3f}] s outside the trajectory "
+                             f"[{self.t_start:.3f}, {self.t_end:.3f}] s")
         return t
 
     def kinematics(self, t_s) -> Kinematics:
@@ -154,7 +155,7 @@ class PoseSpline(SmoothTrajectory):
         self._dang, self._ddang = self._ang.derivative(1), self._ang.derivative(2)
 
     @classmethod
-    def from_samples(cls, t_s: np.ndarray, positions: np.ndarray, rpy: np.ndarray) -> "PoseSpline":
+    def from_samples(cls, t_s: np.ndarray, positions: np.ndarray, rpy: np.ndarray) -> PoseSpline:
         """Spline through uniformly spaced samples (t in s, positions m, [roll, pitch, yaw] rad).
 
         Yaw is unwrapped here, so it may be given in (-pi, pi].
@@ -168,8 +169,9 @@ class PoseSpline(SmoothTrajectory):
         return cls(float(t_s[0]), float(dt.mean()), positions, rpy)
 
     @classmethod
-    def from_waypoints(cls, waypoints: np.ndarray, *, speed_mps: float = 1.0, height_m: float = 1.4, corner_radius_m: float = 0.5,
-                       hold_s: float = 1.0, dt_s: float = 0.05, t0_s: float = 0.0) -> "PoseSpline":
+    def from_waypoints(cls, waypoints: np.ndarray, *, speed_mps: float = 1.0, height_m: float = 1.4,
+                       corner_radius_m: float = 0.5, hold_s: float = 1.0, dt_s: float = 0.05,
+                       t0_s: float = 0.0) -> PoseSpline:
         """Constant-speed level motion along a polyline (M,2) or (M,3) (m), yaw along the path.
 
         The corners are rounded over ``corner_radius_m``; the body stands still ``hold_s`` at both
@@ -244,12 +246,14 @@ class SmoothPath:
         return self._s[i0:i1 + 1], self._curv[i0:i1 + 1]
 
 
-def walk_straight(duration_s: float, speed_mps: float = 1.2, *, height_m: float = 1.4, hold_s: float = 1.0, heading_rad: float = 0.0) -> PoseSpline:
+def walk_straight(duration_s: float, speed_mps: float = 1.2, *, height_m: float = 1.4, hold_s: float = 1.0,
+                  heading_rad: float = 0.0) -> PoseSpline:
     """Level straight-line motion at ``speed_mps`` from the origin along ``heading_rad``, standing ``hold_s``
     at both ends, lasting ``duration_s`` (at least ``2 hold_s + 1 s`` plus 0.1 m of travel)."""
     L = max(speed_mps * (duration_s - 2 * hold_s - 1.0), 0.1)
     d = np.array([np.cos(heading_rad), np.sin(heading_rad)])
-    return PoseSpline.from_waypoints(np.array([[0.0, 0.0], d * L]), speed_mps=speed_mps, height_m=height_m, hold_s=hold_s)
+    return PoseSpline.from_waypoints(np.array([[0.0, 0.0], d * L]), speed_mps=speed_mps, height_m=height_m,
+                                     hold_s=hold_s)
 
 
 # ------------------------------------------------------------------------------------ generators
@@ -270,7 +274,8 @@ class WalkerConfig:
     pause_duration_s: tuple[float, float] = (1.5, 4.0)
     """Standing-pause duration, s."""
     start_hold_s: float = 2.0
-    """Standing still at the start (for estimator initialisation), s; ``simulate`` counts it from the first camera frame."""
+    """Standing still at the start (for estimator initialisation), s; ``simulate`` counts it from the first
+    camera frame."""
     max_accel_mps2: float = 0.8
     """Walking acceleration limit, m s^-2."""
     max_lateral_accel_mps2: float = 1.0
@@ -406,8 +411,8 @@ class Motion:
     route_length_m: float
 
 
-def _speed_schedule(duration_s: float, hold_s: float, leg_s: tuple[float, float], speeds, pause_p: float, pause_s: tuple[float, float],
-                    rng: np.random.Generator) -> list[tuple[float, float]]:
+def _speed_schedule(duration_s: float, hold_s: float, leg_s: tuple[float, float], speeds, pause_p: float,
+                    pause_s: tuple[float, float], rng: np.random.Generator) -> list[tuple[float, float]]:
     """[(t_end_s, target speed m s^-1)] legs covering ``duration_s``; ``speeds()`` draws one speed."""
     legs = [(hold_s, 0.0)]
     t = hold_s
@@ -483,7 +488,8 @@ def _ground_spline(t: np.ndarray, xy: np.ndarray, yaw: np.ndarray) -> PoseSpline
     return PoseSpline.from_samples(t, np.column_stack([xy, zeros]), np.column_stack([zeros, zeros, yaw]))
 
 
-def generate_walker(route_xy: np.ndarray, duration_s: float, cfg: WalkerConfig, rng: np.random.Generator, t0_s: float = 0.0) -> Motion:
+def generate_walker(route_xy: np.ndarray, duration_s: float, cfg: WalkerConfig, rng: np.random.Generator,
+                    t0_s: float = 0.0) -> Motion:
     """A walk of ``duration_s`` seconds along ``route_xy`` (M,2) m, starting at ``t0_s``.
 
     Legs of random speed, standing pauses, slowing in turns; gait bobbing and sway scale with speed;
@@ -497,7 +503,8 @@ def generate_walker(route_xy: np.ndarray, duration_s: float, cfg: WalkerConfig, 
                            lambda: cfg.slow_speed_mps if rng.random() < cfg.slow_probability else rng.uniform(lo, hi),
                            cfg.pause_probability, cfg.pause_duration_s, rng)
     s = _follow(path, legs, t, cfg.max_accel_mps2,
-                lambda k: np.minimum(np.sqrt(cfg.max_lateral_accel_mps2 / np.maximum(k, 1e-6)), cfg.max_yaw_rate_rps / np.maximum(k, 1e-6)),
+                lambda k: np.minimum(np.sqrt(cfg.max_lateral_accel_mps2 / np.maximum(k, 1e-6)),
+                                     cfg.max_yaw_rate_rps / np.maximum(k, 1e-6)),
                 cfg.max_yaw_rate_rps)
     xy, yaw = path.at(s)
     speed = np.gradient(s, dt)
@@ -530,7 +537,8 @@ def generate_robot(route_xy: np.ndarray, duration_s: float, cfg: RobotConfig, rn
     path = SmoothPath(route_xy, cfg.corner_radius_m)
     legs = _speed_schedule(duration_s, cfg.start_hold_s, cfg.leg_duration_s, lambda: rng.uniform(*cfg.speed_mps),
                            cfg.pause_probability, cfg.pause_duration_s, rng)
-    s = _follow(path, legs, t, cfg.max_accel_mps2, lambda k: cfg.max_yaw_rate_rps / np.maximum(k, 1e-6), cfg.max_yaw_rate_rps)
+    s = _follow(path, legs, t, cfg.max_accel_mps2, lambda k: cfg.max_yaw_rate_rps / np.maximum(k, 1e-6),
+                cfg.max_yaw_rate_rps)
     xy, yaw = path.at(s)
     tt = t0_s + t
     zeros = np.zeros(len(t))
@@ -540,8 +548,8 @@ def generate_robot(route_xy: np.ndarray, duration_s: float, cfg: RobotConfig, rn
     return Motion(Perturbed(body, vibration), _ground_spline(tt, xy, yaw), path.length)
 
 
-def stationary_intervals(traj: SmoothTrajectory, *, rate_hz: float = 200.0, max_speed_mps: float = 1e-3, max_rate_rps: float = 1e-3,
-                         min_duration_s: float = 0.5) -> list[tuple[float, float]]:
+def stationary_intervals(traj: SmoothTrajectory, *, rate_hz: float = 200.0, max_speed_mps: float = 1e-3,
+                         max_rate_rps: float = 1e-3, min_duration_s: float = 0.5) -> list[tuple[float, float]]:
     """Intervals [(t0_s, t1_s)] of at least ``min_duration_s`` where the frame is (numerically) at rest."""
     t = np.arange(traj.t_start, traj.t_end, 1.0 / rate_hz)
     k = traj.kinematics(t)
@@ -554,6 +562,20 @@ def stationary_intervals(traj: SmoothTrajectory, *, rate_hz: float = 200.0, max_
     return out
 
 
-__all__ = ["Kinematics", "SmoothTrajectory", "PoseSpline", "SmoothPath", "walk_straight", "WalkerConfig", "RobotConfig", "Motion",
-           "generate_walker", "generate_robot", "stationary_intervals", "rotations_from_euler", "body_rates_from_euler",
-           "Vibration", "Perturbed"]
+__all__ = [
+    "Kinematics",
+    "Motion",
+    "Perturbed",
+    "PoseSpline",
+    "RobotConfig",
+    "SmoothPath",
+    "SmoothTrajectory",
+    "Vibration",
+    "WalkerConfig",
+    "body_rates_from_euler",
+    "generate_robot",
+    "generate_walker",
+    "rotations_from_euler",
+    "stationary_intervals",
+    "walk_straight",
+]

@@ -99,7 +99,8 @@ def _paper_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> l
     for building, scenario, conditions, count in _ROBOT_TRAIN:
         for i in range(count):
             split = "validation" if i == count - 1 else "train"
-            rows.append((f"rb_{scenario}_train_{i + 1}", split, building, scenario, conditions[i % len(conditions)], False, None, "robot"))
+            condition = conditions[i % len(conditions)]
+            rows.append((f"rb_{scenario}_train_{i + 1}", split, building, scenario, condition, False, None, "robot"))
     entries = []
     for idx, (name, split, building, scenario, condition, misaligned, mirrors, platform) in enumerate(rows):
         duration = float(np.round(rng.uniform(60.0, 120.0), 1))
@@ -115,12 +116,14 @@ def _mini_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> li
             ("mini_hh_smoke", "test", "firefighter", "firefighter", "handheld", "smoke", 1.5),
             ("mini_rb_lab", "validation", "cps_lab", "lab", "robot", "dark", 0.0),
             ("mini_rb_corridor", "test", "corridors", "corridor", "robot", "benign", 0.0)]
-    return [SuiteEntry(n, s, b, None, SimConfig(scenario=sc, platform=p, condition=c, duration_s=4.0 * duration_scale,
-                                                seed=SUITE_SEED + 100 + i, name=n, time_offset_imu_s=o, cameras=rigs[p]))
+    return [SuiteEntry(n, s, b, None, SimConfig(scenario=sc, platform=p, condition=c,
+                                                duration_s=4.0 * duration_scale, seed=SUITE_SEED + 100 + i,
+                                                name=n, time_offset_imu_s=o, cameras=rigs[p]))
             for i, (n, s, b, sc, p, c, o) in enumerate(rows)]
 
 
-def plan_suite(name: str, rig: CameraRigConfig | dict[str, CameraRigConfig] | None = None, duration_scale: float = 1.0) -> list[SuiteEntry]:
+def plan_suite(name: str, rig: CameraRigConfig | dict[str, CameraRigConfig] | None = None,
+               duration_scale: float = 1.0) -> list[SuiteEntry]:
     """The entries of suite ``name`` (see module doc) with durations scaled by ``duration_scale``.
 
     ``rig``: one camera rig for all, or one per platform (``{"handheld": ..., "robot": ...}``); None = compact.
@@ -140,7 +143,8 @@ def manifest(suite: str, entries: list[SuiteEntry]) -> dict:
              "seed": e.config.seed, "time_offset_imu_s": e.config.time_offset_imu_s, "mirrors": e.mirrors,
              "config_hash": config_hash(e.config)} for e in entries]
     rigs = {e.config.platform: to_dict(e.config.cameras) for e in entries}
-    return {"suite": suite, "cameras": rigs, "sequences": seqs, "splits": {s: [e.name for e in entries if e.split == s] for s in SPLITS}}
+    splits = {s: [e.name for e in entries if e.split == s] for s in SPLITS}
+    return {"suite": suite, "cameras": rigs, "sequences": seqs, "splits": splits}
 
 
 def _simulate_one(args: tuple[SimConfig, str]) -> str:
@@ -172,4 +176,4 @@ def run_suite(suite: str, out: str | Path, *, rig: CameraRigConfig | dict[str, C
     return path
 
 
-__all__ = ["SUITES", "SPLITS", "SuiteEntry", "plan_suite", "manifest", "run_suite"]
+__all__ = ["SPLITS", "SUITES", "SuiteEntry", "manifest", "plan_suite", "run_suite"]

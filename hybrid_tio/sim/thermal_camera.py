@@ -182,9 +182,9 @@ class ThermalCamera:
         B, F, T0 = c.planck_b_k, c.planck_f, c.reference_kelvin
         e = np.exp(B / T0)
         R = c.counts_per_kelvin * T0 * T0 * (e - F) ** 2 / (B * e)
-        O = c.offset_counts - R / (e - F)
+        O_counts = c.offset_counts - R / (e - F)  # Planck's O (``O`` alone reads like a zero)
         return Radiometry(counts_per_kelvin=None, offset_counts=c.offset_counts, reference_kelvin=T0,
-                          planck={"R": float(R), "B": float(B), "F": float(F), "O": float(O)})
+                          planck={"R": float(R), "B": float(B), "F": float(F), "O": float(O_counts)})
 
     def ideal_counts(self, t_s: float, hit: SurfaceHit, scene: Scene, smoke_density_per_m: float = 0.0) -> np.ndarray:
         """(H, W) float32 noise-free counts of the scene radiance (no blur, lag or fixed pattern)."""

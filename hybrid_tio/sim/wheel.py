@@ -63,7 +63,8 @@ class WheelSamples:
     """Applied yaw-rate scale ``1 + e_w``."""
 
 
-def wheel_from_trajectory(traj: SmoothTrajectory, t_s: np.ndarray, cfg: WheelConfig, rng: np.random.Generator) -> WheelSamples:
+def wheel_from_trajectory(traj: SmoothTrajectory, t_s: np.ndarray, cfg: WheelConfig,
+                          rng: np.random.Generator) -> WheelSamples:
     """Wheel odometry of the base moving along ``traj`` (its frame is the base frame) at times ``t_s`` (s)."""
     t_s = np.asarray(t_s, dtype=np.float64)
     k = traj.kinematics(t_s)
