@@ -17,8 +17,8 @@ import numpy as np
 
 from hybrid_tio.core.conventions import conjugate_relative_pose, make_T, so3_exp
 from hybrid_tio.core.relpose import RelativePose
-from hybrid_tio.core.sequence import ImageStream
 from hybrid_tio.core.sensors import CameraSensor
+from hybrid_tio.core.sequence import ImageStream
 
 PATTERN_WINDOW = 31
 """Frames (centred on each frame, fewer at the ends) averaged for its fixed-pattern estimate. The pattern drifts
@@ -50,7 +50,8 @@ def _normalised(x: np.ndarray, window: np.ndarray) -> np.ndarray:
     return x * window
 
 
-def image_rotations(stream: ImageStream, camera: CameraSensor, stride: int = 1, min_response: float = 0.05) -> list[RelativePose]:
+def image_rotations(stream: ImageStream, camera: CameraSensor, stride: int = 1,
+                    min_response: float = 0.05) -> list[RelativePose]:
     """Body rotations (translation 0) between frames ``stride`` apart, from global image shifts.
 
     Pairs whose phase-correlation peak response is below ``min_response`` (no texture, a frozen

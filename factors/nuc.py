@@ -51,7 +51,8 @@ def frame_changes(stream: ImageStream, stride: int) -> tuple[np.ndarray, np.ndar
     return mad, level
 
 
-def detect_freezes(stamps_ns: np.ndarray, mad: np.ndarray, cfg: NucConfig, level: np.ndarray | None = None) -> list[Freeze]:
+def detect_freezes(stamps_ns: np.ndarray, mad: np.ndarray, cfg: NucConfig,
+                   level: np.ndarray | None = None) -> list[Freeze]:
     """Freeze intervals from per-frame changes and levels (``frame_changes``); ``level`` gives the offset step."""
     live = np.isfinite(mad)
     if live.sum() < 2:
@@ -77,7 +78,8 @@ def widen(freezes: list[Freeze], margin_s: float) -> list[tuple[int, int]]:
     return [(f.t_start_ns - m, f.t_end_ns + m) for f in freezes]
 
 
-def apply_freezes(meas: list[RelativePose], intervals: list[tuple[int, int]], cfg: NucConfig) -> tuple[list[RelativePose], list[RelativePose]]:
+def apply_freezes(meas: list[RelativePose], intervals: list[tuple[int, int]],
+                  cfg: NucConfig) -> tuple[list[RelativePose], list[RelativePose]]:
     """Split measurements into (kept, affected); affected ones are dropped (``drop``) or returned in
     ``kept`` with covariance x ``cfg.inflate`` (``inflate``). A window [t0, t1] is affected when it
     overlaps an open interval (a, b): t0 < b and t1 > a."""

@@ -23,7 +23,8 @@ def sensor_to_body(rel: RelativePose, T_body_sensor: np.ndarray, *, order: str =
     if order not in ("rt", "tr"):
         raise ValueError(f"order must be 'rt' or 'tr', got {order!r}")
     cov = cov_tr_to_rt(rel.cov) if order == "tr" else rel.cov
-    return RelativePose(rel.t0_ns, rel.t1_ns, conjugate_relative_pose(rel.T, T_body_sensor), conjugate_covariance(cov, T_body_sensor))
+    return RelativePose(rel.t0_ns, rel.t1_ns, conjugate_relative_pose(rel.T, T_body_sensor),
+                        conjugate_covariance(cov, T_body_sensor))
 
 
 def condition_covariance(cov: np.ndarray, cfg: RelPoseConfig) -> np.ndarray:
@@ -47,7 +48,8 @@ def noise_model(cov: np.ndarray, cfg: RelPoseConfig) -> gtsam.noiseModel.Base:
 
 def make_relpose_factor(key_i: int, key_j: int, rel: RelativePose, cfg: RelPoseConfig) -> gtsam.BetweenFactorPose3:
     """``BetweenFactorPose3(X_i, X_j, T, noise)`` from a body relative pose (GTSAM-order covariance)."""
-    return gtsam.BetweenFactorPose3(key_i, key_j, gtsam.Pose3(rel.T), noise_model(condition_covariance(rel.cov, cfg), cfg))
+    return gtsam.BetweenFactorPose3(key_i, key_j, gtsam.Pose3(rel.T),
+                                    noise_model(condition_covariance(rel.cov, cfg), cfg))
 
 
 def mahalanobis(rel: RelativePose, T_pred: np.ndarray, cfg: RelPoseConfig,

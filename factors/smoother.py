@@ -43,7 +43,8 @@ class KeyState:
         return gtsam.NavState(gtsam.Pose3(self.pose), self.vel)
 
 
-def prior_factors(k: int, state: KeyState, pose_cov: np.ndarray, vel_cov: np.ndarray, bias_cov: np.ndarray) -> gtsam.NonlinearFactorGraph:
+def prior_factors(k: int, state: KeyState, pose_cov: np.ndarray, vel_cov: np.ndarray,
+                  bias_cov: np.ndarray) -> gtsam.NonlinearFactorGraph:
     """Priors on X(k), V(k), B(k) at ``state`` with the given covariances (GTSAM orders)."""
     g = gtsam.NonlinearFactorGraph()
     g.add(gtsam.PriorFactorPose3(X(k), gtsam.Pose3(state.pose), gtsam.noiseModel.Gaussian.Covariance(pose_cov)))
@@ -103,7 +104,7 @@ class KeyframeSmoother:
                 s.bias = self.smoother.calculateEstimateConstantBias(B(k))
                 s.pose_cov = self.smoother.marginalCovariance(X(k))
                 s.vel_cov = self.smoother.marginalCovariance(V(k))
-            except Exception:  # noqa: BLE001 - GTSAM raises RuntimeError subclasses; any failure is recorded
+            except Exception:  # GTSAM raises RuntimeError subclasses; any failure is recorded
                 s.pose_cov, s.vel_cov = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
                 self.marginal_failures += 1
             self.finished[k] = s
@@ -115,7 +116,8 @@ class KeyframeSmoother:
             del self.current[k]
 
     # ---------------------------------------------------------------------------- updates
-    def start(self, k: int, state: KeyState, pose_cov: np.ndarray, vel_cov: np.ndarray, bias_cov: np.ndarray) -> str | None:
+    def start(self, k: int, state: KeyState, pose_cov: np.ndarray, vel_cov: np.ndarray,
+              bias_cov: np.ndarray) -> str | None:
         """(Re)start the window at key ``k`` with priors. Returns an error message on failure, else None."""
         self._drop(sorted(self.current))
         self._new_smoother()
@@ -133,21 +135,23 @@ class KeyframeSmoother:
         leave the window."""
         t_s = guess.t_ns / NS_PER_S
         age = {j: (guess.t_ns - s.t_ns) / NS_PER_S for j, s in self.current.items()}
-        due = sorted(j for j, a in age.items() if a > min(self.cfg.output_delay_s, self.cfg.lag_s - 1e-3) and j not in self.finished)
+        due = sorted(j for j, a in age.items()
+                     if a > min(self.cfg.output_delay_s, self.cfg.lag_s - 1e-3) and j not in self.finished)
         if due:
             self._report(due)
         leaving = sorted(j for j, a in age.items() if a > self.cfg.lag_s - 1e-3)
         if leaving:
             self._drop(leaving)
         try:
-            self._isam_update(graph, values, {key: t_s for key in values.keys()}, list(remove))
+            # every new variable gets key k's time; gtsam.Values itself is not iterable, hence keys()
+            self._isam_update(graph, values, dict.fromkeys(values.keys(), t_s), list(remove))
             est = KeyState(
                 guess.t_ns,
                 self.smoother.calculateEstimatePose3(X(k)).matrix(),
                 np.asarray(self.smoother.calculateEstimateVector(V(k))),
                 self.smoother.calculateEstimateConstantBias(B(k)),
             )
-        except Exception as exc:  # noqa: BLE001 - any smoother exception must leave the run alive
+        except Exception as exc:  # any smoother exception must leave the run alive
             return f"{type(exc).__name__}: {exc}"
         self.current[k] = est
         return None
@@ -163,8 +167,9 @@ class KeyframeSmoother:
     def last_marginals(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Pose, velocity and bias marginals of key ``k`` in the window, or None if GTSAM cannot give them."""
         try:
-            return (self.smoother.marginalCovariance(X(k)), self.smoother.marginalCovariance(V(k)), self.smoother.marginalCovariance(B(k)))
-        except Exception:  # noqa: BLE001
+            return (self.smoother.marginalCovariance(X(k)), self.smoother.marginalCovariance(V(k)),
+                    self.smoother.marginalCovariance(B(k)))
+        except Exception:
             return None
 
     def joint_marginal(self, keys: list[int]) -> np.ndarray | None:

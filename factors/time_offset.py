@@ -64,7 +64,8 @@ def offset_cost(meas: list[RelativePose], imu: ImuData, offsets_s: np.ndarray) -
     return np.where(n >= MIN_COVERAGE * len(meas), mean, np.inf)
 
 
-def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffsetConfig, min_turning: int = 0) -> OffsetEstimate:
+def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffsetConfig,
+                         min_turning: int = 0) -> OffsetEstimate:
     """Search ``[-cfg.search_s, cfg.search_s]`` for the offset that best aligns rotations with the gyro.
 
     ``min_turning``: windows turning by more than ``cfg.turning_rad`` needed for an observable estimate
@@ -91,7 +92,8 @@ def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffset
     # windows the shifted IMU still covers, and the true minimum may lie outside.
     inside = abs(offset) < cfg.search_s - cfg.coarse_step_s
     turning = sum(1 for m in meas if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
-    observable = inside and turning >= min_turning and separation >= cfg.min_separation and separation >= cfg.min_separation_per_window * len(meas)
+    observable = (inside and turning >= min_turning and separation >= cfg.min_separation
+                  and separation >= cfg.min_separation_per_window * len(meas))
     return OffsetEstimate(offset if observable else 0.0, observable, med / best_cost, separation, len(meas))
 
 

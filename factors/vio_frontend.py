@@ -77,7 +77,8 @@ class KltTracker:
                 inl = self._ransac(self.kf_pts[a], self.pts[b])
             else:
                 thr = self.cfg.ransac_threshold_frac * 0.5 * (self.K[0, 0] + self.K[1, 1])
-                inl = ransac_known_rotation(self.kf_pts[a], self.pts[b], self.K, R_c0_c1, thr, self.cfg.ransac_iterations)
+                inl = ransac_known_rotation(self.kf_pts[a], self.pts[b], self.K, R_c0_c1, thr,
+                                            self.cfg.ransac_iterations)
             keep = np.ones(len(self.ids), bool)
             keep[b[~inl]] = False
             rejected = int((~inl).sum())
@@ -96,7 +97,8 @@ class KltTracker:
         free = np.full(gray.shape, 255, np.uint8)
         for x, y in self.pts:
             cv2.circle(free, (int(x), int(y)), int(min_d), 0, -1)
-        cell = (np.minimum(self.pts[:, 1] * rows // h, rows - 1) * cols + np.minimum(self.pts[:, 0] * cols // w, cols - 1)).astype(int)
+        cell = (np.minimum(self.pts[:, 1] * rows // h, rows - 1) * cols
+                + np.minimum(self.pts[:, 0] * cols // w, cols - 1)).astype(int)
         have = np.bincount(cell, minlength=cols * rows)
         found = []
         for r in range(rows):
@@ -107,7 +109,8 @@ class KltTracker:
                 mask = np.zeros_like(free)
                 y0, y1, x0, x1 = r * h // rows, (r + 1) * h // rows, c * w // cols, (c + 1) * w // cols
                 mask[y0:y1, x0:x1] = free[y0:y1, x0:x1]
-                pts = cv2.goodFeaturesToTrack(gray, int(need), self.cfg.quality_level, min_d, mask=mask, blockSize=self.cfg.block_size)
+                pts = cv2.goodFeaturesToTrack(gray, int(need), self.cfg.quality_level, min_d, mask=mask,
+                                              blockSize=self.cfg.block_size)
                 if pts is not None:
                     found.append(pts.reshape(-1, 2))
         return np.concatenate(found).astype(np.float32) if found else np.zeros((0, 2), np.float32)
@@ -115,7 +118,8 @@ class KltTracker:
     def _lk(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w = self.cfg.klt_window
         crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), None, winSize=(w, w), maxLevel=self.cfg.klt_levels, criteria=crit)
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), None, winSize=(w, w),
+                                              maxLevel=self.cfg.klt_levels, criteria=crit)
         return nxt.reshape(-1, 2), st.reshape(-1).astype(bool)
 
     def _ransac(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:

@@ -19,18 +19,24 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import predict, update
 
-from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
+from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.core.conventions import make_T, ns_to_s, skew, so3_exp
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, event
 from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import LONG_IMU_GAP_S, ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.core.config_tree import with_overrides
 from hybrid_tio.factors.baseline_config import EkfConfig, ZuptConfig
 from hybrid_tio.factors.clock import on_camera_clock
-from hybrid_tio.factors.strapdown import (StaticInit, mechanise_step, output_stamps, saturation_events, static_init,
-                                         static_init_event)
+from hybrid_tio.factors.strapdown import (
+    StaticInit,
+    mechanise_step,
+    output_stamps,
+    saturation_events,
+    static_init,
+    static_init_event,
+)
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
 
 P, V, TH, BA, BG = (slice(3 * i, 3 * i + 3) for i in range(5))
@@ -49,7 +55,8 @@ def initial_covariance(cfg: EkfConfig) -> np.ndarray:
     return np.diag(s**2)
 
 
-def transition(R: np.ndarray, f_w: np.ndarray, dt: float, sensor: ImuSensor, cfg: EkfConfig) -> tuple[np.ndarray, np.ndarray]:
+def transition(R: np.ndarray, f_w: np.ndarray, dt: float, sensor: ImuSensor,
+               cfg: EkfConfig) -> tuple[np.ndarray, np.ndarray]:
     """Discrete (F, Q) of the error state over ``dt`` s at attitude ``R`` and world specific force ``f_w``."""
     F = np.eye(15)
     F[P, V] = np.eye(3) * dt
@@ -84,7 +91,8 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
     Rz = np.eye(3) * cfg.zupt_sigma**2
     t = imu.stamps_ns
     m = len(out_ns)
-    rec = {"t_ns": np.empty(m, np.int64), "R": np.empty((m, 3, 3)), "p": np.empty((m, 3)), "v": np.empty((m, 3)), "sigma": np.empty((m, 15))}
+    rec = {"t_ns": np.empty(m, np.int64), "R": np.empty((m, 3, 3)), "p": np.empty((m, 3)), "v": np.empty((m, 3)),
+           "sigma": np.empty((m, 15))}
     j = 0
     dx0 = np.zeros(15)
     cuts: list[tuple[int, int]] = []
@@ -120,7 +128,8 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
 def foot_sensor(seq: Sequence) -> tuple[ImuData, ImuSensor]:
     """The foot IMU stream and its description, or a ``DataError`` saying it is missing."""
     if seq.foot_imu is None:
-        raise DataError(seq.root / "foot_imu" / "data.csv", "zupt mode needs a foot-mounted IMU (foot_imu/ stream) and this sequence has none")
+        raise DataError(seq.root / "foot_imu" / "data.csv",
+                        "zupt mode needs a foot-mounted IMU (foot_imu/ stream) and this sequence has none")
     sensor = seq.sensors.foot_imu or seq.sensors.imu
     return seq.foot_imu, sensor
 

@@ -223,7 +223,8 @@ def adaptive_threshold(stat: np.ndarray, context: int, cfg: AdaptiveConfig) -> n
     return np.exp(np.interp(np.arange(n), centres, held))
 
 
-def statistic(name: str, accel: np.ndarray, gyro: np.ndarray, sigma_a: float, sigma_g: float, cfg: ZvDetectorConfig) -> np.ndarray:
+def statistic(name: str, accel: np.ndarray, gyro: np.ndarray, sigma_a: float, sigma_g: float,
+              cfg: ZvDetectorConfig) -> np.ndarray:
     """The named detector's per-sample statistic (``adaptive`` uses SHOE)."""
     if name == "shoe":
         return shoe(accel, gyro, cfg.shoe.window, sigma_a, sigma_g)
@@ -238,7 +239,8 @@ def statistic(name: str, accel: np.ndarray, gyro: np.ndarray, sigma_a: float, si
     raise ValueError(f"unknown zero-velocity detector {name!r}; choose from {DETECTORS}")
 
 
-def resolve_sigmas(cfg: ZvDetectorConfig, accel_noise_density: float, gyro_noise_density: float, rate_hz: float) -> tuple[float, float]:
+def resolve_sigmas(cfg: ZvDetectorConfig, accel_noise_density: float, gyro_noise_density: float,
+                   rate_hz: float) -> tuple[float, float]:
     """Per-sample (sigma_a, sigma_g) from the config, or from the sensor's noise densities, floored."""
     sa, sg = sample_sigmas(accel_noise_density, gyro_noise_density, rate_hz)
     sa = cfg.sigma_accel if cfg.sigma_accel is not None else sa
