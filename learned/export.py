@@ -36,7 +36,8 @@ def example_inputs(model: DeepTIO, pairs: int) -> tuple[torch.Tensor, ...]:
     cfg = model.cfg
     g = torch.Generator().manual_seed(0)
     state = torch.zeros(cfg.regressor_layers, 1, cfg.regressor_hidden)
-    return (torch.randn(1, pairs, 2, cfg.height, cfg.width, generator=g), torch.randn(1, pairs, cfg.imu_samples, 7, generator=g), state, state.clone())
+    return (torch.randn(1, pairs, 2, cfg.height, cfg.width, generator=g),
+            torch.randn(1, pairs, cfg.imu_samples, 7, generator=g), state, state.clone())
 
 
 def export_onnx(model: DeepTIO, path: str | Path, pairs: int = 8) -> Path:
