@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import json
 
+from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate
-from hybrid_tio.eval.studies.sensors import SensorStudyConfig, combinations, run_study
+from hybrid_tio.eval.studies.sensors import SensorStudyConfig, score_run, combinations, run_study
 from tests.support.cli import run_cli
 from tests.support.sequences import write_moving_sequence
 
@@ -34,3 +35,17 @@ def test_study_records_ate_nees_and_time_per_combination_and_reuses_runs(tmp_pat
                             "--oracle", "0.005,0.02"], capsys)
     assert code == 0 and "1 sequences, 1 runs (0 failed)" in out
     assert json.loads((tmp_path / "out" / "sensors.json").read_text())["sequences"]["a"]["graph imu,thermal"]["reused"]
+
+
+def test_a_run_without_marginals_keeps_its_ate(tmp_path):
+    write_moving_sequence(tmp_path / "data" / "a", seconds=2.0, rgb=False)
+    cfg = SensorStudyConfig(oracle="0.005,0.02")
+    row = run_study(tmp_path / "data", None, tmp_path / "out", cfg)["sequences"]["a"]["graph imu,thermal"]
+    rdir = tmp_path / "out" / "runs" / "a" / "graph_imu,thermal"
+    lines = (rdir / "covariance.csv").read_text().splitlines()
+    first = lines[1].split(",")
+    lines[1] = ",".join([first[0], "nan", *first[2:]])  # a keyframe whose marginal GTSAM could not give
+    (rdir / "covariance.csv").write_text("\n".join(lines) + "\n")
+    record = json.loads((rdir / "run.json").read_text())
+    scored = score_run(Sequence.open(tmp_path / "data" / "a"), rdir, record, cfg, graph=True)
+    assert scored["ate_m"] == row["ate_m"] and scored["pose_anees_over_6"] is None and "NaN" in scored["nees_note"]

@@ -73,14 +73,18 @@ def combinations(fusable: tuple[str, ...]) -> list[str]:
     return out
 
 
-def _score(seq: Sequence, rdir: Path, record: dict, cfg: SensorStudyConfig, graph: bool) -> dict:
+def score_run(seq: Sequence, rdir: Path, record: dict, cfg: SensorStudyConfig, graph: bool) -> dict:
     """ATE (m), wall time (s) and, for the graph, update p95 (ms) and fused pose ANEES / 6 of one finished run."""
     gt = seq.groundtruth_or_raise()
     res = metrics.evaluate_result(gt, read_tum(rdir / "trajectory.tum"), max_dt=cfg.max_dt_s)
     out = {"status": record["status"], "ate_m": float(res.summary()["ate_rmse_m"]), "wall_s": record.get("wall_s")}
     if graph:
         out["update_ms_p95"] = record.get("update_ms_p95")
-        stamps, P, _ = read_covariance_csv(rdir / "covariance.csv")
+        try:
+            stamps, P, _ = read_covariance_csv(rdir / "covariance.csv")
+        except DataError as exc:  # marginals GTSAM could not give are NaN rows: no NEES, the ATE stands
+            out["pose_anees_over_6"], out["nees_note"] = None, str(exc)
+            return out
         fused = fused_nees(read_tum(rdir / "trajectory.tum"), gt, stamps, P)
         out["pose_anees_over_6"] = fused["pose"]["anees_over_d"] if fused["n"] else None
     return out
@@ -90,7 +94,7 @@ def _one(seq: Sequence, mode: str, opts: RunOptions, rdir: Path, cfg: SensorStud
     """One cached run and its scores, or its failure."""
     try:
         record, reused = cached_run(mode, seq.root, rdir, opts)
-        return {**_score(seq, rdir, record, cfg, mode == "graph"), "reused": reused}
+        return {**score_run(seq, rdir, record, cfg, mode == "graph"), "reused": reused}
     except Exception as exc:  # a failed method stays in the table with its reason
         return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "reused": False}
 
