@@ -6,7 +6,7 @@ import json
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate
-from hybrid_tio.eval.studies.sensors import SensorStudyConfig, score_run, combinations, run_study
+from hybrid_tio.eval.studies.sensors import SensorStudyConfig, combinations, run_study, score_run
 from tests.support.cli import run_cli
 from tests.support.sequences import write_moving_sequence
 
