@@ -295,8 +295,9 @@ class GraphConfig:
     camera: CameraFactorConfig = field(default_factory=CameraFactorConfig)
     """Camera tracks as smart projection factors while the tracker is healthy (sensor ``rgb``)."""
     sensors: str | None = None
-    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot`` (``run --sensors``); None: every one the
-    sequence has (``factors.graph.sensor_selection``). A sensor the sequence lacks is a ``DataError``."""
+    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot,rgb`` (``run --sensors``); None: every one
+    of ``imu,thermal,wheel,foot`` the sequence has (RGB tracks are opt-in; ``factors.graph.sensor_config``).
+    A declared sensor the sequence lacks is a ``DataError``."""
     wheel: WheelFactorConfig = field(default_factory=WheelFactorConfig)
     """Wheel odometry factors (robot)."""
     foot: FootFactorConfig = field(default_factory=FootFactorConfig)

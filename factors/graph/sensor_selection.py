@@ -1,6 +1,6 @@
 """Which sensors ``run --mode graph`` fuses: declared (``GraphConfig.sensors``, ``run --sensors``), never guessed.
 
-By default every sensor the sequence has that the graph can use (``GRAPH_SENSORS``); a declared sensor the
+By default every sensor of ``DEFAULT_SENSORS`` the sequence has (RGB tracks are opt-in); a declared sensor the
 sequence lacks is a ``DataError`` naming it and the ``sequence.yaml``; an unknown name or a list without the body
 IMU is a ``ConfigError``.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.factors.graph.sensor_config import GRAPH_SENSORS
+from hybrid_tio.factors.graph.sensor_config import DEFAULT_SENSORS, GRAPH_SENSORS
 
 KNOWN_SENSORS = GRAPH_SENSORS
 """Every sensor a sequence can carry (``docs/format.md``); the graph fuses them all."""
@@ -38,10 +38,10 @@ def parse_sensors(text: str) -> tuple[str, ...]:
 
 def sensors_to_use(seq: Sequence, declared: str | None) -> tuple[str, ...]:
     """The sensors the graph fuses on ``seq``: ``declared`` (comma-separated) checked against the sequence, or,
-    when None, every sensor it has that the graph can fuse. Always includes the body IMU."""
+    when None, every sensor of ``DEFAULT_SENSORS`` it has. Always includes the body IMU."""
     have = available_sensors(seq)
     if declared is None:
-        return tuple(n for n in GRAPH_SENSORS if n in have)
+        return tuple(n for n in DEFAULT_SENSORS if n in have)
     names = parse_sensors(declared)
     if "imu" not in names:
         raise ConfigError(f"graph sensors {declared!r}: the graph needs the body IMU (add imu)")
