@@ -5,7 +5,14 @@ import numpy as np
 import torch
 
 from hybrid_tio.learned.encoders import FlowNetSEncoder
-from hybrid_tio.learned.flow_pretrain import LEVEL_WEIGHTS, FlowHeads, FlowPretrainConfig, multiscale_epe, pretrain_encoder, render_flow_pairs
+from hybrid_tio.learned.flow_pretrain import (
+    LEVEL_WEIGHTS,
+    FlowHeads,
+    FlowPretrainConfig,
+    multiscale_epe,
+    pretrain_encoder,
+    render_flow_pairs,
+)
 
 CH = [4, 4, 8, 8, 8, 8, 8, 8, 8]
 
