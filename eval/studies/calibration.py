@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_tio.app.executor import Executor, LocalExecutor, run_tasks
 from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import save_yaml, to_dict
@@ -213,46 +214,75 @@ def split_sequences(data_dir: Path, cfg: CalibrationStudyConfig) -> dict[str, li
     return out
 
 
+def _source_task(job: tuple[Path, str, CalibrationStudyConfig, Path | None, Path],
+                 ) -> tuple[SequenceSamples | None, int, str | None]:
+    """One sequence's (cached) measurement run: its samples and cache hit, or None and the failure note."""
+    path, name, cfg, model, rdir = job
+    gt = Sequence.open(path).groundtruth_or_raise()
+    mode, opts = _source(cfg, model, name)
+    try:
+        _, hit = cached_run(mode, path, rdir, opts)
+    except Exception as exc:  # an estimator failure is a finding of the study, not a crash
+        return None, 0, f"{mode} failed on {name}: {exc}"
+    meas, skipped = read_measurements(rdir / "measurements.csv")
+    return samples_from(name, meas, gt, skipped), int(hit), None
+
+
+def _fused_task(job: tuple[Path, Path, Path | None, cal.Recalibration, CalibrationStudyConfig],
+                ) -> tuple[dict, int, list[str]]:
+    """One test sequence's graph runs (raw and recalibrated) and their state NEES, with their notes."""
+    root, sdir, model, recal, cfg = job
+    notes: list[str] = []
+    fused, hits = _fused_for(Sequence.open(root), sdir, model, recal, cfg, notes)
+    return fused, hits, notes
+
+
 def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path,
-              cfg: CalibrationStudyConfig | None = None) -> dict:
+              cfg: CalibrationStudyConfig | None = None, executor: Executor | None = None) -> dict:
     """The whole study: runs, analysis, ``calibration.md``, ``calibration.json`` and plots.
 
-    Runs are cached (``studies.cache``): a rerun with the same code, model and sequences only redoes
-    the analysis, so changing an analysis setting is cheap."""
+    The measurement runs (one task per sequence) and the fused graph runs (one task per test
+    sequence) go on ``executor`` (an entered ``hybrid_tio.app.executor`` executor; default: this
+    process); the analysis and the files stay here. Runs are cached (``studies.cache``): a rerun
+    with the same code, model and sequences only redoes the analysis, so changing an analysis
+    setting is cheap."""
     cfg = cfg or CalibrationStudyConfig()
+    executor = executor or LocalExecutor(1)
     out_dir = Path(out_dir)
     model = Path(model_dir) if model_dir is not None else None
     splits = split_sequences(Path(data_dir), cfg)
     runs_dir = out_dir / "runs"
+    seqs = {split: [Sequence.open(p) for p in paths] for split, paths in splits.items()}
+    for s in (s for ss in seqs.values() for s in ss):
+        s.groundtruth_or_raise()  # a sequence without ground truth stops the study before any run
+    tasks = [(f"{split}/{s.name}", (s.root, s.name, cfg, model, runs_dir / split / s.name / "source"))
+             for split, ss in seqs.items() for s in ss]
+    done = run_tasks(executor, _source_task, tasks, what="calibration measurement runs")
     samples: dict[str, list[SequenceSamples]] = {}
     reused = 0
     notes: list[str] = []
-    seqs: dict[str, Sequence] = {}
-    for split, paths in splits.items():
+    for split, ss in seqs.items():
         samples[split] = []
-        for p in paths:
-            seq = Sequence.open(p)
-            seqs[seq.name] = seq
-            gt = seq.groundtruth_or_raise()
-            mode, opts = _source(cfg, model, seq.name)
-            rdir = runs_dir / split / seq.name / "source"
-            try:
-                _, hit = cached_run(mode, p, rdir, opts)
-            except Exception as exc:  # an estimator failure is a finding of the study, not a crash
-                notes.append(f"{mode} failed on {seq.name}: {exc}")
-                continue
+        for s in ss:
+            sample, hit, note = done[f"{split}/{s.name}"]
             reused += hit
-            meas, skipped = read_measurements(rdir / "measurements.csv")
-            samples[split].append(samples_from(seq.name, meas, gt, skipped))
+            if note is not None:
+                notes.append(note)
+            else:
+                samples[split].append(sample)
     meas_part, fits = analyze(samples[cfg.val_split], samples[cfg.test_split], cfg)
     result: dict = {"config": to_dict(cfg), "code_revision": code_revision(), "model": str(model) if model else None,
                     "splits": {k: [str(p) for p in v] for k, v in splits.items()}, "measurements": meas_part,
                     "fused": {}, "notes": notes}
     if cfg.fused:
-        for s in samples[cfg.test_split]:
-            result["fused"][s.name], hits = _fused_for(seqs[s.name], runs_dir / cfg.test_split / s.name, model,
-                                                       fits[cfg.primary], cfg, notes)
+        roots = {s.name: s.root for s in seqs[cfg.test_split]}
+        tasks = [(s.name, (roots[s.name], runs_dir / cfg.test_split / s.name, model, fits[cfg.primary], cfg))
+                 for s in samples[cfg.test_split]]
+        fused_runs = run_tasks(executor, _fused_task, tasks, what="calibration graph runs")
+        for name, (fused, hits, fused_notes) in fused_runs.items():
+            result["fused"][name] = fused
             reused += hits
+            notes.extend(fused_notes)
     result["runs_reused"] = int(reused)
     out_dir.mkdir(parents=True, exist_ok=True)
     if cfg.plots:

@@ -22,6 +22,7 @@ from typing import Literal
 
 import numpy as np
 
+from hybrid_tio.app.executor import Executor, LocalExecutor, run_tasks
 from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import load_yaml, save_yaml, to_dict
@@ -161,10 +162,31 @@ def rate_figure(curves: dict[str, dict[int, float | None]], per_seq: dict[str, d
     return fig
 
 
+def _evaluate_task(job: tuple[str, Path, list[tuple[int, Path]], Path, RateStudyConfig],
+                   ) -> tuple[dict[int, dict], int, list[str]]:
+    """One model on one sequence at every gap: ``{gap: ATE/RPE}``, cache hits, and a note per failed gap.
+    ``job`` is (model key, sequence folder, [(gap, per-gap model folder)], the model's runs folder, config)."""
+    k, root, gap_bundles, runs_dir, cfg = job
+    s = Sequence.open(root)
+    out: dict[int, dict] = {}
+    hits, notes = 0, []
+    for g, bundle in gap_bundles:
+        rdir = runs_dir / f"gap{g}" / s.name
+        try:
+            _, hit = cached_run("end2end", s.root, rdir, RunOptions(model=bundle))
+            hits += hit
+            out[g] = _ate(rdir, s, cfg)
+        except Exception as exc:  # the runner recorded the failure; the point is missing
+            notes.append(f"{LABELS[k]} at gap {g} on {s.name}: {exc}")
+    return out, hits, notes
+
+
 def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | None = None,
-              train_cache: str | Path | None = None, log: Log = no_log) -> dict:
-    """Train (cached) the single- and multi-rate models, evaluate ATE at every gap; write ``rate.md``,
-    ``rate.json`` and ``plots/rate_ate.png``."""
+              train_cache: str | Path | None = None, log: Log = no_log, executor: Executor | None = None) -> dict:
+    """Train (cached) the single- and multi-rate models here, make the per-gap model folders, then
+    evaluate ATE at every gap, one task per model and test sequence on ``executor`` (an entered
+    ``hybrid_tio.app.executor`` executor; default: this process); write ``rate.md``, ``rate.json``
+    and ``plots/rate_ate.png``."""
     cfg = cfg or RateStudyConfig()
     v = variant(cfg.variant)
     if not cfg.gaps:
@@ -187,21 +209,18 @@ def run_study(data_dir: str | Path, out_dir: str | Path, cfg: RateStudyConfig | 
                      "a gap in frames is a different time on each")
     nominal = frame_stride(rates[0], base.data.target_fps)
     train_gaps = sorted({max(1, int(round(nominal * f))) for f in cfg.multi_rate_factors})
+    bundles = {(k, rate, g): gap_bundle(dirs[k] / "model", g, rate, out_dir / "models" / f"{k}_{rate:g}hz_gap{g}")
+               for k in MODELS for rate in rates for g in cfg.gaps}  # shared by the sequences: made here, once
+    tasks = [(f"{k}/{s.name}", (k, s.root, [(g, bundles[k, float(s.sensors.thermal.rate_hz), g]) for g in cfg.gaps],
+                                out_dir / "runs" / k, cfg)) for k in MODELS for s in seqs]
+    done = run_tasks(executor or LocalExecutor(1), _evaluate_task, tasks, what="rate study runs")
     per_seq: dict[str, dict[str, dict[int, dict]]] = {k: {} for k in MODELS}
     reused = 0
     for k in MODELS:
         for s in seqs:
-            rate = float(s.sensors.thermal.rate_hz)
-            per_seq[k][s.name] = {}
-            for g in cfg.gaps:
-                bundle = gap_bundle(dirs[k] / "model", g, rate, out_dir / "models" / f"{k}_{rate:g}hz_gap{g}")
-                rdir = out_dir / "runs" / k / f"gap{g}" / s.name
-                try:
-                    _, hit = cached_run("end2end", s.root, rdir, RunOptions(model=bundle))
-                    reused += hit
-                    per_seq[k][s.name][g] = _ate(rdir, s, cfg)
-                except Exception as exc:  # the runner recorded the failure; the point is missing
-                    notes.append(f"{LABELS[k]} at gap {g} on {s.name}: {exc}")
+            per_seq[k][s.name], hits, task_notes = done[f"{k}/{s.name}"]
+            reused += hits
+            notes.extend(task_notes)
             log(f"{LABELS[k]} on {s.name}: {len(per_seq[k][s.name])}/{len(cfg.gaps)} gaps")
     ate_seq = {k: {n: {g: r.get("ate_m") for g, r in d.items()} for n, d in per_seq[k].items()} for k in MODELS}
     curves: dict[str, dict[int, float | None]] = {}

@@ -28,14 +28,19 @@ def study_group() -> None:
               help="Study the graph's ground-truth oracle measurements with these sigmas (rad, m) instead of the network.")
 @click.option("--no-fused", is_flag=True, help="Skip the graph runs and the fused-state NEES (keyframe marginals, rad and m).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots (reliability diagram, z histograms, NEES over time in s).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Sequences at a time: local processes (1: this process) or the CPUs of a local Ray instance.")
+@executor_options
 def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: str, test_split: str, primary: str,
-                oracle: str | None, no_fused: bool, no_plots: bool) -> None:
+                oracle: str | None, no_fused: bool, no_plots: bool, workers: int, executor_kind: str,
+                ray_address: str | None) -> None:
     """NEES/ANEES (dimensionless), coverage and recalibration of the learned 6-DoF covariance."""
     from hybrid_tio.eval.studies.calibration import CalibrationStudyConfig, run_study
 
     cfg = CalibrationStudyConfig(val_split=val_split, test_split=test_split, primary=primary, oracle=oracle, fused=not no_fused,
                                  plots=not no_plots)
-    res = run_study(data_dir, model_dir, out, cfg)
+    with make_executor(executor_kind, workers, ray_address) as ex:
+        res = run_study(data_dir, model_dir, out, cfg, executor=ex)
     s = res["measurements"]["test_recalibrated"][primary]
     verdict = "met" if res["measurements"]["goal"][primary]["met"] else "NOT met"
     click.echo(f"test ANEES/d {res['measurements']['test_raw']['anees_over_d']:.3f} raw -> {s['anees_over_d']:.3f} {primary}; "

@@ -63,7 +63,12 @@ def ablation(data_dir: Path, out: Path, budget_name: str, variants: str | None, 
 @click.option("--platform", **_PLATFORM)
 @click.option("--train-cache", **_CACHE)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plot (ATE in m against gap in frames).")
-def rate(data_dir: Path, out: Path, budget_name: str, gaps: str, platform: str, train_cache: Path | None, no_plots: bool) -> None:
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Evaluation tasks (model x sequence) at a time: local processes (1: this process) or the CPUs "
+                   "of a local Ray instance.")
+@executor_options
+def rate(data_dir: Path, out: Path, budget_name: str, gaps: str, platform: str, train_cache: Path | None,
+         no_plots: bool, workers: int, executor_kind: str, ray_address: str | None) -> None:
     """DeepTIO Fig. 6: ATE (m) against the frame gap (frames) for single-rate and multi-rate models."""
     from hybrid_tio.eval.studies.ablation import budget
     from hybrid_tio.eval.studies.rate import RateStudyConfig, run_study
@@ -73,7 +78,8 @@ def rate(data_dir: Path, out: Path, budget_name: str, gaps: str, platform: str, 
     except ValueError:
         raise click.BadParameter(f"expected comma-separated integers, got {gaps!r}", param_hint="--gaps") from None
     cfg = RateStudyConfig(budget=budget(budget_name), gaps=gap_list, platform=platform, plots=not no_plots)  # type: ignore[arg-type]
-    res = run_study(data_dir, out, cfg, train_cache, log=_log)
+    with make_executor(executor_kind, workers, ray_address) as ex:
+        res = run_study(data_dir, out, cfg, train_cache, log=_log, executor=ex)
     held = sum(1 for f in res["findings"] if f["holds"])
     click.echo(f"{len(gap_list)} gaps x 2 models on {len(res['test_sequences'])} sequences; {held}/{len(res['findings'])} statements hold; "
                f"{res['wall_s'] / 60:.1f} min -> {out / 'rate.md'}")
