@@ -20,6 +20,7 @@ reckoning; ``measurements_used`` counts the fused factors).
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 
@@ -61,7 +62,8 @@ def measurement_source(seq: Sequence, opts: RunOptions,
     except ImportError as exc:
         raise EstimationError(f"graph mode without --measurements or --oracle needs the network "
                               f"(hybrid_tio.learned.inference), which cannot be imported: {exc}") from None
-    meas = list(inference.estimate_end2end(seq, opts).measurements or [])
+    # the network runs with its own defaults: the graph's --set keys belong to GraphConfig, not to InferenceConfig
+    meas = list(inference.estimate_end2end(seq, dataclasses.replace(opts, params={})).measurements or [])
     return meas, [], str(opts.model or inference.DEFAULT_MODEL)
 
 

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.conventions import conjugate_relative_pose, gravity_aligned_rotation, make_T, ns_to_s
 from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
@@ -27,51 +27,46 @@ from hybrid_tio.learned.bundle import load_bundle
 from hybrid_tio.learned.covariance import label_cov_to_gtsam
 from hybrid_tio.learned.dataset import Cut, PairDataset, frame_stride
 from hybrid_tio.learned.fast_path import FastModel
+from hybrid_tio.learned.inference_config import inference_config_from_params
 from hybrid_tio.learned.labels import T_from_label
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "compact"
 """The shipped model folder."""
-CHUNK_PAIRS = 16
-"""Pairs per network call (encoders batch over them; the LSTM state flows across calls)."""
-START_WINDOW_S = 0.2
-"""Accelerometer averaging window for the start attitude, s."""
-
-
-def _flag(value: object, default: bool) -> bool:
-    if value is None:
-        return default
-    return str(value).strip().lower() in ("1", "true", "yes", "on")
 
 
 def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput:
+    run_cfg = inference_config_from_params(opts.params)
     folder = Path(opts.model) if opts.model else DEFAULT_MODEL
     cfg, model, norm = load_bundle(folder, teacher=teacher)
     cam = seq.sensors.rgb if teacher else seq.sensors.thermal
     if cam is None or (teacher and seq.rgb is None):
         raise DataError(seq.root / "sequence.yaml", "mode vinet needs an rgb/ stream")
     if (cam.width, cam.height) != (cfg.model.width, cfg.model.height):
-        raise DataError(seq.root / "sequence.yaml", f"{'rgb' if teacher else 'thermal'} images are {cam.width}x{cam.height} px but model {folder} takes {cfg.model.width}x{cfg.model.height} px")
-    fast = _flag(opts.params.get("fast"), True)
+        raise DataError(seq.root / "sequence.yaml",
+                        f"{'rgb' if teacher else 'thermal'} images are {cam.width}x{cam.height} px but model "
+                        f"{folder} takes {cfg.model.width}x{cfg.model.height} px")
+    fast = run_cfg.fast
     net = FastModel(model) if fast else model
     ds = PairDataset([seq], cfg.model.width, cfg.model.height, cfg.model.imu_samples, cfg.data, need_rgb=teacher)
-    stride = int(opts.params.get("stride") or frame_stride(seq.sensors.thermal.rate_hz, cfg.data.target_fps))
+    stride = run_cfg.stride or frame_stride(seq.sensors.thermal.rate_hz, cfg.data.target_fps)
     if stride < 1:
-        raise DataError(seq.root / "sequence.yaml", f"--set stride={stride}: the frame stride must be >= 1")
+        raise DataError(seq.root / "sequence.yaml", f"the model's frame stride is {stride}: must be >= 1")
     chain = np.arange(0, len(seq.thermal), stride)
     if len(chain) < 2:
-        raise DataError(seq.root / "thermal" / "data.csv", f"only {len(chain)} network frame(s) at stride {stride}: need at least 2")
+        raise DataError(seq.root / "thermal" / "data.csv",
+                        f"only {len(chain)} network frame(s) at stride {stride}: need at least 2")
     T_bc = cam.T_body_sensor
     scale = 1.0 if teacher else cfg.cov_scale  # the recalibration was fitted on DeepTIO, not on the teacher
     stamps = seq.thermal.stamps_ns[chain]
-    first = seq.imu_between(int(stamps[0]), int(stamps[0]) + int(START_WINDOW_S * 1e9))
+    first = seq.imu_between(int(stamps[0]), int(stamps[0]) + int(run_cfg.start_window_s * 1e9))
     if len(first) == 0:
         raise DataError(seq.root / "imu" / "data.csv", "no IMU samples at the first network frame", t_ns=int(stamps[0]))
     pose = make_T(gravity_aligned_rotation(first.accel.mean(axis=0)), np.zeros(3))
     poses, meas = [pose], []
     state = None
     with torch.no_grad():
-        for j in range(0, len(chain) - 1, CHUNK_PAIRS):
-            frames = chain[j:j + CHUNK_PAIRS + 1]
+        for j in range(0, len(chain) - 1, run_cfg.chunk_pairs):
+            frames = chain[j:j + run_cfg.chunk_pairs + 1]
             b = ds.batch([Cut(0, frames)], norm, labels=False)
             x = torch.from_numpy(b.rgb if teacher else b.thermal)
             out = net(x, torch.from_numpy(b.imu), state)
@@ -82,18 +77,21 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
                 T_cam = T_from_label(y[k])
                 T_body = conjugate_relative_pose(T_cam, T_bc)
                 cov = label_cov_to_gtsam(scale * (L[k] @ L[k].T), T_cam, y[k, 3:], T_bc)
-                meas.append(RelativePose(int(seq.thermal.stamps_ns[frames[k]]), int(seq.thermal.stamps_ns[frames[k + 1]]), T_body, cov))
+                meas.append(RelativePose(int(seq.thermal.stamps_ns[frames[k]]),
+                                         int(seq.thermal.stamps_ns[frames[k + 1]]), T_body, cov))
                 pose = pose @ T_body
                 poses.append(pose)
     traj = Trajectory(ns_to_s(stamps), np.stack(poses))
-    info = {"model": str(folder), "frames": int(len(chain)), "stride": stride, "pair_rate_hz": float(seq.sensors.thermal.rate_hz / stride),
-            "fast_path": bool(fast), "bf16": bool(fast and net.bf16), "cov_scale": scale, "variant": cfg.model.variant}
-    return EstimatorOutput(trajectory=traj, measurements=meas, info=info)
+    info = {"model": str(folder), "frames": int(len(chain)), "stride": stride,
+            "pair_rate_hz": float(seq.sensors.thermal.rate_hz / stride), "fast_path": bool(fast),
+            "bf16": bool(fast and net.bf16), "cov_scale": scale, "variant": cfg.model.variant}
+    return EstimatorOutput(trajectory=traj, measurements=meas, info=info, config=run_cfg)
 
 
 def estimate_end2end(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
-    """DeepTIO end to end on thermal + IMU. ``--set fast=false``: the fp32 path; ``--set stride=N``:
-    pair frames N apart instead of the training stride (for models trained with ``--multi-rate``)."""
+    """DeepTIO end to end on thermal + IMU, with the ``InferenceConfig`` of ``opts.params``
+    (``--set fast=false``: the fp32 path; ``--set stride=N``: pair frames N apart instead of the
+    training stride, for models trained with ``--multi-rate``)."""
     return _estimate(seq, opts, teacher=False)
 
 

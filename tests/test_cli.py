@@ -103,11 +103,11 @@ def test_show_config_prints_the_resolved_tree_with_its_docs(capsys):
     assert yaml.safe_load(out) == expected  # the docs are comments: the text is the tree itself
 
 
-def test_every_mode_but_the_learned_ones_has_a_config_tree_to_show():
+def test_every_mode_has_a_config_tree_to_show():
     from hybrid_tio.app.commands.run import CONFIG_TREES
     from hybrid_tio.app.runner import MODES
 
-    assert set(CONFIG_TREES) == set(MODES) - {"end2end", "vinet"}
+    assert set(CONFIG_TREES) == set(MODES)  # the learned modes' is learned/inference_config.py
 
 
 @pytest.mark.parametrize("mode, override", [("graph", "smoother.lag_s=3"), ("imu", "output_rate_hz=20")])

@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from hybrid_tio.app.runner import RunOptions, run
+from hybrid_tio.core.config_tree import to_dict
 from hybrid_tio.core.conventions import conjugate_relative_pose, gravity_aligned_rotation
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.relpose import is_positive_definite, read_measurements
@@ -18,10 +20,12 @@ from hybrid_tio.learned.bundle import BundleConfig, save_bundle
 from hybrid_tio.learned.covariance import label_cov_to_gtsam
 from hybrid_tio.learned.dataset import DataConfig
 from hybrid_tio.learned.fast_path import FastModel
+from hybrid_tio.learned.inference_config import InferenceConfig
 from hybrid_tio.learned.labels import T_from_label
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
 from hybrid_tio.learned.presets import preset
+from tests.support.cli import run_cli
 from tests.support.models import tiny_model_config
 from tests.support.sequences import write_moving_sequence, write_suite
 
@@ -94,6 +98,41 @@ def test_end2end_known_answer(bundle, seq_path, tmp_path):
 def test_stride_override(bundle, seq_path, tmp_path):
     rec = run("end2end", seq_path, tmp_path, RunOptions(model=bundle, params={"stride": "5"}))
     assert rec["stride"] == 5 and rec["frames"] == 9 and rec["pair_rate_hz"] == 3.0
+
+
+@pytest.mark.parametrize("mode", ["end2end", "vinet"])
+def test_run_records_the_inference_config_show_config_prints(mode, bundle, seq_path, tmp_path, capsys):
+    """config.yaml and run.json's config are the tree ``--show-config`` prints for the same ``--set``."""
+    sets = ["--set", "stride=5", "--set", "fast=false", "--set", "chunk_pairs=4"]
+    code, shown, _ = run_cli(["run", "--show-config", mode, *sets], capsys)
+    assert code == 0 and "  # Frames between the two images of a pair" in shown
+    expected = to_dict(InferenceConfig(fast=False, stride=5, chunk_pairs=4))
+    assert yaml.safe_load(shown) == expected
+    code, _, _ = run_cli(["run", "--mode", mode, "--model", str(bundle), "--sequence", str(seq_path),
+                          "--out", str(tmp_path / "out"), *sets], capsys)
+    rec = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert code == 0 and rec["stride"] == 5 and rec["frames"] == 9 and rec["fast_path"] is False
+    assert yaml.safe_load((tmp_path / "out" / "config.yaml").read_text()) == expected == rec["config"]
+
+
+def test_chunking_does_not_change_the_estimate(bundle, seq_path, tmp_path):
+    """The LSTM state flows across network calls: 1 or 16 pairs per call give the same measurements."""
+    for chunk in (1, 16):
+        run("end2end", seq_path, tmp_path / str(chunk), RunOptions(model=bundle, params={"fast": "false",
+                                                                                          "chunk_pairs": chunk}))
+    one, many = (read_measurements(tmp_path / str(c) / "measurements.csv")[0] for c in (1, 16))
+    assert len(one) == len(many) == 14
+    for a, b in zip(one, many):
+        assert (a.t0_ns, a.t1_ns) == (b.t0_ns, b.t1_ns)
+        np.testing.assert_allclose(a.T, b.T, atol=1e-6)
+        np.testing.assert_allclose(a.cov, b.cov, rtol=1e-5, atol=1e-12)
+
+
+def test_unknown_or_bad_inference_setting_is_a_config_error_naming_it(seq_path, tmp_path, capsys):
+    for bad, named in (("bogus=1", "bogus"), ("stride=0", "stride"), ("chunk_pairs=0", "chunk_pairs")):
+        code, _, err = run_cli(["run", "--mode", "end2end", "--sequence", str(seq_path), "--out", str(tmp_path / "o"),
+                                "--set", bad], capsys)
+        assert code == 2 and named in err, (bad, err)
 
 
 def test_vinet_mode_runs_the_teacher(bundle, seq_path, tmp_path):

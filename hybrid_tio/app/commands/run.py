@@ -21,9 +21,11 @@ CONFIG_TREES: dict[str, str] = {
     "vio": "hybrid_tio.factors.baseline_config:VioConfig",
     "imu": "hybrid_tio.factors.baseline_config:StrapdownConfig",
     "wheel": "hybrid_tio.factors.baseline_config:WheelImuConfig",
+    "end2end": "hybrid_tio.learned.inference_config:InferenceConfig",
+    "vinet": "hybrid_tio.learned.inference_config:InferenceConfig",
 }
-"""Mode -> its config tree (the class the estimator resolves ``--set`` against). The learned modes read
-their settings from the model folder instead."""
+"""Mode -> its config tree (the class the estimator resolves ``--set`` against). The learned modes' tree
+holds the inference-time choices; the network and its training settings come from the model folder."""
 
 
 def _parse_params(values: tuple[str, ...]) -> dict[str, str]:
@@ -39,8 +41,7 @@ def _parse_params(values: tuple[str, ...]) -> dict[str, str]:
 def resolved_config(mode: str, params: dict[str, Any]) -> Any:
     """The config tree ``mode`` runs with under ``params`` (checked; ``ConfigError`` names a bad field)."""
     if mode not in CONFIG_TREES:
-        raise click.UsageError(f"mode {mode} has no config tree of its own (its settings come from the model folder); "
-                               f"modes with one: {', '.join(sorted(CONFIG_TREES))}")
+        raise click.UsageError(f"mode {mode!r} has no config tree; modes with one: {', '.join(sorted(CONFIG_TREES))}")
     module, name = CONFIG_TREES[mode].split(":")
     return with_overrides(getattr(importlib.import_module(module), name)(), params, f"{mode} params")
 
