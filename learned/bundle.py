@@ -31,7 +31,8 @@ class BundleConfig:
     """Closed-form covariance recalibration s* = ANEES/d fitted on the validation split (never test)."""
 
 
-def save_bundle(folder: str | Path, cfg: BundleConfig, model: nn.Module, norm: Normalisation, teacher: nn.Module | None = None) -> None:
+def save_bundle(folder: str | Path, cfg: BundleConfig, model: nn.Module, norm: Normalisation,
+                teacher: nn.Module | None = None) -> None:
     """Write a model folder (each file atomically)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

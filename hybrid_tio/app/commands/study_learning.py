@@ -9,14 +9,17 @@ import click
 from hybrid_tio.app.executor import executor_options, make_executor
 
 _DATA = dict(required=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
-             help="Suite folder with manifest.yaml (train/val/test lists), e.g. from `hybrid-tio simulate --suite paper`.")
+             help="Suite folder with manifest.yaml (train/val/test lists), e.g. from "
+                  "`hybrid-tio simulate --suite paper`.")
 _BUDGET = dict(type=click.Choice(["quick", "full"]), default="quick", show_default=True,
-               help="quick: a few epochs per stage on a subset of cuts and 3 test sequences (~25 min on 2 CPU cores for the "
-                    "ablation on the paper suite); full: the compact preset's schedule on every sequence (hours; the report estimates it).")
+               help="quick: a few epochs per stage on a subset of cuts and 3 test sequences (~25 min on 2 CPU cores "
+                    "for the ablation on the paper suite); full: the compact preset's schedule on every sequence "
+                    "(hours; the report estimates it).")
 _PLATFORM = dict(type=click.Choice(["handheld", "robot", "all"]), default="handheld", show_default=True,
                  help="Sequences trained and tested on (the paper's tables: hand-held).")
 _CACHE = dict(type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Folder of cached trained models (default OUT/train); give both studies the same one to train shared models once.")
+              help="Folder of cached trained models (default OUT/train); give both studies the same one to train "
+                   "shared models once.")
 
 
 def _log(msg: str) -> None:
@@ -28,11 +31,13 @@ def _log(msg: str) -> None:
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder: ablation.md, ablation.json, plots/, runs/ (cached runs), train/ (cached models).")
 @click.option("--budget", "budget_name", **_BUDGET)
-@click.option("--variants", default=None, metavar="NAME,NAME", help="Subset of variants (default: all eight; see model-info --list-variants).")
+@click.option("--variants", default=None, metavar="NAME,NAME",
+              help="Subset of variants (default: all eight; see model-info --list-variants).")
 @click.option("--platform", **_PLATFORM)
 @click.option("--train-cache", **_CACHE)
 @click.option("--no-graph", is_flag=True, help="Skip the graph-mode ATE (m) runs.")
-@click.option("--no-table1", is_flag=True, help="Skip Table I (VINet vs Fake VINet RPE, m and deg) and its L2 hallucination encoder.")
+@click.option("--no-table1", is_flag=True,
+              help="Skip Table I (VINet vs Fake VINet RPE, m and deg) and its L2 hallucination encoder.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots (ATE in m per variant, RPE CDFs in m and deg).")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Test sequences evaluated at a time: local processes (1: this process) or local Ray CPUs.")
@@ -43,23 +48,27 @@ def ablation(data_dir: Path, out: Path, budget_name: str, variants: str | None, 
     """DeepTIO Table III (RPE t in m, r in deg, ATE in m, graph ATE in m, weights per variant) and Table I."""
     from hybrid_tio.eval.studies.ablation import AblationStudyConfig, budget, run_study
 
-    cfg = AblationStudyConfig(budget=budget(budget_name), platform=platform, graph=not no_graph, table1=not no_table1, plots=not no_plots)  # type: ignore[arg-type]
+    cfg = AblationStudyConfig(budget=budget(budget_name), platform=platform,  # type: ignore[arg-type]
+                              graph=not no_graph, table1=not no_table1, plots=not no_plots)
     if variants:
         cfg.variants = [v.strip() for v in variants.split(",") if v.strip()]
     with make_executor(executor_kind, workers, ray_address) as ex:
         res = run_study(data_dir, out, cfg, train_cache, log=_log, executor=ex)
     held = sum(1 for c in res["claims_table3"] if c["holds"])
     tested = sum(1 for c in res["claims_table3"] if c["holds"] is not None)
-    click.echo(f"{len(cfg.variants)} variants on {len(res['sequences']['test'])} test sequences; {held}/{tested} of the paper's "
+    click.echo(f"{len(cfg.variants)} variants on {len(res['sequences']['test'])} test sequences; "
+               f"{held}/{tested} of the paper's "
                f"orderings hold; {res['wall_s'] / 60:.1f} min -> {out / 'ablation.md'}")
 
 
 @click.command("rate")
 @click.option("--data", "data_dir", **_DATA)
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder: rate.md, rate.json, plots/, runs/ (cached runs), models/ (per-gap model folders), train/ (cached models).")
+              help="Output folder: rate.md, rate.json, plots/, runs/ (cached runs), models/ (per-gap model folders), "
+                   "train/ (cached models).")
 @click.option("--budget", "budget_name", **_BUDGET)
-@click.option("--gaps", default="1,2,3,4,5,6,8", show_default=True, metavar="N,N", help="Frame gaps to evaluate, frames between the images of a pair.")
+@click.option("--gaps", default="1,2,3,4,5,6,8", show_default=True, metavar="N,N",
+              help="Frame gaps to evaluate, frames between the images of a pair.")
 @click.option("--platform", **_PLATFORM)
 @click.option("--train-cache", **_CACHE)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plot (ATE in m against gap in frames).")
@@ -81,5 +90,6 @@ def rate(data_dir: Path, out: Path, budget_name: str, gaps: str, platform: str, 
     with make_executor(executor_kind, workers, ray_address) as ex:
         res = run_study(data_dir, out, cfg, train_cache, log=_log, executor=ex)
     held = sum(1 for f in res["findings"] if f["holds"])
-    click.echo(f"{len(gap_list)} gaps x 2 models on {len(res['test_sequences'])} sequences; {held}/{len(res['findings'])} statements hold; "
+    click.echo(f"{len(gap_list)} gaps x 2 models on {len(res['test_sequences'])} sequences; "
+               f"{held}/{len(res['findings'])} statements hold; "
                f"{res['wall_s'] / 60:.1f} min -> {out / 'rate.md'}")

@@ -25,13 +25,15 @@ def _sequences(paths: tuple[Path, ...], split: str) -> list[Path]:
 
 
 @click.command("sensitivity")
-@click.option("--data", "paths", required=True, multiple=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+@click.option("--data", "paths", required=True, multiple=True,
+              type=click.Path(exists=True, file_okay=False, path_type=Path),
               help="A sequence folder, or a suite folder with manifest.yaml (its --split); repeat for several.")
 @click.option("--split", type=click.Choice(["train", "val", "test"]), default="val", show_default=True,
               help="Split of each suite folder in --data.")
 @click.option("--model", "model_dir", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
               help="Model folder (default: the shipped models/compact); vinet needs its teacher.safetensors.")
-@click.option("--mode", "modes", multiple=True, type=click.Choice(["end2end", "graph", "vinet"]), default=("end2end", "graph", "vinet"),
+@click.option("--mode", "modes", multiple=True, type=click.Choice(["end2end", "graph", "vinet"]),
+              default=("end2end", "graph", "vinet"),
               show_default=True, help="Run modes to study; repeat for several.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the perturbations.")
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
@@ -52,5 +54,6 @@ def sensitivity(paths: tuple[Path, ...], split: str, model_dir: Path | None, mod
         cfg = SensitivityConfig(modes=list(modes), seed=seed, plots=not no_plots)
         res = run_study(seqs, model_dir, out, cfg, executor=ex)
     dep = ", ".join(f"{m} {v:.2f}" for m, v in res["image_dependence"].items())
-    click.echo(f"{len(seqs)} sequences, {len(res['runs'])} runs ({res['runs_reused']} reused); image dependence (shuffled / real ATE): "
+    click.echo(f"{len(seqs)} sequences, {len(res['runs'])} runs ({res['runs_reused']} reused); "
+               "image dependence (shuffled / real ATE): "
                f"{dep} -> {out / 'sensitivity.md'}")
