@@ -16,8 +16,8 @@ projection factors while it tracks (``camera_source``; ``camera.camera: thermal`
 DEFAULT_SENSORS = ("imu", "thermal", "wheel", "foot")
 """Sensors fused when none are declared (those of these the sequence has). The RGB tracks are opt-in
 (``--sensors ...,rgb``): on new simulated walks (seeds 9202/9203, not in the suite) they added little once the
-foot IMU was fused (corridor 0.234 m without, 0.221 m with, same settings), cost 57-83 ms CPU per keyframe against 2.5-4 ms,
-and a 1.4 s-misaligned library walk went from 0.334 m to 5.38 m with them."""
+foot IMU was fused (corridor 0.234 m without, 0.221 m with, same settings), cost 57-83 ms CPU per keyframe
+against 2.5-4 ms, and a 1.4 s-misaligned library walk went from 0.334 m to 5.38 m with them."""
 
 
 @dataclass
