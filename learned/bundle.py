@@ -1,7 +1,9 @@
 """A model folder (``models/compact``, ``RUN/model``): what inference needs, nothing pickled.
 
 Files: ``weights.safetensors`` (DeepTIO), ``teacher.safetensors`` (VINet, optional, for
-``--mode vinet``), ``config.yaml`` (``BundleConfig``) and ``normalisation.json``.
+``--mode vinet``), ``config.yaml`` (``BundleConfig``, read with YAML's safe loader) and ``normalisation.json``.
+The covariance recalibration applied to a sequence is its platform's (``calibration``, fitted by
+``hybrid-tio calibrate`` on the validation split) or else the global ``cov_scale`` (``cov_scale_for``).
 """
 from __future__ import annotations
 
@@ -10,13 +12,25 @@ from pathlib import Path
 
 from torch import nn
 
-from hybrid_tio.core.config_tree import load_yaml, save_yaml
+from hybrid_tio.core.config_tree import from_dict, load_yaml, save_yaml
 from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.learned import checkpoint, normalisation
 from hybrid_tio.learned.dataset import DataConfig
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
 from hybrid_tio.learned.presets import ModelConfig
+
+
+@dataclass
+class PlatformCalibration:
+    """The closed-form covariance scale of one platform, fitted on the validation split only."""
+
+    scale: float
+    """s* = ANEES/d of that platform's validation pairs (GTSAM tangent space, d = 6); multiplies the covariance."""
+    pairs: int = 0
+    """Number of relative-pose pairs it was fitted on."""
+    sequences: list[str] = field(default_factory=list)
+    """Names of the validation sequences it was fitted on."""
 
 
 @dataclass
@@ -28,7 +42,27 @@ class BundleConfig:
     data: DataConfig = field(default_factory=DataConfig)
     """Pair sub-sampling used in training (inference uses the first gap factor's stride)."""
     cov_scale: float = 1.0
-    """Closed-form covariance recalibration s* = ANEES/d fitted on the validation split (never test)."""
+    """Closed-form covariance recalibration s* = ANEES/d fitted on the validation split (never test), all
+    platforms pooled: the fallback for a platform without its own entry in ``calibration``."""
+    calibration: dict[str, PlatformCalibration] = field(default_factory=dict)
+    """Platform (``sequence.yaml``'s ``handheld`` or ``robot``) -> its own recalibration."""
+
+    def __post_init__(self) -> None:
+        self.calibration = {str(k): v if isinstance(v, PlatformCalibration)
+                            else from_dict(PlatformCalibration, v, f"calibration.{k}")
+                            for k, v in (self.calibration or {}).items()}
+        for name, c in self.calibration.items():
+            if not c.scale > 0:
+                raise ConfigError(f"calibration.{name}.scale must be > 0, got {c.scale}")
+
+
+def cov_scale_for(cfg: BundleConfig, platform: str) -> dict[str, str | float]:
+    """The recalibration a ``platform`` sequence gets: ``{platform, scale, source}`` with source
+    ``"platform"`` (its own fit) or ``"global"`` (no fit for it in ``calibration``: ``cov_scale``)."""
+    own = cfg.calibration.get(platform)
+    if own is not None:
+        return {"platform": platform, "scale": float(own.scale), "source": "platform"}
+    return {"platform": platform, "scale": float(cfg.cov_scale), "source": "global"}
 
 
 def save_bundle(folder: str | Path, cfg: BundleConfig, model: nn.Module, norm: Normalisation,

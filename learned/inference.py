@@ -2,7 +2,7 @@
 
 Pairs are the frames sub-sampled with the stride used in training; the pose LSTM's state is carried
 through the whole sequence. Each pair's camera motion ``T_c(k-1)^-1 T_c(k)`` and its covariance
-(label space, times the model's ``cov_scale``) become the body motion
+(label space, times the recalibration of the sequence's platform, ``bundle.cov_scale_for``) become the body motion
 ``T_body_cam T_c T_body_cam^-1`` and its covariance in GTSAM's tangent space at that motion
 ([rotation, translation]), through ``hybrid_tio.core.conventions``.
 
@@ -23,7 +23,7 @@ from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
-from hybrid_tio.learned.bundle import load_bundle
+from hybrid_tio.learned.bundle import cov_scale_for, load_bundle
 from hybrid_tio.learned.covariance import label_cov_to_gtsam
 from hybrid_tio.learned.dataset import Cut, PairDataset, frame_stride
 from hybrid_tio.learned.fast_path import FastModel
@@ -56,7 +56,10 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
         raise DataError(seq.root / "thermal" / "data.csv",
                         f"only {len(chain)} network frame(s) at stride {stride}: need at least 2")
     T_bc = cam.T_body_sensor
-    scale = 1.0 if teacher else cfg.cov_scale  # the recalibration was fitted on DeepTIO, not on the teacher
+    # the recalibration was fitted on DeepTIO, not on the teacher
+    calib = {"platform": seq.platform, "scale": 1.0, "source": "none (teacher)"} if teacher \
+        else cov_scale_for(cfg, seq.platform)
+    scale = float(calib["scale"])
     stamps = seq.thermal.stamps_ns[chain]
     first = seq.imu_between(int(stamps[0]), int(stamps[0]) + int(run_cfg.start_window_s * 1e9))
     if len(first) == 0:
@@ -84,7 +87,8 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
     traj = Trajectory(ns_to_s(stamps), np.stack(poses))
     info = {"model": str(folder), "frames": int(len(chain)), "stride": stride,
             "pair_rate_hz": float(seq.sensors.thermal.rate_hz / stride), "fast_path": bool(fast),
-            "bf16": bool(fast and net.bf16), "cov_scale": scale, "variant": cfg.model.variant}
+            "bf16": bool(fast and net.bf16), "cov_scale": scale, "cov_calibration": calib,
+            "variant": cfg.model.variant}
     return EstimatorOutput(trajectory=traj, measurements=meas, info=info, config=run_cfg)
 
 

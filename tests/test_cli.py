@@ -17,7 +17,7 @@ from tests.support.cli import run_cli
 from tests.support.sequences import write_tiny_sequence
 
 REGISTERED = {"simulate", "validate", "import", "eval", "run", "train", "model-info", "export", "bench", "study",
-              "report", "demo"}
+              "report", "demo", "calibrate"}
 
 
 def test_every_registered_command_loads_and_has_help():

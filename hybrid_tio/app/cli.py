@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "study": "hybrid_tio.app.commands.study:study_group",
     "report": "hybrid_tio.app.commands.report:report",
     "demo": "hybrid_tio.app.commands.demo:demo",
+    "calibrate": "hybrid_tio.app.commands.calibrate:calibrate_cmd",
 }
 """Subcommand -> ``module:click object``; modules load lazily so ``--help`` is fast."""
 

@@ -1,0 +1,28 @@
+"""``hybrid-tio calibrate``: fit a model folder's per-platform covariance recalibration on validation data."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command("calibrate")
+@click.option("--model", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
+              help="Model folder (default: the shipped models/compact).")
+@click.option("--data", type=click.Path(exists=True, file_okay=False, path_type=Path), required=True,
+              help="Suite folder with manifest.yaml; only its validation split is read.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder to write the calibrated model to (default: rewrite --model's config.yaml in place).")
+def calibrate_cmd(model: Path | None, data: Path, out: Path | None) -> None:
+    """Fit s* = ANEES/6 per platform (handheld, robot) on the validation split and store it in the bundle.
+
+    Runs DeepTIO on every validation sequence; inference then applies the scale of each sequence's platform
+    (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one."""
+    from hybrid_tio.learned.calibrate import calibrate
+    from hybrid_tio.learned.inference import DEFAULT_MODEL
+
+    model = model or DEFAULT_MODEL
+    cfg = calibrate(model, data, out)
+    for name, c in sorted(cfg.calibration.items()):
+        click.echo(f"{name}: scale {c.scale:.4f} from {c.pairs} pairs of {', '.join(c.sequences)}")
+    click.echo(f"calibrate: wrote {(out or model) / 'config.yaml'}")

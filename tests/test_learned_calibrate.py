@@ -1,0 +1,130 @@
+"""Per-platform covariance recalibration: known-scale recovery, bundle round trip, application by platform."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from hybrid_tio.app.runner import RunOptions, run
+from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.nees import consistency, nees
+from hybrid_tio.core.relpose import read_measurements
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.learned.bundle import BundleConfig, PlatformCalibration, cov_scale_for, load_bundle, save_bundle
+from hybrid_tio.learned.calibrate import calibrate, fit_platform_scales, unscaled_measurements
+from hybrid_tio.learned.dataset import DataConfig
+from hybrid_tio.learned.model import build
+from hybrid_tio.learned.normalisation import Normalisation
+from tests.support.cli import run_cli
+from tests.support.models import tiny_model_config
+from tests.support.sequences import write_moving_sequence
+
+NORM = Normalisation(16000.0, 400.0, [128.0] * 3, [40.0] * 3, [0.0] * 3 + [0.0, 0.0, 9.8] + [0.013], [0.5] * 6 + [0.01])
+GLOBAL = 2.0
+"""The bundle's pooled ``cov_scale``."""
+
+
+def _set_platform(seq: Path, platform: str) -> Path:
+    meta = yaml.safe_load((seq / "sequence.yaml").read_text())
+    meta["platform"] = platform
+    (seq / "sequence.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    return seq
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory) -> Path:
+    cfg = tiny_model_config()
+    torch.manual_seed(0)
+    folder = tmp_path_factory.mktemp("model")
+    save_bundle(folder, BundleConfig(model=cfg, data=DataConfig(target_fps=5.0), cov_scale=GLOBAL), build(cfg), NORM)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory) -> Path:
+    """val: one handheld and one robot walk; test: a folder that does not exist (it must never be read)."""
+    root = tmp_path_factory.mktemp("suite")
+    write_moving_sequence(root / "a", seconds=3.0, seed=1)
+    write_moving_sequence(root / "hh", seconds=3.0, seed=2, yaw_rate=0.5)
+    _set_platform(write_moving_sequence(root / "rb", seconds=3.0, seed=3, yaw_rate=0.3), "robot")
+    (root / "manifest.yaml").write_text(yaml.safe_dump({"train": ["a"], "val": ["hh", "rb"], "test": ["absent"]}))
+    return root
+
+
+def test_fit_recovers_known_scale_per_platform():
+    rng = np.random.default_rng(0)
+    truth = {"handheld": 2.5, "robot": 0.4}
+    samples = {}
+    for platform, s in truth.items():
+        parts = []
+        for _ in range(4):  # four sequences of 2000 pairs, each with its own covariances
+            A = rng.normal(size=(2000, 6, 6))
+            covs = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(6)
+            e = np.einsum("nij,nj->ni", np.linalg.cholesky(s * covs), rng.normal(size=(2000, 6)))
+            parts.append((e, covs))
+        samples[platform] = parts
+    fit = fit_platform_scales(samples, {p: ["x"] for p in truth})
+    for platform, s in truth.items():  # std of mean(chi2_6)/6 over 8000 pairs: 0.6 %
+        assert fit[platform].scale == pytest.approx(s, rel=0.03) and fit[platform].pairs == 8000
+
+
+def test_bundle_round_trip_and_checks(bundle, tmp_path):
+    cfg, model, _ = load_bundle(bundle)
+    assert cfg.calibration == {}
+    cfg.calibration = {"handheld": PlatformCalibration(scale=3.0, pairs=14, sequences=["hh"])}
+    save_bundle(tmp_path, cfg, model, NORM)
+    back = load_bundle(tmp_path)[0]
+    assert back.calibration == cfg.calibration and back.cov_scale == GLOBAL
+    assert cov_scale_for(back, "handheld") == {"platform": "handheld", "scale": 3.0, "source": "platform"}
+    assert cov_scale_for(back, "robot") == {"platform": "robot", "scale": GLOBAL, "source": "global"}
+    doc = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    doc["calibration"]["robot"] = {"scale": -1.0}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(DataError, match=r"calibration\.robot\.scale must be > 0"):
+        load_bundle(tmp_path)
+
+
+def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_path, capsys):
+    out = tmp_path / "calibrated"
+    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out", str(out)], capsys)
+    assert code == 0, err
+    assert "robot: scale" in stdout and "from 14 pairs of rb" in stdout
+    cfg = load_bundle(out)[0]
+    assert sorted(cfg.calibration) == ["handheld", "robot"] and cfg.calibration["robot"].sequences == ["rb"]
+    assert (bundle / "config.yaml").read_text() != (out / "config.yaml").read_text()  # --model left as it was
+    for name, platform in (("hh", "handheld"), ("rb", "robot")):
+        seq = Sequence.open(suite / name)
+        e, c = unscaled_measurements(seq, bundle)
+        assert cfg.calibration[platform].pairs == len(e) == 14
+        scaled = cfg.calibration[platform].scale * c
+        assert consistency(nees(e, scaled), 6)["anees_over_d"] == pytest.approx(1.0, rel=1e-9)
+        # inference applies the platform's scale and records it
+        run("end2end", suite / name, tmp_path / name, RunOptions(model=out))
+        rec = json.loads((tmp_path / name / "run.json").read_text())
+        assert rec["cov_calibration"] == {"platform": platform, "scale": cfg.calibration[platform].scale,
+                                          "source": "platform"}
+        meas, _ = read_measurements(tmp_path / name / "measurements.csv")
+        np.testing.assert_allclose(np.array([m.cov for m in meas]), scaled, rtol=1e-5, atol=1e-12)
+    assert cfg.calibration["handheld"].scale != pytest.approx(cfg.calibration["robot"].scale)
+
+
+def test_missing_platform_falls_back_to_global_scale(bundle, suite, tmp_path):
+    run("end2end", suite / "rb", tmp_path, RunOptions(model=bundle))
+    rec = json.loads((tmp_path / "run.json").read_text())
+    assert rec["cov_calibration"] == {"platform": "robot", "scale": GLOBAL, "source": "global"}
+    assert rec["cov_scale"] == GLOBAL
+
+
+def test_validation_without_a_platform_is_an_error(bundle, suite, tmp_path, capsys):
+    (tmp_path / "manifest.yaml").write_text(yaml.safe_dump({"train": ["a"], "val": ["hh"]}))
+    for name in ("a", "hh"):
+        (tmp_path / name).symlink_to(suite / name)
+    with pytest.raises(DataError, match="no robot sequence"):
+        calibrate(bundle, tmp_path, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    code, _, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(tmp_path)], capsys)
+    assert code != 0 and "no robot sequence" in err
