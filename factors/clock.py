@@ -5,8 +5,11 @@ clock (= true time, the ground truth's) and are scored fairly on misaligned sequ
 Convention (``docs/format.md``, ``truth.time_offset_imu_s``): recorded IMU stamps = true (camera) time +
 offset, so the IMU moves onto the camera clock by subtracting it (``time_offset.shift_imu``). The offset is
 seen only through rotation: thermal-image rotations (``image_rotation``, pixels only, so independent of the
-IMU) against the body gyro (``time_offset.estimate_time_offset``). The foot IMU shares the body IMU's clock
-unless ``ClockConfig.foot_offset`` gives it its own; wheel odometry is on the camera clock already.
+IMU) against the body gyro (``time_offset.estimate_time_offset``); on a robot the image estimate is not
+trusted (``TimeOffsetConfig.images_on_robot``), so there every mode reports it unobservable and applies 0 unless
+the offset is given (``clock.offset`` / ``time_offset.mode fixed``) or, in the graph, an IMU-free source pins it.
+The foot IMU shares the body IMU's clock unless ``ClockConfig.foot_offset`` gives it its own; wheel odometry is
+on the camera clock already.
 """
 from __future__ import annotations
 
@@ -24,7 +27,10 @@ from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset,
 
 def camera_clock_offset(seq: Sequence, cfg: TimeOffsetConfig) -> OffsetEstimate:
     """The body IMU's clock offset (s) from thermal-image rotations vs the gyro; ``offset_s`` is 0 and
-    ``observable`` False when the motion does not pin it (too few turns, too little evidence)."""
+    ``observable`` False when the motion does not pin it (too few turns, too little evidence), and on a robot
+    unless ``cfg.images_on_robot`` (the images are not searched, ``used`` is 0): one decision for every mode."""
+    if seq.platform == "robot" and not cfg.images_on_robot:
+        return OffsetEstimate(0.0, False, 1.0, 0.0, 0)
     return estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
                                 min_turning=cfg.min_turning_windows)
 

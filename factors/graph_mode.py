@@ -105,8 +105,6 @@ def _time_offset(seq: Sequence, meas: list[RelativePose], from_images: OffsetEst
     est, used_source = from_images, "images"
     if (est is None or not est.observable) and (imu_free or cfg.time_offset.source == "measurements"):
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
-    if est is None:  # the images are not trusted on this platform and the measurements read the IMU
-        est = OffsetEstimate(0.0, False, 1.0, 0.0, 0)
     return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source)
 
 
@@ -144,8 +142,7 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         raise DataError(seq.root / "imu" / "data.csv", "graph mode needs the body IMU: fewer than 2 samples")
     used = sensors_to_use(seq, cfg.sensors)
     # The offset from the images comes first, so that the network reads IMU windows of the right time.
-    images_trusted = seq.platform != "robot" or cfg.time_offset.images_on_robot
-    from_images = _offset_from_images(seq, cfg) if images_trusted else None
+    from_images = _offset_from_images(seq, cfg)
     net_seq = seq
     if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
         net_seq = copy.copy(seq)

@@ -88,3 +88,63 @@ def test_zupt_on_a_misaligned_walk_moves_onto_the_camera_clock_and_its_ate_drops
     assert len(traj["auto"].stamps_s) == len(traj["none"].stamps_s)
     np.testing.assert_allclose(traj["none"].stamps_s - traj["auto"].stamps_s, offset, atol=1e-6)
     assert ate["auto"] < 0.7 * ate["none"]
+
+
+
+@pytest.fixture(scope="module")
+def walk_measurements(offset_walk):
+    """Exact body relative poses between the walk's frames in a measurements file: not IMU-free, so the graph's
+    offset comes from the images as the baselines' does."""
+    from hybrid_tio.core.relpose import write_measurements
+    from hybrid_tio.factors.oracle import oracle_relative_poses
+
+    seq = Sequence.open(offset_walk)
+    path = offset_walk.parent / "measurements.csv"
+    write_measurements(path, oracle_relative_poses(seq.groundtruth, seq.thermal.stamps_ns, 1e-4, 1e-4,
+                                                   np.random.default_rng(0)))
+    return path
+
+
+def _decisions(walk, measurements, platform, params):
+    """{mode: (time_offset_s, the time_offset event's observable)} of each mode in ``params`` (its --set keys)
+    on the walk read as a ``platform`` sequence (a robot gets a standing wheel stream for the wheel mode)."""
+    from hybrid_tio.core.estimator import RunOptions
+    from hybrid_tio.core.sensors import WheelSensor
+    from hybrid_tio.core.sequence import WheelData
+    from hybrid_tio.factors.graph_mode import estimate_graph
+    from hybrid_tio.factors.wheel_imu import estimate_wheel
+    from hybrid_tio.factors.zupt_ins import estimate_zupt
+
+    estimators = {"graph": estimate_graph, "wheel": estimate_wheel, "zupt": estimate_zupt}
+    out = {}
+    for mode, set_keys in params.items():
+        seq = Sequence.open(walk)
+        seq.platform = platform
+        if platform == "robot":
+            seq.wheel = WheelData(seq.thermal.stamps_ns, np.zeros(len(seq.thermal)), np.zeros(len(seq.thermal)))
+            seq.sensors.wheel = WheelSensor(rate_hz=7.5)
+        opts = RunOptions(measurements=measurements if mode == "graph" else None, params=set_keys)
+        res = estimators[mode](seq, opts)
+        (ev,) = [e for e in res.events if e.type is EventType.TIME_OFFSET]
+        out[mode] = (res.info["time_offset_s"], ev.details.get("observable"))
+    return out
+
+
+@pytest.mark.slow
+def test_graph_and_zupt_apply_the_same_image_estimate_on_a_hand_held_walk(offset_walk, walk_measurements):
+    got = _decisions(offset_walk, walk_measurements, "handheld", {"graph": {}, "zupt": {}})
+    assert got["graph"] == got["zupt"]
+    offset, observable = got["graph"]
+    assert observable is True and offset == pytest.approx(1.5, abs=0.03)
+
+
+@pytest.mark.slow
+def test_graph_and_wheel_trust_no_image_estimate_on_a_robot_unless_the_offset_is_given(offset_walk,
+                                                                                     walk_measurements):
+    """The images that pin the offset hand-held (test above) give no estimate on a robot, in either mode; an
+    offset given explicitly is applied by both."""
+    got = _decisions(offset_walk, walk_measurements, "robot", {"graph": {}, "wheel": {}})
+    assert got == {"graph": (0.0, False), "wheel": (0.0, False)}
+    given = {"graph": {"time_offset.mode": "fixed", "time_offset.value_s": 1.5}, "wheel": {"clock.offset": 1.5}}
+    assert _decisions(offset_walk, walk_measurements, "robot", given) == {"graph": (1.5, None),
+                                                                           "wheel": (1.5, None)}
