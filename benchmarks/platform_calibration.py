@@ -1,0 +1,48 @@
+"""Per-pair covariance consistency per platform on given sequences: the global ``cov_scale`` against each
+platform's own scale (``hybrid-tio calibrate``), both read from one model folder.
+
+For every sequence DeepTIO runs once (``learned.calibrate.unscaled_measurements``); its pairs are pooled per
+platform and scored with ANEES/6 (1 = calibrated) and the 95 % coverage of NEES (0.95 = calibrated), GTSAM
+tangent space, 6 dof. Prints one JSON line per platform and recalibration.
+
+    hybrid-tio calibrate --model models/compact --data data/suite --out runs/n/compact_cal
+    python benchmarks/platform_calibration.py --model runs/n/compact_cal runs/n/hh1 runs/n/hh2 runs/n/rb1 runs/n/rb2
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hybrid_tio.core.nees import consistency, nees
+from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.learned.bundle import cov_scale_for, load_bundle
+from hybrid_tio.learned.calibrate import unscaled_measurements
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", type=Path, required=True, help="Model folder with a per-platform calibration.")
+    ap.add_argument("sequences", type=Path, nargs="+", help="Sequence folders with ground truth (not test).")
+    a = ap.parse_args()
+    cfg = load_bundle(a.model)[0]
+    pooled: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    names: dict[str, list[str]] = {}
+    for path in a.sequences:
+        seq = Sequence.open(path)
+        pooled.setdefault(seq.platform, []).append(unscaled_measurements(seq, a.model))
+        names.setdefault(seq.platform, []).append(seq.name)
+    for platform, parts in sorted(pooled.items()):
+        e = np.concatenate([p[0] for p in parts])
+        c = np.concatenate([p[1] for p in parts])
+        for label, scale in (("global", cfg.cov_scale), ("platform", cov_scale_for(cfg, platform)["scale"])):
+            row = consistency(nees(e, scale * c), 6)
+            print(json.dumps({"platform": platform, "recalibration": label, "scale": round(float(scale), 4),
+                              "pairs": len(e), "anees_over_d": round(row["anees_over_d"], 3),
+                              "coverage95": round(row["coverage95"], 3), "sequences": names[platform]}))
+
+
+if __name__ == "__main__":
+    main()
