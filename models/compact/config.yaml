@@ -31,4 +31,19 @@ data:
   cut_length: 8
   gap_factors:
   - 1.0
+  thermal_norm: global
 cov_scale: 0.2262119704194423
+calibration:
+  handheld:
+    scale: 0.4123034290130822
+    pairs: 983
+    sequences:
+    - hh_library_5
+    - hh_corridor_4
+  robot:
+    scale: 0.11572676884928178
+    pairs: 1289
+    sequences:
+    - rb_lab_train_9
+    - rb_corridor_train_8
+    - rb_office_train_6
