@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate
@@ -49,3 +51,33 @@ def test_a_run_without_marginals_keeps_its_ate(tmp_path):
     record = json.loads((rdir / "run.json").read_text())
     scored = score_run(Sequence.open(tmp_path / "data" / "a"), rdir, record, cfg, graph=True)
     assert scored["ate_m"] == row["ate_m"] and scored["pose_anees_over_6"] is None and "NaN" in scored["nees_note"]
+
+
+def _without_timing(result: dict) -> dict:
+    """The study's rows less what depends on the machine and the cache: wall and update times, reuse."""
+    timing = ("wall_s", "update_ms_p95", "reused")
+    return {name: {run: {k: v for k, v in row.items() if k not in timing} for run, row in rows.items()}
+            for name, rows in result["sequences"].items()}
+
+
+def test_study_on_ray_gives_the_local_rows_in_the_local_order(tmp_path):
+    ray = pytest.importorskip("ray", reason="Ray is the [cluster] extra, included in the test extras")
+    from hybrid_tio.app.executor import RayExecutor
+
+    write_moving_sequence(tmp_path / "data" / "a", seconds=2.0, rgb=False)
+    write_moving_sequence(tmp_path / "data" / "b", seconds=2.0, seed=1)
+    cfg = SensorStudyConfig(oracle="0.005,0.02")
+    local = run_study(tmp_path / "data", None, tmp_path / "local", cfg)
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+    try:
+        with RayExecutor() as ex:
+            on_ray = run_study(tmp_path / "data", None, tmp_path / "ray", cfg, executor=ex)
+    finally:
+        ray.shutdown()
+    rows = {"a": ["graph imu,thermal"], "b": ["graph imu,thermal", "graph imu,thermal,rgb", "vio"]}
+    assert {name: list(r) for name, r in on_ray["sequences"].items()} == rows
+    assert list(on_ray["sequences"]) == list(local["sequences"]) == ["a", "b"]
+    assert _without_timing(on_ray) == _without_timing(local)
+    statuses = [r["status"] for rs in on_ray["sequences"].values() for r in rs.values()]
+    assert statuses == ["ok", "ok", "ok", "failed"]  # vio needs a still start: the same failure, in place, on both
+    assert not any(r["reused"] for rs in on_ray["sequences"].values() for r in rs.values())  # its own cache

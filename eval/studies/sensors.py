@@ -4,7 +4,8 @@ On the sequences of ``--data`` (a suite's ``--split`` from its ``manifest.yaml``
 below a plain folder) it runs the graph with each sensor combination the sequence allows (``imu,thermal``, then
 each optional sensor added alone, then all of them; ``run --sensors``) and the baselines the sequence's sensors
 allow (``zupt`` with a foot IMU, ``wheel`` with wheels, ``vio`` with RGB), each through the cache of
-``studies.cache``, and reports per sequence and combination:
+``studies.cache`` and each one task of ``hybrid_tio.app.executor`` (``--executor local|ray``), and reports per
+sequence and combination:
 
 * ATE after rigid (se3) alignment, m;
 * the fused-state pose ANEES / 6 of the keyframe marginals (``calibration.fused_nees``, first-keyframe yaw
@@ -19,6 +20,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from hybrid_tio.app.executor import Executor, LocalExecutor, run_tasks
 from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core import atomic
 from hybrid_tio.core.covariance_file import read_covariance_csv
@@ -31,7 +33,7 @@ from hybrid_tio.eval.run_index import find_sequence_dirs
 from hybrid_tio.eval.studies.cache import cached_run
 from hybrid_tio.eval.studies.calibration import fused_nees
 from hybrid_tio.eval.tables import number_text
-from hybrid_tio.factors.graph.sensor_selection import sensors_to_use
+from hybrid_tio.factors.graph.sensor_selection import available_sensors
 
 BASELINES = (("zupt", "foot"), ("wheel", "wheel"), ("vio", "rgb"))
 """(baseline mode, the sensor it needs)."""
@@ -90,33 +92,61 @@ def score_run(seq: Sequence, rdir: Path, record: dict, cfg: SensorStudyConfig, g
     return out
 
 
-def _one(seq: Sequence, mode: str, opts: RunOptions, rdir: Path, cfg: SensorStudyConfig) -> dict:
-    """One cached run and its scores, or its failure."""
+@dataclass(frozen=True)
+class RunTask:
+    """One row of the study: a graph sensor combination or a baseline on one sequence."""
+
+    sequence: Path
+    """The sequence folder."""
+    name: str
+    """The sequence's name (``sequence.yaml``): its table and its folder under ``runs/``."""
+    row: str
+    """Its name in the tables: ``graph <sensors>`` or the baseline mode."""
+    mode: str
+    opts: RunOptions
+    run_dir: Path
+    """Its cached run folder."""
+    cfg: SensorStudyConfig
+
+
+def run_one(task: RunTask) -> dict:
+    """One cached run and its scores, or its failure (module level, so that any executor can run it)."""
     try:
-        record, reused = cached_run(mode, seq.root, rdir, opts)
-        return {**score_run(seq, rdir, record, cfg, mode == "graph"), "reused": reused}
+        record, reused = cached_run(task.mode, task.sequence, task.run_dir, task.opts)
+        return {**score_run(Sequence.open(task.sequence), task.run_dir, record, task.cfg, task.mode == "graph"),
+                "reused": reused}
     except Exception as exc:  # a failed method stays in the table with its reason
         return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "reused": False}
 
 
-def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path,
-              cfg: SensorStudyConfig) -> dict:
-    """Run every combination and baseline on every sequence; write ``sensors.md`` and ``sensors.json``."""
-    data_dir, out_dir = Path(data_dir), Path(out_dir)
-    model = Path(model_dir) if model_dir else None
-    result: dict = {"config": {"split": cfg.split, "oracle": cfg.oracle, "max_dt_s": cfg.max_dt_s}, "sequences": {}}
+def study_tasks(data_dir: Path, model: Path | None, out_dir: Path, cfg: SensorStudyConfig) -> list[RunTask]:
+    """Every sequence's rows in table order: the graph per sensor combination, then the baselines it allows."""
+    tasks = []
     for path in study_sequences(data_dir, cfg.split):
         seq = Sequence.open(path)
-        fusable = sensors_to_use(seq, None)
-        rows: dict[str, dict] = {}
+        fusable = available_sensors(seq)  # RGB too, though the graph fuses it only when declared
         runs_dir = out_dir / "runs" / seq.name
         for combo in combinations(fusable):
             opts = RunOptions(model=model, oracle=cfg.oracle, params={"sensors": combo})
-            rows[f"graph {combo}"] = _one(seq, "graph", opts, runs_dir / f"graph_{combo}", cfg)
-        for mode, needs in BASELINES:
-            if needs in fusable:
-                rows[mode] = _one(seq, mode, RunOptions(model=model), runs_dir / mode, cfg)
-        result["sequences"][seq.name] = rows
+            tasks.append(RunTask(seq.root, seq.name, f"graph {combo}", "graph", opts, runs_dir / f"graph_{combo}", cfg))
+        tasks += [RunTask(seq.root, seq.name, mode, mode, RunOptions(model=model), runs_dir / mode, cfg)
+                  for mode, needs in BASELINES if needs in fusable]
+    return tasks
+
+
+def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str | Path,
+              cfg: SensorStudyConfig, executor: Executor | None = None) -> dict:
+    """Run every combination and baseline on every sequence, one task per run on ``executor`` (an entered
+    ``hybrid_tio.app.executor`` executor; default: this process); write ``sensors.md`` and ``sensors.json``
+    (rows in task order whatever the executor)."""
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    model = Path(model_dir) if model_dir else None
+    tasks = study_tasks(data_dir, model, out_dir, cfg)
+    named = [(f"{t.name}/{t.row}", t) for t in tasks]
+    done = run_tasks(executor or LocalExecutor(1), run_one, named, what="sensor study runs")
+    result: dict = {"config": {"split": cfg.split, "oracle": cfg.oracle, "max_dt_s": cfg.max_dt_s}, "sequences": {}}
+    for name, task in named:
+        result["sequences"].setdefault(task.name, {})[task.row] = done[name]
     atomic.write_text(out_dir / "sensors.json", json.dumps(result, indent=2) + "\n")
     atomic.write_text(out_dir / "sensors.md", to_markdown(result))
     return result
