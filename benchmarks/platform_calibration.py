@@ -3,7 +3,7 @@ platform's own scale (``hybrid-tio calibrate``), both read from one model folder
 
 For every sequence DeepTIO runs once (``learned.calibrate.unscaled_measurements``); its pairs are pooled per
 platform and scored with ANEES/6 (1 = calibrated) and the 95 % coverage of NEES (0.95 = calibrated), GTSAM
-tangent space, 6 dof. Prints one JSON line per platform and recalibration.
+tangent space, 6 dof. Prints one JSON line per sequence and recalibration, then per platform (pooled).
 
     hybrid-tio calibrate --model models/compact --data data/suite --out runs/n/compact_cal
     python benchmarks/platform_calibration.py --model runs/n/compact_cal runs/n/hh1 runs/n/hh2 runs/n/rb1 runs/n/rb2
@@ -22,26 +22,35 @@ from hybrid_tio.learned.bundle import cov_scale_for, load_bundle
 from hybrid_tio.learned.calibrate import unscaled_measurements
 
 
+def _rows(group: dict[str, str | list[str]], e: np.ndarray, c: np.ndarray, scales: dict[str, float]) -> None:
+    """Print one JSON line per recalibration of the (errors, unscaled covariances) of ``group``."""
+    for label, scale in scales.items():
+        row = consistency(nees(e, scale * c), 6)
+        print(json.dumps({**group, "recalibration": label, "scale": round(float(scale), 4), "pairs": len(e),
+                          "anees_over_d": round(row["anees_over_d"], 3), "coverage95": round(row["coverage95"], 3)}))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, required=True, help="Model folder with a per-platform calibration.")
     ap.add_argument("sequences", type=Path, nargs="+", help="Sequence folders with ground truth (not test).")
     a = ap.parse_args()
     cfg = load_bundle(a.model)[0]
+
+    def scales(platform: str) -> dict[str, float]:
+        return {"global": cfg.cov_scale, "platform": float(cov_scale_for(cfg, platform)["scale"])}
+
     pooled: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     names: dict[str, list[str]] = {}
     for path in a.sequences:
         seq = Sequence.open(path)
-        pooled.setdefault(seq.platform, []).append(unscaled_measurements(seq, a.model))
+        e, c = unscaled_measurements(seq, a.model)
+        _rows({"platform": seq.platform, "sequence": seq.name}, e, c, scales(seq.platform))
+        pooled.setdefault(seq.platform, []).append((e, c))
         names.setdefault(seq.platform, []).append(seq.name)
     for platform, parts in sorted(pooled.items()):
-        e = np.concatenate([p[0] for p in parts])
-        c = np.concatenate([p[1] for p in parts])
-        for label, scale in (("global", cfg.cov_scale), ("platform", cov_scale_for(cfg, platform)["scale"])):
-            row = consistency(nees(e, scale * c), 6)
-            print(json.dumps({"platform": platform, "recalibration": label, "scale": round(float(scale), 4),
-                              "pairs": len(e), "anees_over_d": round(row["anees_over_d"], 3),
-                              "coverage95": round(row["coverage95"], 3), "sequences": names[platform]}))
+        _rows({"platform": platform, "sequences": names[platform]},
+              np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), scales(platform))
 
 
 if __name__ == "__main__":
