@@ -128,3 +128,13 @@ def test_validation_without_a_platform_is_an_error(bundle, suite, tmp_path, caps
     assert not (tmp_path / "out").exists()
     code, _, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(tmp_path)], capsys)
     assert code != 0 and "no robot sequence" in err
+
+
+def test_calibrate_in_place_keeps_the_weights(bundle, suite, tmp_path):
+    folder = tmp_path / "model"
+    folder.mkdir()
+    for f in bundle.iterdir():
+        (folder / f.name).write_bytes(f.read_bytes())
+    cfg = calibrate(folder, suite)
+    assert load_bundle(folder)[0].calibration == cfg.calibration and sorted(cfg.calibration) == ["handheld", "robot"]
+    assert (folder / "weights.safetensors").read_bytes() == (bundle / "weights.safetensors").read_bytes()
