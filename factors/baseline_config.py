@@ -39,8 +39,9 @@ class ClockConfig:
 
     offset: Literal["auto", "none"] | float = "auto"
     """Body-IMU clock offset (recorded IMU stamp = camera time + offset): auto: estimated from thermal-image
-    rotations vs the gyro as in the graph (0 when the motion leaves it unobservable); none: the raw IMU
-    clock; a number: that offset, s."""
+    rotations vs the gyro as in the graph (0 when the motion leaves it unobservable, and on a robot, whose
+    image estimate is not trusted: ``time_offset.images_on_robot``); none: the raw IMU clock; a number: that
+    offset, s."""
     foot_offset: Literal["body"] | float = "body"
     """Foot-IMU clock offset: body: the body IMU's clock (docs/format.md), or the foot IMU's own, s."""
 
