@@ -59,12 +59,15 @@ AUG = [
 ]
 STRIDE1 = ["--set", "data.target_fps=15"]
 PER_FRAME = ["--set", "data.thermal_norm=per_frame"]
+HIGHPASS = ["--set", "data.thermal_norm=highpass"]
 RECIPES: dict[str, tuple[str, list[str], bool]] = {
     "A": ("imu_thermal_sf", [], False),
     "B": ("imu_thermal_sf", AUG, False),
     "C": ("imu_thermal_sf", AUG + STRIDE1, False),
     "T_global": ("thermal", STRIDE1, False),
     "T_perframe": ("thermal", STRIDE1 + PER_FRAME, False),
+    "T_highpass": ("thermal", STRIDE1 + HIGHPASS, False),
+    "TF_highpass": ("thermal", STRIDE1 + HIGHPASS, True),
     "TF_thermal": ("thermal", STRIDE1 + PER_FRAME, True),
     "TF_thermal_long": (
         "thermal",

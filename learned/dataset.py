@@ -33,7 +33,8 @@ class DataConfig:
     gap_factors: list[float] = field(default_factory=lambda: [1.0])
     """Frame gaps trained on, as multiples of the stride; ``--multi-rate`` uses [0.5, 1, 2]."""
     thermal_norm: ThermalMode = "global"
-    """Thermal normalisation of the run (``hybrid_tio.learned.normalisation``): global statistics or per frame."""
+    """Thermal normalisation of the run (``hybrid_tio.learned.normalisation``): global statistics, per frame, or
+    per frame after fixed-pattern suppression (``highpass``)."""
 
 
 def frame_stride(rate_hz: float, target_fps: float) -> int:

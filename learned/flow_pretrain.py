@@ -9,7 +9,8 @@ The encoder gets one 3x3 flow-prediction head on each of conv3_1, conv4_1, conv5
 (FlowNet's multi-scale supervision, without its refinement decoder); the loss is the masked mean
 end-point error (px at full resolution) of each level against the average-pooled true flow, with
 FlowNet's level weights. Only the encoder weights are kept (``flow.safetensors``); they initialise
-Ψ_T, Ψ_H and the teacher's Ψ_V. Frames are normalised per pair (mean/std of the pair), since
+Ψ_T, Ψ_H and the teacher's Ψ_V. Frames are normalised as the run's later stages normalise them when that mode
+needs no statistics (``per_frame``, ``highpass``); a ``global`` run normalises each pair by its own mean/std, since
 training-split statistics do not exist yet at this stage.
 """
 
@@ -24,6 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from hybrid_tio.learned.encoders import FlowNetSEncoder
+from hybrid_tio.learned.normalisation import ThermalMode, frame_normalised
 
 FLOW_SEED_BASE = 7_000_000
 """Seeds of the pre-training scenes (far from the suites' seeds)."""
@@ -54,9 +56,10 @@ class FlowPretrainConfig:
 
 
 def render_flow_pairs(
-    cfg: FlowPretrainConfig, width: int, height: int, seed: int
+    cfg: FlowPretrainConfig, width: int, height: int, seed: int, thermal_mode: ThermalMode = "global"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(pairs (M, 2, H, W) float32 normalised, flow (M, 2, H, W) px, valid (M, 1, H, W) float32)."""
+    """(pairs (M, 2, H, W) float32 normalised as ``thermal_mode`` (module docstring), flow (M, 2, H, W) px,
+    valid (M, 1, H, W) float32)."""
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.flow import flow_between
     from hybrid_tio.sim.motion import generate_walker
@@ -81,13 +84,18 @@ def render_flow_pairs(
         for i in range(cfg.pairs_per_scene):
             t0 = 0.5 + i * cfg.spacing_s
             T0, T1 = (P @ sensor.T_body_sensor for P in body.poses(np.array([t0, t0 + cfg.gap_s])))
-            imgs = [
-                camera.render(t, cast(scene, T, sensor.K, width, height, t), scene, 0.0).astype(np.float32)
-                for t, T in ((t0, T0), (t0 + cfg.gap_s, T1))
-            ]
+            pair = np.stack(
+                [
+                    camera.render(t, cast(scene, T, sensor.K, width, height, t), scene, 0.0)
+                    for t, T in ((t0, T0), (t0 + cfg.gap_s, T1))
+                ]
+            )
             flow, valid = flow_between(scene, T0, T1, sensor.K, width, height, t0)
-            pair = np.stack(imgs)
-            pairs.append((pair - pair.mean()) / max(float(pair.std()), 1.0))
+            if thermal_mode == "global":
+                pair = pair.astype(np.float32)
+                pairs.append((pair - pair.mean()) / max(float(pair.std()), 1.0))
+            else:
+                pairs.append(frame_normalised(pair, thermal_mode))
             flows.append(np.moveaxis(flow, -1, 0))
             valids.append(valid[None].astype(np.float32))
     return np.stack(pairs).astype(np.float32), np.stack(flows), np.stack(valids)

@@ -6,6 +6,13 @@ Thermal raw counts, ``thermal_mode``:
 * ``per_frame``: each frame minus its median, over 1.4826 x its median absolute deviation (floored at
   ``PER_FRAME_MIN_SCALE`` counts), clipped to +-``PER_FRAME_CLIP``. The per-sequence and per-NUC offsets
   (hundreds of counts) vanish, and the 1-2 K of scene contrast fill the input range.
+* ``highpass``: fixed-pattern suppression, then ``per_frame``'s robust scaling: a 3x3 median (dead and hot
+  pixels), minus a Gaussian blur of sigma ``HIGHPASS_SIGMA_FRACTION`` x width (vignetting, residual NUC offset,
+  drift), minus the column stripes: each column's median less a 5-column running median of those medians (an
+  edge that spans whole columns, a door frame, survives; independent column offsets do not). Indoors the scene's
+  contrast is often a few tenths of a kelvin (5-20 counts) against 30 counts of static vignetting, stripes and
+  bad pixels: image matching on ``per_frame`` frames locks onto that pattern and reports little motion
+  (``benchmarks/thermal_flow_signal.py``).
 RGB: per-channel mean/std of 0..255 values. IMU: per-channel mean/std of gyro (rad s^-1), accel
 (m s^-2) and dt (s) over all training windows; a std floor keeps a constant channel (single-rate
 dt) finite: ``std >= 0.05 |mean| + 1e-6``.
@@ -18,16 +25,47 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Literal
 
+import cv2
 import numpy as np
 
 from hybrid_tio.core import atomic
 from hybrid_tio.core.errors import DataError
 
-ThermalMode = Literal["global", "per_frame"]
+ThermalMode = Literal["global", "per_frame", "highpass"]
+THERMAL_MODES: tuple[str, ...] = ("global", "per_frame", "highpass")
 PER_FRAME_MIN_SCALE = 2.0
 """Floor of a frame's robust scale, counts (the temporal noise is about 2 counts)."""
 PER_FRAME_CLIP = 8.0
-"""|normalised value| bound of ``per_frame`` (hot and dead pixels)."""
+"""|normalised value| bound of ``per_frame`` and ``highpass`` (hot and dead pixels)."""
+HIGHPASS_SIGMA_FRACTION = 12.0 / 128.0
+"""Sigma of the ``highpass`` background blur as a fraction of the image width (12 px at 128 px)."""
+
+
+def fixed_pattern_suppressed(x: np.ndarray) -> np.ndarray:
+    """(..., H, W) float32 counts -> the same with dead/hot pixels, smooth background and column stripes removed."""
+    h, w = x.shape[-2:]
+    sigma = HIGHPASS_SIGMA_FRACTION * w
+    flat = x.reshape(-1, h, w)
+    out = np.empty_like(flat)
+    for i, f in enumerate(flat):
+        m = cv2.medianBlur(np.ascontiguousarray(f), 3)
+        m = m - cv2.GaussianBlur(m, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+        cols = np.ascontiguousarray(np.median(m, axis=0, keepdims=True))
+        out[i] = m - (cols - cv2.medianBlur(cols, 5))
+    return out.reshape(x.shape)
+
+
+def frame_normalised(counts: np.ndarray, mode: ThermalMode) -> np.ndarray:
+    """Counts (..., H, W) -> float32 frames of a mode that needs no statistics (``per_frame``, ``highpass``)."""
+    if mode not in ("per_frame", "highpass"):
+        raise ValueError(f"thermal mode {mode!r} needs training-split statistics")
+    x = counts.astype(np.float32)
+    if mode == "highpass":
+        x = fixed_pattern_suppressed(x)
+    med = np.median(x, axis=(-2, -1), keepdims=True)
+    mad = np.median(np.abs(x - med), axis=(-2, -1), keepdims=True)
+    scale = np.maximum(np.float32(1.4826) * mad, np.float32(PER_FRAME_MIN_SCALE))
+    return np.clip((x - med) / scale, -PER_FRAME_CLIP, PER_FRAME_CLIP).astype(np.float32)
 
 
 @dataclass
@@ -51,13 +89,10 @@ class Normalisation:
 
     def thermal(self, counts: np.ndarray) -> np.ndarray:
         """uint16 counts (..., H, W) -> float32 normalised."""
-        x = counts.astype(np.float32)
         if self.thermal_mode == "global":
+            x = counts.astype(np.float32)
             return ((x - self.thermal_mean) / self.thermal_std).astype(np.float32)
-        med = np.median(x, axis=(-2, -1), keepdims=True)
-        mad = np.median(np.abs(x - med), axis=(-2, -1), keepdims=True)
-        scale = np.maximum(np.float32(1.4826) * mad, np.float32(PER_FRAME_MIN_SCALE))
-        return np.clip((x - med) / scale, -PER_FRAME_CLIP, PER_FRAME_CLIP).astype(np.float32)
+        return frame_normalised(counts, self.thermal_mode)
 
     def rgb(self, img: np.ndarray) -> np.ndarray:
         """uint8 (..., H, W, 3) -> float32 (..., 3, H, W) normalised."""
@@ -117,6 +152,6 @@ def load(path: str | Path) -> Normalisation:
         raise DataError(path, f"malformed normalisation statistics: {exc}") from None
     if len(norm.imu_mean) != 7 or len(norm.imu_std) != 7 or len(norm.rgb_mean) != 3 or not norm.thermal_std > 0:
         raise DataError(path, "normalisation statistics have the wrong sizes")
-    if norm.thermal_mode not in ("global", "per_frame"):
-        raise DataError(path, f"thermal_mode must be 'global' or 'per_frame', got {norm.thermal_mode!r}")
+    if norm.thermal_mode not in THERMAL_MODES:
+        raise DataError(path, f"thermal_mode must be one of {list(THERMAL_MODES)}, got {norm.thermal_mode!r}")
     return norm

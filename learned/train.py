@@ -511,7 +511,7 @@ class Run:
         encoder = FlowNetSEncoder(m.encoder.channels)
         if fc.epochs > 0:
             t0 = time.perf_counter()
-            data = render_flow_pairs(fc, m.width, m.height, self.cfg.seed)
+            data = render_flow_pairs(fc, m.width, m.height, self.cfg.seed, self.cfg.data.thermal_norm)
             zero = float(
                 multiscale_epe(
                     [torch.zeros(len(data[1]), 2, *s) for s in _level_sizes(encoder, m)],

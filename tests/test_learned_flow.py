@@ -13,6 +13,7 @@ from hybrid_tio.learned.flow_pretrain import (
     pretrain_encoder,
     render_flow_pairs,
 )
+from hybrid_tio.learned.normalisation import PER_FRAME_CLIP
 
 CH = [4, 4, 8, 8, 8, 8, 8, 8, 8]
 
@@ -46,6 +47,16 @@ def test_rendered_pairs_have_simulated_flow():
     assert valid.mean() > 0.3 and np.all(np.isfinite(flow)) and np.all(flow[valid[:, [0, 0]] == 0] == 0)
     again = render_flow_pairs(cfg, 64, 48, seed=0)
     np.testing.assert_array_equal(again[1], flow)  # deterministic
+
+
+def test_rendered_pairs_follow_a_statistics_free_thermal_mode():
+    """highpass / per_frame runs pre-train on frames normalised as their later stages see them: each frame
+    centred on its own median, same flow as the global run's pairs."""
+    cfg = FlowPretrainConfig(scenarios=["corridor"], pairs_per_scene=2)
+    pairs, flow, _ = render_flow_pairs(cfg, 64, 48, seed=0, thermal_mode="highpass")
+    np.testing.assert_allclose(np.median(pairs.reshape(4, -1), axis=1), 0.0, atol=1e-6)
+    assert np.abs(pairs).max() <= PER_FRAME_CLIP
+    np.testing.assert_array_equal(flow, render_flow_pairs(cfg, 64, 48, seed=0)[1])
 
 
 def test_pretraining_reduces_the_loss_on_a_constant_shift():
