@@ -43,28 +43,31 @@ from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset,
 
 
 def measurement_source(seq: Sequence, opts: RunOptions,
-                       cfg: GraphConfig) -> tuple[list[RelativePose], list[RunEvent], str]:
+                       cfg: GraphConfig) -> tuple[list[RelativePose], list[RunEvent], str, float]:
     """Relative poses from ``opts.measurements``, the oracle (``opts.oracle``), or the network
     (``inference.estimate_end2end``: body frame, GTSAM-order covariances).
-    Returns (measurements, events, source name)."""
+    Returns (measurements, events, source name, factor inflation): the inflation is the model's
+    ``graph_scale`` for the sequence's platform (``learned.bundle.PlatformCalibration``), 1 for files and the
+    oracle; it multiplies ``relpose.cov_scale`` in the fusion, not the measurements written out."""
     if opts.measurements is not None:
         meas, skipped = read_measurements(opts.measurements)
         events = [event(EventType.MEASUREMENT_SKIPPED, _t_of(msg), message=msg) for msg in skipped]
-        return meas, events, f"measurements:{opts.measurements}"
+        return meas, events, f"measurements:{opts.measurements}", 1.0
     if opts.oracle is not None:
         s_rot, s_trans = parse_oracle_sigmas(opts.oracle)
         stamps = seq.thermal.stamps_ns[:: max(1, cfg.smoother.keyframe_stride)]
         rng = np.random.default_rng(opts.seed)
         meas = oracle_relative_poses(seq.groundtruth_or_raise(), stamps, s_rot, s_trans, rng)
-        return meas, [], f"oracle:{s_rot},{s_trans}"
+        return meas, [], f"oracle:{s_rot},{s_trans}", 1.0
     try:
         from hybrid_tio.learned import inference
     except ImportError as exc:
         raise EstimationError(f"graph mode without --measurements or --oracle needs the network "
                               f"(hybrid_tio.learned.inference), which cannot be imported: {exc}") from None
     # the network runs with its own defaults: the graph's --set keys belong to GraphConfig, not to InferenceConfig
-    meas = list(inference.estimate_end2end(seq, dataclasses.replace(opts, params={})).measurements or [])
-    return meas, [], str(opts.model or inference.DEFAULT_MODEL)
+    out = inference.estimate_end2end(seq, dataclasses.replace(opts, params={}))
+    inflation = float(out.info.get("cov_calibration", {}).get("graph_scale", 1.0))
+    return list(out.measurements or []), [], str(opts.model or inference.DEFAULT_MODEL), inflation
 
 
 def _t_of(message: str) -> float | None:
@@ -147,7 +150,8 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
         net_seq = copy.copy(seq)
         net_seq.imu = shift_imu(seq.imu, from_images.offset_s)
-    meas, events, source = measurement_source(net_seq, opts, cfg) if "thermal" in used else ([], [], None)
+    meas, events, source, inflation = (measurement_source(net_seq, opts, cfg) if "thermal" in used
+                                       else ([], [], None, 1.0))
     meas, nuc_events = _nuc_freezes(seq, meas, cfg)
     imu_free = opts.oracle is not None or (opts.measurements is not None and cfg.time_offset.measurements_imu_free)
     offset, offset_event = _time_offset(seq, meas, from_images, cfg, imu_free=imu_free)
@@ -157,7 +161,10 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     wheel = (seq.wheel, seq.sensors.wheel) if has_wheel else None
     extra = sensor_sources(seq, used, cfg, imu)
     camera_keys = extra["rgb"].keyframe_stamps() if "rgb" in extra and "thermal" not in used else None
-    res = fuse(imu, seq.sensors.imu, meas, cfg, wheel=wheel, sources=tuple(extra.values()), keyframes_ns=camera_keys)
+    fuse_cfg = dataclasses.replace(cfg, relpose=dataclasses.replace(cfg.relpose,
+                                                                    cov_scale=cfg.relpose.cov_scale * inflation))
+    res = fuse(imu, seq.sensors.imu, meas, fuse_cfg, wheel=wheel, sources=tuple(extra.values()),
+               keyframes_ns=camera_keys)
     events += res.events
     extra_fused = {f"{name}_factors": s.fused for name, s in extra.items()}
     if "thermal" in used and not res.relposes_fused:
@@ -165,7 +172,8 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
         events.append(event(EventType.WARNING, None,
                             message=f"not one relative pose was fused ({len(meas)} offered){rest}"))
     stamps = np.array([ns_to_s(s.t_ns) for s in res.states])
-    info = {"model": source, "keyframes": len(res.states), "time_offset_s": offset, "measurements_offered": len(meas),
+    info = {"model": source, "relpose_inflation": inflation, "keyframes": len(res.states), "time_offset_s": offset,
+            "measurements_offered": len(meas),
             "measurements_used": res.relposes_fused, "sensors_used": list(used), **extra_fused, **_timing_info(res)}
     covariances = (stamps, np.array([s.pose_cov for s in res.states]), np.array([s.vel_cov for s in res.states]))
     status = "ok" if res.relposes_fused or any(extra_fused.values()) else "failed"

@@ -31,6 +31,14 @@ class PlatformCalibration:
     """Number of relative-pose pairs it was fitted on."""
     sequences: list[str] = field(default_factory=list)
     """Names of the validation sequences it was fitted on."""
+    graph_scale: float = 1.0
+    """Extra multiplier on the (already recalibrated) covariance when ``run --mode graph`` fuses the network's
+    relative poses. ``scale`` makes each pair's NEES right, but consecutive pairs' errors are correlated (the
+    stateful pose LSTM, the shared IMU), so chained factors with per-pair covariances over-weight a common drift.
+    Fitted by ``hybrid-tio calibrate`` on the validation split: the candidate of ``GRAPH_SCALES`` with the
+    lowest geometric-mean graph ATE on that platform's sequences (1 = not fitted)."""
+    graph_ate_m: dict[str, list[float]] = field(default_factory=dict)
+    """The fit's record: candidate graph_scale -> graph ATE (m) of each of ``sequences``, in that order."""
 
 
 @dataclass
@@ -52,17 +60,19 @@ class BundleConfig:
                             else from_dict(PlatformCalibration, v, f"calibration.{k}")
                             for k, v in (self.calibration or {}).items()}
         for name, c in self.calibration.items():
-            if not c.scale > 0:
-                raise ConfigError(f"calibration.{name}.scale must be > 0, got {c.scale}")
+            for key in ("scale", "graph_scale"):
+                if not getattr(c, key) > 0:
+                    raise ConfigError(f"calibration.{name}.{key} must be > 0, got {getattr(c, key)}")
 
 
 def cov_scale_for(cfg: BundleConfig, platform: str) -> dict[str, str | float]:
-    """The recalibration a ``platform`` sequence gets: ``{platform, scale, source}`` with source
-    ``"platform"`` (its own fit) or ``"global"`` (no fit for it in ``calibration``: ``cov_scale``)."""
+    """The recalibration a ``platform`` sequence gets: ``{platform, scale, graph_scale, source}`` with source
+    ``"platform"`` (its own fit) or ``"global"`` (no fit for it in ``calibration``: ``cov_scale``, graph 1)."""
     own = cfg.calibration.get(platform)
     if own is not None:
-        return {"platform": platform, "scale": float(own.scale), "source": "platform"}
-    return {"platform": platform, "scale": float(cfg.cov_scale), "source": "global"}
+        return {"platform": platform, "scale": float(own.scale), "graph_scale": float(own.graph_scale),
+                "source": "platform"}
+    return {"platform": platform, "scale": float(cfg.cov_scale), "graph_scale": 1.0, "source": "global"}
 
 
 def save_bundle(folder: str | Path, cfg: BundleConfig, model: nn.Module, norm: Normalisation,

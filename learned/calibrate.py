@@ -3,11 +3,17 @@
 For each platform the scale is the closed-form s* = ANEES/d (d = 6) of the network's relative-pose
 measurements on that platform's validation sequences, against ground truth, in GTSAM's tangent space
 ([rotation, translation]) and before any recalibration: multiplying those covariances by s* makes their
-ANEES/d exactly 1. The test split is never read.
+ANEES/d exactly 1. The graph inflation (``PlatformCalibration.graph_scale``) is then chosen from
+``GRAPH_SCALES`` by running ``run --mode graph`` (default sensors) on the same sequences with the recalibrated
+measurements: the candidate with the lowest geometric-mean ATE, the smallest on a tie. The test split is never
+read.
 """
 from __future__ import annotations
 
+import dataclasses
+import tempfile
 from collections.abc import Mapping
+from collections.abc import Sequence as Seq
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +24,19 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.estimator import RunOptions
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.nees import consistency, nees
+from hybrid_tio.core.relpose import RelativePose, write_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval.calibration import measurement_errors
+from hybrid_tio.eval.metrics import evaluate_result
+from hybrid_tio.factors.graph_mode import estimate_graph
 from hybrid_tio.learned.bundle import BundleConfig, PlatformCalibration, load_bundle
 from hybrid_tio.learned.inference import estimate_end2end
 
 PLATFORMS: tuple[str, ...] = ("handheld", "robot")
 """Platforms a calibration must cover (``sequence.yaml``'s ``platform``)."""
+
+GRAPH_SCALES: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
+"""Candidate graph inflations (multipliers on the recalibrated covariance)."""
 
 Samples = tuple[np.ndarray, np.ndarray]
 """(errors (N,6), covariances (N,6,6)) in GTSAM's tangent space, before recalibration."""
@@ -44,32 +56,63 @@ def fit_platform_scales(samples: Mapping[str, list[Samples]],
     return out
 
 
-def unscaled_measurements(seq: Sequence, model: Path) -> Samples:
-    """DeepTIO's measurement errors and covariances on ``seq`` with the folder's recalibration undone."""
+def unscaled_measurements(seq: Sequence, model: Path) -> tuple[Samples, list[RelativePose]]:
+    """DeepTIO on ``seq``: (errors, covariances) with the folder's recalibration undone, and the relative poses
+    with their covariances unscaled too."""
     out = estimate_end2end(seq, RunOptions(model=model))
+    scale = out.info["cov_calibration"]["scale"]
     e, c, _ = measurement_errors(out.measurements, seq.groundtruth_or_raise())
-    return e, c / out.info["cov_calibration"]["scale"]
+    meas = [dataclasses.replace(m, cov=m.cov / scale) for m in out.measurements]
+    return (e, c / scale), meas
 
 
-def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None) -> BundleConfig:
-    """Fit the per-platform calibration of ``model`` on ``data``'s validation split and write it into
-    ``out/config.yaml`` (default: ``model`` itself; otherwise the folder's files are copied there first),
-    each file atomically.
+def graph_ate(seq: Sequence, meas: list[RelativePose], cov_scale: float, folder: Path) -> float:
+    """ATE (m, SE(3)-aligned RMSE) of ``run --mode graph`` on ``seq`` fusing ``meas`` with covariances times
+    ``cov_scale`` (``relpose.cov_scale``); ``folder`` holds the measurements file."""
+    path = folder / f"{seq.name}.measurements.csv"
+    if not path.is_file():
+        write_measurements(path, meas)
+    out = estimate_graph(seq, RunOptions(measurements=path, params={"relpose.cov_scale": cov_scale}))
+    return float(evaluate_result(seq.groundtruth_or_raise(), out.trajectory).summary()["ate_rmse_m"])
+
+
+def fit_graph_scale(ates: Mapping[float, Seq[float]]) -> float:
+    """The candidate with the lowest geometric-mean ATE over sequences (``ates[scale]``); the smallest on a tie."""
+    score = {s: float(np.exp(np.mean(np.log(np.maximum(a, 1e-9))))) for s, a in ates.items()}
+    best = min(score.values())
+    return min(s for s, v in score.items() if v <= best * (1 + 1e-9))
+
+
+def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None,
+              graph_scales: Seq[float] = GRAPH_SCALES) -> BundleConfig:
+    """Fit the per-platform calibration of ``model`` on ``data``'s validation split (the pair scale, then the
+    graph inflation from ``graph_scales``; empty: graph_scale 1) and write it into ``out/config.yaml`` (default:
+    ``model`` itself; otherwise the folder's files are copied there first), each file atomically.
     A validation split without sequences of every platform in ``PLATFORMS`` is a ``DataError``."""
     model, data = Path(model), Path(data)
     cfg = load_bundle(model)[0]
     val = read_manifest(data)["val"]
     samples: dict[str, list[Samples]] = {p: [] for p in PLATFORMS}
     names: dict[str, list[str]] = {p: [] for p in PLATFORMS}
+    runs: dict[str, list[tuple[Sequence, list[RelativePose]]]] = {p: [] for p in PLATFORMS}
     for path in val:
         seq = Sequence.open(path)
-        samples.setdefault(seq.platform, []).append(unscaled_measurements(seq, model))
+        errs, meas = unscaled_measurements(seq, model)
+        samples.setdefault(seq.platform, []).append(errs)
         names.setdefault(seq.platform, []).append(seq.name)
+        runs.setdefault(seq.platform, []).append((seq, meas))
     missing = [p for p in PLATFORMS if not samples[p]]
     if missing:
         raise DataError(data / "manifest.yaml", f"the validation split holds no {' or '.join(missing)} sequence: "
                         "a per-platform calibration needs every platform")
     cfg.calibration = fit_platform_scales(samples, names)
+    if graph_scales:
+        with tempfile.TemporaryDirectory() as tmp:
+            for platform, c in cfg.calibration.items():
+                ates = {g: [graph_ate(seq, meas, c.scale * g, Path(tmp)) for seq, meas in runs[platform]]
+                        for g in graph_scales}
+                c.graph_scale = fit_graph_scale(ates)
+                c.graph_ate_m = {f"{g:g}": [round(a, 4) for a in v] for g, v in ates.items()}
     target = Path(out) if out is not None else model
     if target.resolve() != model.resolve():
         target.mkdir(parents=True, exist_ok=True)

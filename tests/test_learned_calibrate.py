@@ -15,7 +15,13 @@ from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.relpose import read_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.learned.bundle import BundleConfig, PlatformCalibration, cov_scale_for, load_bundle, save_bundle
-from hybrid_tio.learned.calibrate import calibrate, fit_platform_scales, unscaled_measurements
+from hybrid_tio.learned.calibrate import (
+    GRAPH_SCALES,
+    calibrate,
+    fit_graph_scale,
+    fit_platform_scales,
+    unscaled_measurements,
+)
 from hybrid_tio.learned.dataset import DataConfig
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
@@ -75,17 +81,21 @@ def test_fit_recovers_known_scale_per_platform():
 def test_bundle_round_trip_and_checks(bundle, tmp_path):
     cfg, model, _ = load_bundle(bundle)
     assert cfg.calibration == {}
-    cfg.calibration = {"handheld": PlatformCalibration(scale=3.0, pairs=14, sequences=["hh"])}
+    cfg.calibration = {"handheld": PlatformCalibration(scale=3.0, pairs=14, sequences=["hh"], graph_scale=8.0,
+                                                       graph_ate_m={"1": [0.5], "8": [0.25]})}
     save_bundle(tmp_path, cfg, model, NORM)
     back = load_bundle(tmp_path)[0]
     assert back.calibration == cfg.calibration and back.cov_scale == GLOBAL
-    assert cov_scale_for(back, "handheld") == {"platform": "handheld", "scale": 3.0, "source": "platform"}
-    assert cov_scale_for(back, "robot") == {"platform": "robot", "scale": GLOBAL, "source": "global"}
+    assert cov_scale_for(back, "handheld") == {"platform": "handheld", "scale": 3.0, "graph_scale": 8.0,
+                                               "source": "platform"}
+    assert cov_scale_for(back, "robot") == {"platform": "robot", "scale": GLOBAL, "graph_scale": 1.0,
+                                            "source": "global"}
     doc = yaml.safe_load((tmp_path / "config.yaml").read_text())
-    doc["calibration"]["robot"] = {"scale": -1.0}
-    (tmp_path / "config.yaml").write_text(yaml.safe_dump(doc))
-    with pytest.raises(DataError, match=r"calibration\.robot\.scale must be > 0"):
-        load_bundle(tmp_path)
+    for key in ("scale", "graph_scale"):
+        doc["calibration"]["robot"] = {"scale": 1.0, key: -1.0}
+        (tmp_path / "config.yaml").write_text(yaml.safe_dump(doc))
+        with pytest.raises(DataError, match=rf"calibration\.robot\.{key} must be > 0"):
+            load_bundle(tmp_path)
 
 
 def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_path, capsys):
@@ -98,7 +108,7 @@ def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_p
     assert (bundle / "config.yaml").read_text() != (out / "config.yaml").read_text()  # --model left as it was
     for name, platform in (("hh", "handheld"), ("rb", "robot")):
         seq = Sequence.open(suite / name)
-        e, c = unscaled_measurements(seq, bundle)
+        (e, c), _ = unscaled_measurements(seq, bundle)
         assert cfg.calibration[platform].pairs == len(e) == 14
         scaled = cfg.calibration[platform].scale * c
         assert consistency(nees(e, scaled), 6)["anees_over_d"] == pytest.approx(1.0, rel=1e-9)
@@ -106,16 +116,50 @@ def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_p
         run("end2end", suite / name, tmp_path / name, RunOptions(model=out))
         rec = json.loads((tmp_path / name / "run.json").read_text())
         assert rec["cov_calibration"] == {"platform": platform, "scale": cfg.calibration[platform].scale,
-                                          "source": "platform"}
+                                          "graph_scale": cfg.calibration[platform].graph_scale, "source": "platform"}
         meas, _ = read_measurements(tmp_path / name / "measurements.csv")
         np.testing.assert_allclose(np.array([m.cov for m in meas]), scaled, rtol=1e-5, atol=1e-12)
     assert cfg.calibration["handheld"].scale != pytest.approx(cfg.calibration["robot"].scale)
 
 
+def test_graph_scale_fit_takes_the_lowest_geometric_mean_and_the_smaller_on_a_tie():
+    # arithmetic means would pick 4 (0.4 < 0.475); geometric means pick 2 (0.212 < 0.4)
+    assert fit_graph_scale({1.0: [1.0, 1.0], 2.0: [0.05, 0.9], 4.0: [0.4, 0.4]}) == 2.0
+    assert fit_graph_scale({8.0: [0.2, 0.3], 2.0: [0.3, 0.2], 16.0: [0.5, 0.5]}) == 2.0
+
+
+def test_graph_fuses_with_the_platform_inflation(bundle, suite, tmp_path, capsys):
+    """calibrate records the graph ATE of every candidate and keeps the best; graph mode multiplies the
+    recalibrated covariances by it: the same trajectory as fusing the written measurements with
+    ``relpose.cov_scale`` = graph_scale."""
+    out = tmp_path / "calibrated"
+    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out", str(out)], capsys)
+    assert code == 0, err
+    cfg = load_bundle(out)[0]
+    for c in cfg.calibration.values():
+        assert sorted(float(k) for k in c.graph_ate_m) == list(GRAPH_SCALES)
+        assert c.graph_scale == fit_graph_scale({float(k): v for k, v in c.graph_ate_m.items()})
+    g = cfg.calibration["robot"].graph_scale
+    assert f"robot: scale {cfg.calibration['robot'].scale:.4f}" in stdout and f"graph_scale {g:g}" in stdout
+    run("graph", suite / "rb", tmp_path / "net", RunOptions(model=out))
+    rec = json.loads((tmp_path / "net" / "run.json").read_text())
+    assert rec["relpose_inflation"] == g
+    poses = {}
+    for name, scale in (("file", g), ("file_1", 1.0)):
+        run("graph", suite / "rb", tmp_path / name, RunOptions(measurements=tmp_path / "net" / "measurements.csv",
+                                                                params={"relpose.cov_scale": scale}))
+    for name in ("net", "file", "file_1"):
+        poses[name] = np.loadtxt(tmp_path / name / "trajectory.tum")[:, 1:4]
+    # the file rounds to 10 digits and the tiny model's covariances are ill-conditioned (1e-8 against 2e-2), so
+    # the two agree to a small share of what the inflation changes
+    same, effect = (np.abs(poses["net"] - poses[k]).max() for k in ("file", "file_1"))
+    assert g != 1.0 and same < 0.05 * effect
+
+
 def test_missing_platform_falls_back_to_global_scale(bundle, suite, tmp_path):
     run("end2end", suite / "rb", tmp_path, RunOptions(model=bundle))
     rec = json.loads((tmp_path / "run.json").read_text())
-    assert rec["cov_calibration"] == {"platform": "robot", "scale": GLOBAL, "source": "global"}
+    assert rec["cov_calibration"] == {"platform": "robot", "scale": GLOBAL, "graph_scale": 1.0, "source": "global"}
     assert rec["cov_scale"] == GLOBAL
 
 

@@ -14,15 +14,19 @@ import click
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder to write the calibrated model to (default: rewrite --model's config.yaml in place).")
 def calibrate_cmd(model: Path | None, data: Path, out: Path | None) -> None:
-    """Fit s* = ANEES/6 per platform (handheld, robot) on the validation split and store it in the bundle.
+    """Fit s* = ANEES/6 per platform (handheld, robot) on the validation split, and the graph's inflation of
+    the learned factor, and store both in the bundle.
 
     Runs DeepTIO on every validation sequence; inference then applies the scale of each sequence's platform
-    (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one."""
+    (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one. Then runs the
+    graph on the same sequences for each candidate inflation and keeps the one with the lowest geometric-mean
+    ATE (``graph_scale``; graph mode multiplies the recalibrated covariance by it)."""
     from hybrid_tio.learned.calibrate import calibrate
     from hybrid_tio.learned.inference import DEFAULT_MODEL
 
     model = model or DEFAULT_MODEL
     cfg = calibrate(model, data, out)
     for name, c in sorted(cfg.calibration.items()):
-        click.echo(f"{name}: scale {c.scale:.4f} from {c.pairs} pairs of {', '.join(c.sequences)}")
+        click.echo(f"{name}: scale {c.scale:.4f} from {c.pairs} pairs of {', '.join(c.sequences)}; "
+                   f"graph_scale {c.graph_scale:g}")
     click.echo(f"calibrate: wrote {(out or model) / 'config.yaml'}")
