@@ -1,7 +1,9 @@
-"""Consistency of the hybrid estimator's fused state with oracle measurements (noise known exactly).
+"""Consistency of the hybrid estimator's fused state with oracle measurements (noise known exactly), or with
+the network's (``--model``).
 
 Simulates short hand-held and robot sequences with fixed seeds (cached under ``--work``), runs
-``run --mode graph --oracle SIGMAS`` on each, and prints per sequence the rotation (3 dof), position
+``run --mode graph --oracle SIGMAS`` (or ``--model DIR``: the network's relative poses, recalibrated and
+inflated as that model folder says) on each, and prints per sequence the rotation (3 dof), position
 (3 dof) and pose (6 dof) ANEES of the keyframe marginals in ``covariance.csv`` against ground truth,
 each divided by its dof (1 = consistent), with the per-axis RMS of z = e / sigma. Errors are
 ``Log(T_est^-1 T_gt)`` after correcting the estimate's world frame in yaw and position at its first
@@ -16,8 +18,8 @@ the true camera-IMU offset, separating the offset estimate's error from the fusi
 
 Usage::
 
-    python benchmarks/graph_consistency.py [--oracle 0.005,0.02] [--duration 30] [--true-offset]
-        [--set sensors=imu,thermal smoother.lag_s=10]
+    python benchmarks/graph_consistency.py [--oracle 0.005,0.02 | --model models/compact] [--duration 30]
+        [--true-offset] [--set sensors=imu,thermal smoother.lag_s=10]
 """
 from __future__ import annotations
 
@@ -59,9 +61,10 @@ def simulated(work: Path, platform: str, scenario: str, seed: int, offset_s: flo
     return folder
 
 
-def consistency(seq_dir: Path, out: Path, oracle: str, params: dict, seed: int) -> dict:
-    """Run the graph with the oracle on one sequence; ANEES/dof per block, per-axis z RMS, the offset used."""
-    rec = run("graph", seq_dir, out, RunOptions(oracle=oracle, seed=seed, params=params))
+def consistency(seq_dir: Path, out: Path, opts: RunOptions) -> dict:
+    """Run the graph (the oracle or the network of ``opts``) on one sequence; ANEES/dof per block, per-axis z
+    RMS, the offset used."""
+    rec = run("graph", seq_dir, out, opts)
     est = read_tum(out / "trajectory.tum")
     stamps, P, _ = read_covariance_csv(out / "covariance.csv")
     e, idx = state_errors(est, Sequence.open(seq_dir).groundtruth_or_raise(), stamps, "yaw")
@@ -95,6 +98,7 @@ def parse_set(items: list[str]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--oracle", default="0.005,0.02", help="oracle sigmas 'rot_rad,trans_m'")
+    ap.add_argument("--model", type=Path, default=None, help="fuse this model folder's network instead of the oracle")
     ap.add_argument("--duration", type=float, default=30.0, help="length of each sequence, s")
     ap.add_argument("--work", type=Path, default=Path("runs/graph_consistency"), help="cache of sequences and runs")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="graph config overrides")
@@ -104,7 +108,8 @@ def main() -> None:
     args = ap.parse_args()
     overrides = parse_set(args.set)
     rows = {}
-    print(f"oracle {args.oracle}, overrides {overrides}, true offset {args.true_offset}, "
+    source = f"model {args.model}" if args.model else f"oracle {args.oracle}"
+    print(f"{source}, overrides {overrides}, true offset {args.true_offset}, "
           f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'sequence':36s} {'rot':>6s} {'pos':>6s} {'pose':>6s} {'offset err ms':>13s}   z RMS [rx ry rz tx ty tz]")
     for k, (platform, scenario, seed, offset_s) in enumerate(SEQUENCES):
@@ -112,7 +117,10 @@ def main() -> None:
         if args.only and args.only not in seq_dir.name:
             continue
         params = {"time_offset.mode": "fixed", "time_offset.value_s": offset_s} if args.true_offset else {}
-        r = consistency(seq_dir, args.work / "runs" / seq_dir.name, args.oracle, {**params, **overrides}, seed=k)
+        opts = RunOptions(oracle=None if args.model else args.oracle, model=args.model, seed=k,
+                          params={**params, **overrides})
+        runs = args.work / ("runs_" + args.model.name if args.model else "runs")
+        r = consistency(seq_dir, runs / seq_dir.name, opts)
         r["offset_error_ms"] = 1e3 * (r.pop("time_offset_s") - offset_s)
         rows[seq_dir.name] = r
         print(f"{seq_dir.name:36s} {r['rot']:6.2f} {r['pos']:6.2f} {r['pose']:6.2f} {r['offset_error_ms']:13.1f}   "

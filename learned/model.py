@@ -83,6 +83,10 @@ class DeepTIO(nn.Module):
         self.regressor = PoseRegressor(
             self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout
         )
+        self.imu_skip = nn.Linear(cfg.imu_samples * 7, 6) if (cfg.imu_skip and v.imu) else None
+        if self.imu_skip is not None:
+            nn.init.zeros_(self.imu_skip.weight)
+            nn.init.zeros_(self.imu_skip.bias)
 
     def forward(
         self, thermal: torch.Tensor, imu: torch.Tensor, state: LstmState | None = None
@@ -104,6 +108,9 @@ class DeepTIO(nn.Module):
             feats.append(standardise(self.imu(imu.flatten(0, 1))))
         fused, masks = self.fusion(feats)
         t, r, p, state = self.regressor(fused.unflatten(0, (N, S)), state)
+        if self.imu_skip is not None:
+            skip = self.imu_skip(imu.flatten(2)).float()
+            t, r = t.float() + skip[..., :3], r.float() + skip[..., 3:]
         L, log_diag = cholesky_from_params(p.float(), self.cfg.log_sigma_min, self.cfg.log_sigma_max)
         out.update(t=t.float(), r=r.float(), L=L, log_diag=log_diag, masks=masks.unflatten(0, (N, S)), state=state)
         return out

@@ -60,6 +60,12 @@ class ModelConfig:
     """Lower clamp of log L_ii of the Cholesky factor (log of m or rad); sigma >= e^-7 ~ 9e-4."""
     log_sigma_max: float = 2.0
     """Upper clamp of log L_ii (log of m or rad); sigma <= e^2 ~ 7.4."""
+    imu_skip: bool = False
+    """DeepTIO variants with the IMU: add a linear map of the normalised IMU window (samples x 7 -> 6, zero at
+    the start) to the heads' translation and rotation (residual learning). A pair's rotation is nearly linear
+    in its gyro samples (a ridge fit on validation: 0.07 deg RMSE), which the deep IMU branch learns slowly
+    (1.4-2.4 deg after the paper-shaped training); the deep path then learns the rest. Off in ``paper``; the
+    VINet teacher never has it (its visual features are what hallucination imitates)."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +121,7 @@ def compact() -> ModelConfig:
         regressor_layers=2,
         head_dims=[64, 32],
         dropout=0.25,
+        imu_skip=True,
     )
 
 

@@ -3,6 +3,7 @@ per call, state carried) equals batched, and ``bench inference`` reports what it
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import pytest
@@ -115,6 +116,22 @@ def test_online_one_pair_per_call_equals_batched_for_the_same_sequence(eager, bf
     # the state matters: restarting it at every call gives other poses
     restarted = torch.cat([fast(th[:, k:k + 1], imu[:, k:k + 1], state)["t"] for k in range(S)], 1)
     assert _rel(restarted[:, 1:], batched["t"][:, 1:]) > 10 * tol
+
+
+@pytest.mark.parametrize("bf16, tol", [(False, 1e-5), (True, 2e-2)])
+def test_fast_path_computes_the_imu_skip(bf16, tol):
+    cfg = dataclasses.replace(tiny_model_config(), imu_skip=True)
+    torch.manual_seed(0)
+    net = build(cfg).eval()
+    nn.init.normal_(net.imu_skip.weight, std=0.3)
+    th, imu, state = _sequence(cfg)
+    with torch.inference_mode():
+        ref = net(th, imu, state)
+    fast = FastModel(copy.deepcopy(net), bf16=bf16)
+    assert isinstance(fast.model.imu_skip, PackedLinear)
+    out = fast(th, imu, state)
+    for k in ("t", "r", "L"):
+        assert _rel(out[k], ref[k]) < tol, k
 
 
 def test_unpacked_fast_path_keeps_the_eager_modules(eager):

@@ -1,6 +1,8 @@
 """Network structure: paper parameter counts, capacity-matched variants, shapes, stateful LSTM, bounded covariance."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -95,6 +97,34 @@ def test_vinet_teacher_features_match_hallucination_grid():
     a_v = t.visual_features(torch.randn(1, 2, 6, 48, 64))
     a_h = s.hallucinate(torch.randn(1, 2, 2, 48, 64))
     assert a_v.shape == a_h.shape == (1, 2, 8)
+
+
+def test_imu_skip_adds_a_linear_map_of_the_imu_window_and_starts_at_zero():
+    """Contract: ``imu_skip`` adds exactly ``W vec(imu) + b`` to [t, r]; zero-initialised, so a new model computes
+    what the same weights compute without it; variants without the IMU have none; the paper preset is off."""
+    base = tiny_model_config()
+    torch.manual_seed(0)
+    plain = build(base).eval()
+    skip = build(dataclasses.replace(base, imu_skip=True)).eval()
+    missing, unexpected = skip.load_state_dict(plain.state_dict(), strict=False)
+    assert sorted(missing) == ["imu_skip.bias", "imu_skip.weight"] and not unexpected
+    g = torch.Generator().manual_seed(3)
+    th, imu = torch.randn(2, 3, 2, 48, 64, generator=g), torch.randn(2, 3, 5, 7, generator=g)
+    with torch.no_grad():
+        a, b = plain(th, imu), skip(th, imu)
+        torch.testing.assert_close(a["t"], b["t"])
+        torch.testing.assert_close(a["r"], b["r"])
+        W = torch.randn(6, 35, generator=g)
+        skip.imu_skip.weight.copy_(W)
+        skip.imu_skip.bias.fill_(0.5)
+        c = skip(th, imu)
+    lin = imu.flatten(2) @ W.T + 0.5
+    torch.testing.assert_close(c["t"] - a["t"], lin[..., :3], rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(c["r"] - a["r"], lin[..., 3:], rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(c["L"], a["L"])  # the covariance head is untouched
+    assert build(dataclasses.replace(base, variant="thermal", imu_skip=True)).imu_skip is None
+    assert not preset("paper").imu_skip and preset("compact").imu_skip
+    assert not hasattr(build(dataclasses.replace(base, imu_skip=True), teacher=True), "imu_skip")
 
 
 def test_wrong_input_size_is_a_clear_error():
