@@ -6,7 +6,9 @@ freezing selective fusion and the regressor), then covariance recalibration and 
 
 Run folder (``--out``): ``config.yaml`` (the resolved ``TrainConfig``), ``normalisation.json``
 (training-split statistics), ``git_revision.txt``, ``flow.safetensors`` (pre-trained encoder, the
-initialisation of every FlowNetS encoder of the later stages), ``metrics.csv`` (one row per stage and epoch),
+initialisation of every FlowNetS encoder of the later stages), ``metrics.csv`` (one row per stage and epoch;
+``wall_s`` is the epoch's seconds, training and validation, except in the flow stage: seconds since the stage
+started, rendering included),
 ``state_<stage>.safetensors`` (resumable, rewritten atomically after every epoch),
 ``<stage>.safetensors`` (the stage's weights, the next stage's only input) and ``model/`` (the
 bundle ``hybrid-tio run --model`` reads). Epoch e of stage s draws its cuts and dropout masks from

@@ -25,3 +25,41 @@ def test_bench_baselines_runs_the_manifest_split_of_a_suite(tmp_path):
     rows = json.loads((tmp_path / "out" / "results.json").read_text())
     assert {r["sequence"] for r in rows} == {"te_b"} and {r["mode"] for r in rows} == {"imu", "vio_thermal"}
     assert sorted(p.name for p in (tmp_path / "out" / "runs" / "te_b").iterdir()) == ["imu", "vio_thermal"]
+
+
+def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
+    import torch
+
+    from hybrid_tio.learned.bundle import BundleConfig, PlatformCalibration, save_bundle
+    from hybrid_tio.learned.model import build
+    from hybrid_tio.learned.normalisation import Normalisation
+    from tests.support.models import tiny_model_config
+
+    cfg = tiny_model_config()
+    torch.manual_seed(0)
+    bundle = BundleConfig(model=cfg, cov_scale=0.5, calibration={
+        "robot": PlatformCalibration(scale=0.25, pairs=9, sequences=["rb"], graph_scale=8.0,
+                                     graph_ate_m={"1": [0.2], "8": [0.1]})})
+    save_bundle(tmp_path / "m", bundle, build(cfg),
+                Normalisation(0.0, 1.0, [0.0] * 3, [1.0] * 3, [0.0] * 7, [1.0] * 7, "highpass"))
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "git_revision.txt").write_text("abc1234\n")
+    (run / "metrics.csv").write_text("stage,epoch,lr,train_loss,zero_flow_loss,wall_s,val_t_rmse_m,val_r_rmse_deg,"
+                                     "pairs_per_s\nflow,0,0.001,2.0,2.1,30,,,\nflow,1,0.001,1.5,2.1,50,,,\n"
+                                     "odometry,0,0.001,0.01,,20,0.03,1.5,100\nodometry,1,0.001,0.005,,22,0.02,1.2,110\n")
+    seq = {"name": "rb", "frames": 10, "path_length_m": 20.0, "ate_rmse_m": 0.5, "ate_shuffled_m": 1.5,
+           "rpe_trans_m": 0.1, "rpe_rot_deg": 2.0, "anees_over_d": 1.1, "coverage95": 0.9}
+    (tmp_path / "val.json").write_text(json.dumps({"split": "val", "sequences": [seq], "image_dependence": 3.0,
+                                                   "pooled": {"pairs": 9, "anees_over_d": 1.1, "coverage95": 0.9}}))
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "model_card.py"), "--model", str(tmp_path / "m"),
+                           "--run", str(run), "--bench-val", str(tmp_path / "val.json"), "--out",
+                           str(tmp_path / "CARD.md")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    card = (tmp_path / "CARD.md").read_text()
+    assert "`abc1234`" in card and "normalisation `highpass`" in card
+    assert "| flow | 2 | 50 |" in card and "| odometry | 2 | 42 |" in card  # flow: since the stage began
+    assert "Training wall time, all stages: 1.5 min" in card
+    assert "| robot | 0.2500 | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
+    assert "| rb | 10 | 20.0 | 0.500 | 2.5 % | 1.500 |" in card and "image dependence" in card
+    assert "Test split" not in card and "sensitivity" not in card.lower()  # no input, no section
