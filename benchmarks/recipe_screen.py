@@ -67,6 +67,8 @@ RECIPES: dict[str, tuple[str, list[str], bool]] = {
     "T_global": ("thermal", STRIDE1, False),
     "T_perframe": ("thermal", STRIDE1 + PER_FRAME, False),
     "T_highpass": ("thermal", STRIDE1 + HIGHPASS, False),
+    "S_noskip": ("imu_thermal_sf", STRIDE1 + HIGHPASS + AUG[2:] + ["--set", "model.imu_skip=false"], False),
+    "S_skip": ("imu_thermal_sf", STRIDE1 + HIGHPASS + AUG[2:], False),
     "TF_highpass": ("thermal", STRIDE1 + HIGHPASS, True),
     "TF_thermal": ("thermal", STRIDE1 + PER_FRAME, True),
     "TF_thermal_long": (

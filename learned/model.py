@@ -34,6 +34,10 @@ def standardise(a: torch.Tensor) -> torch.Tensor:
     return F.layer_norm(a, a.shape[-1:])
 
 
+SKIP_GATE_BIAS = 3.0
+"""Initial bias of the IMU skip's gate: sigmoid(3) = 0.95, open, until the fused features learn to close it."""
+
+
 def _duplicate_pair(x: torch.Tensor) -> torch.Tensor:
     """(M, 2, H, W) single-channel pair -> (M, 6, H, W) with each frame repeated on 3 channels."""
     return x.repeat_interleave(3, dim=1)
@@ -84,9 +88,12 @@ class DeepTIO(nn.Module):
             self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout
         )
         self.imu_skip = nn.Linear(cfg.imu_samples * 7, 6) if (cfg.imu_skip and v.imu) else None
+        self.skip_gate = nn.Linear(self.fusion.out_dim, 6) if self.imu_skip is not None else None
         if self.imu_skip is not None:
             nn.init.zeros_(self.imu_skip.weight)
             nn.init.zeros_(self.imu_skip.bias)
+            nn.init.zeros_(self.skip_gate.weight)
+            nn.init.constant_(self.skip_gate.bias, SKIP_GATE_BIAS)
 
     def forward(
         self, thermal: torch.Tensor, imu: torch.Tensor, state: LstmState | None = None
@@ -109,7 +116,8 @@ class DeepTIO(nn.Module):
         fused, masks = self.fusion(feats)
         t, r, p, state = self.regressor(fused.unflatten(0, (N, S)), state)
         if self.imu_skip is not None:
-            skip = self.imu_skip(imu.flatten(2)).float()
+            gate = torch.sigmoid(self.skip_gate(fused).float()).unflatten(0, (N, S))
+            skip = gate * self.imu_skip(imu.flatten(2)).float()
             t, r = t.float() + skip[..., :3], r.float() + skip[..., 3:]
         L, log_diag = cholesky_from_params(p.float(), self.cfg.log_sigma_min, self.cfg.log_sigma_max)
         out.update(t=t.float(), r=r.float(), L=L, log_diag=log_diag, masks=masks.unflatten(0, (N, S)), state=state)

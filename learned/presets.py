@@ -61,11 +61,13 @@ class ModelConfig:
     log_sigma_max: float = 2.0
     """Upper clamp of log L_ii (log of m or rad); sigma <= e^2 ~ 7.4."""
     imu_skip: bool = False
-    """DeepTIO variants with the IMU: add a linear map of the normalised IMU window (samples x 7 -> 6, zero at
-    the start) to the heads' translation and rotation (residual learning). A pair's rotation is nearly linear
-    in its gyro samples (a ridge fit on validation: 0.07 deg RMSE), which the deep IMU branch learns slowly
-    (1.4-2.4 deg after the paper-shaped training); the deep path then learns the rest. Off in ``paper``; the
-    VINet teacher never has it (its visual features are what hallucination imitates)."""
+    """DeepTIO variants with the IMU: add a gated linear map of the normalised IMU window to the heads'
+    translation and rotation, ``sigmoid(G f + c) * (W vec(imu) + b)`` with ``f`` the fused features (W, b, G zero
+    and c = 3 at the start: open). A pair's rotation is nearly linear in its gyro samples (a ridge fit on
+    validation: 0.07 deg RMSE), which the deep IMU branch learns slowly (1.4-2.4 deg after the paper-shaped
+    training); the gate lets the fused features switch the shortcut off where the IMU window is wrong (clock
+    offset, dropout: an ungated skip trained with IMU corruption reached 4-4.6 deg against 1.2-1.4 without it).
+    Off in ``paper``; the VINet teacher never has it (its visual features are what hallucination imitates)."""
 
 
 @dataclass(frozen=True)

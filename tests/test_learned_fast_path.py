@@ -124,11 +124,12 @@ def test_fast_path_computes_the_imu_skip(bf16, tol):
     torch.manual_seed(0)
     net = build(cfg).eval()
     nn.init.normal_(net.imu_skip.weight, std=0.3)
+    nn.init.normal_(net.skip_gate.weight, std=0.3)
     th, imu, state = _sequence(cfg)
     with torch.inference_mode():
         ref = net(th, imu, state)
     fast = FastModel(copy.deepcopy(net), bf16=bf16)
-    assert isinstance(fast.model.imu_skip, PackedLinear)
+    assert isinstance(fast.model.imu_skip, PackedLinear) and isinstance(fast.model.skip_gate, PackedLinear)
     out = fast(th, imu, state)
     for k in ("t", "r", "L"):
         assert _rel(out[k], ref[k]) < tol, k

@@ -99,15 +99,18 @@ def test_vinet_teacher_features_match_hallucination_grid():
     assert a_v.shape == a_h.shape == (1, 2, 8)
 
 
-def test_imu_skip_adds_a_linear_map_of_the_imu_window_and_starts_at_zero():
-    """Contract: ``imu_skip`` adds exactly ``W vec(imu) + b`` to [t, r]; zero-initialised, so a new model computes
-    what the same weights compute without it; variants without the IMU have none; the paper preset is off."""
+def test_imu_skip_adds_a_gated_linear_map_of_the_imu_window_and_starts_at_zero():
+    """Contract: ``imu_skip`` adds ``sigmoid(G f + c) * (W vec(imu) + b)`` to [t, r]; W, b zero at the start, so a
+    new model computes what the same weights compute without it; a closed gate removes it; variants without the
+    IMU have none; the paper preset is off."""
     base = tiny_model_config()
     torch.manual_seed(0)
     plain = build(base).eval()
     skip = build(dataclasses.replace(base, imu_skip=True)).eval()
     missing, unexpected = skip.load_state_dict(plain.state_dict(), strict=False)
-    assert sorted(missing) == ["imu_skip.bias", "imu_skip.weight"] and not unexpected
+    assert sorted(missing) == ["imu_skip.bias", "imu_skip.weight", "skip_gate.bias", "skip_gate.weight"]
+    assert not unexpected
+    torch.testing.assert_close(torch.sigmoid(skip.skip_gate.bias), torch.full((6,), 0.9526), atol=1e-4, rtol=0)
     g = torch.Generator().manual_seed(3)
     th, imu = torch.randn(2, 3, 2, 48, 64, generator=g), torch.randn(2, 3, 5, 7, generator=g)
     with torch.no_grad():
@@ -117,8 +120,9 @@ def test_imu_skip_adds_a_linear_map_of_the_imu_window_and_starts_at_zero():
         W = torch.randn(6, 35, generator=g)
         skip.imu_skip.weight.copy_(W)
         skip.imu_skip.bias.fill_(0.5)
+        skip.skip_gate.bias.copy_(torch.tensor([30.0, 0.0, -30.0, 30.0, 0.0, -30.0]))  # gates 1, 1/2, 0
         c = skip(th, imu)
-    lin = imu.flatten(2) @ W.T + 0.5
+    lin = (imu.flatten(2) @ W.T + 0.5) * torch.tensor([1.0, 0.5, 0.0, 1.0, 0.5, 0.0])
     torch.testing.assert_close(c["t"] - a["t"], lin[..., :3], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(c["r"] - a["r"], lin[..., 3:], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(c["L"], a["L"])  # the covariance head is untouched
