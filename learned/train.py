@@ -5,7 +5,8 @@ sees them: ``model.standardise``), odometry (everything else, Ψ_H frozen), fine
 freezing selective fusion and the regressor), then covariance recalibration and the model bundle.
 
 Run folder (``--out``): ``config.yaml`` (the resolved ``TrainConfig``), ``normalisation.json``
-(training-split statistics), ``git_revision.txt``, ``flow.safetensors`` (pre-trained encoder, the
+(training-split statistics), ``git_revision.txt`` (one line per invocation; a resumed run appends ``REV
+(resumed)``), ``flow.safetensors`` (pre-trained encoder, the
 initialisation of every FlowNetS encoder of the later stages), ``metrics.csv`` (one row per stage and epoch;
 ``wall_s`` is the epoch's seconds, training and validation, except in the flow stage: seconds since the stage
 started, rendering included),
@@ -128,6 +129,10 @@ class TrainConfig:
     """Validation cuts per epoch, evenly spread over the split (0 = all); recalibration uses them all."""
     seed: int = 0
     """Seed of initialisation, cut order and dropout."""
+    package_from: Literal["finetune", "odometry"] = "finetune"
+    """Stage whose weights ``model/`` packages: ``finetune`` (the paper's schedule), or ``odometry`` where the
+    validation rows of ``metrics.csv`` show the fine-tuning worsened the pose errors (``--resume`` re-packages a
+    finished run without training)."""
 
 
 def train_preset(name: str, variant_name: str = "all_sf") -> TrainConfig:
@@ -325,7 +330,9 @@ class Run:
                 raise ConfigError(f"{path}: this run folder holds a different model config; use another --out")
         if self.d.main:
             save_yaml(path, self.cfg)
-            atomic.write_text(self.out / "git_revision.txt", git_revision() + "\n")
+            rev = self.out / "git_revision.txt"
+            earlier = rev.read_text() if self.resume and rev.is_file() else ""
+            atomic.write_text(rev, earlier + git_revision() + (" (resumed)" if earlier else "") + "\n")
 
     def dataset(self, split: str, rgb: bool) -> PairDataset:
         key = (split, rgb)
@@ -659,7 +666,7 @@ class Run:
     def package(self) -> dict[str, float]:
         """Recalibrate the covariance on the validation split (s* = ANEES/d) and write ``model/``."""
         model: DeepTIO = self._new(teacher=False)
-        self._load_stage("finetune", model)
+        self._load_stage(self.cfg.package_from, model)
         e, cov = pose_errors(model, self.dataset("val", False), self.norm, False, self.device)
         before = calibration_metrics(e, cov)
         scale = before["anees_over_d"]

@@ -167,6 +167,15 @@ def test_all_packages_a_calibrated_model(suite, tmp_path):
     assert all(torch.equal(flow[k], h["thermal.encoder." + k]) for k in flow)
     rows = [r for r in (tmp_path / "metrics.csv").read_text().splitlines() if r.startswith("flow,")]
     assert len(rows) == 1
+    # a finished run re-packaged from its odometry weights with --resume: no stage trains again, the revision
+    # log keeps the first line and adds the resumed one
+    metrics = (tmp_path / "metrics.csv").read_text()
+    train("all", dataclasses.replace(cfg, package_from="odometry"), suite, tmp_path, resume=True, progress=False)
+    assert (tmp_path / "metrics.csv").read_text() == metrics
+    o, w = _w(tmp_path / "odometry.safetensors"), _w(tmp_path / "model" / "weights.safetensors")
+    assert all(torch.equal(o[k], w[k]) for k in o) and not all(torch.equal(f[k], w[k]) for k in f)
+    revs = (tmp_path / "git_revision.txt").read_text().splitlines()
+    assert len(revs) == 2 and revs[1].endswith(" (resumed)")
 
 
 def test_stage_without_its_input_is_a_clear_error(suite, tmp_path):
