@@ -62,11 +62,12 @@ class ModelConfig:
     """Upper clamp of log L_ii (log of m or rad); sigma <= e^2 ~ 7.4."""
     imu_skip: bool = False
     """DeepTIO variants with the IMU: add a gated linear map of the normalised IMU window to the heads'
-    translation and rotation, ``sigmoid(G f + c) * (W vec(imu) + b)`` with ``f`` the fused features (W, b, G zero
-    and c = 3 at the start: open). A pair's rotation is nearly linear in its gyro samples (a ridge fit on
-    validation: 0.07 deg RMSE), which the deep IMU branch learns slowly (1.4-2.4 deg after the paper-shaped
-    training); the gate lets the fused features switch the shortcut off where the IMU window is wrong (clock
-    offset, dropout: an ungated skip trained with IMU corruption reached 4-4.6 deg against 1.2-1.4 without it).
+    translation and rotation, ``sigmoid(G f + c) * (W vec(imu) + b)`` with ``f`` the fused features (G zero and
+    c = 3 at the start: open). W, b are a ridge fit on the training split, frozen (``hybrid_tio.learned.imu_prior``):
+    a pair's rotation is nearly linear in its gyro samples (0.07 deg RMSE on validation), which the deep IMU branch
+    learns slowly (1.4-2.4 deg after the paper-shaped training); the gate lets the fused features switch the prior
+    off where the IMU window is wrong (clock offset, dropout: an ungated trained skip with IMU corruption reached
+    4-4.6 deg against 1.2-1.4 without it; a gated trained one drifted and closed its gate).
     Off in ``paper``; the VINet teacher never has it (its visual features are what hallucination imitates)."""
 
 

@@ -54,6 +54,7 @@ from hybrid_tio.learned.flow_pretrain import (
     pretrain_encoder,
     render_flow_pairs,
 )
+from hybrid_tio.learned.imu_prior import fit_imu_skip
 from hybrid_tio.learned.losses import PoseLossConfig, gaussian_nll, hallucination_loss, pose_loss
 from hybrid_tio.learned.model import DeepTIO, build
 from hybrid_tio.learned.normalisation import Normalisation
@@ -625,6 +626,12 @@ class Run:
         if init_from:
             self._load_stage(init_from, model)
         _freeze(model.halluc, True)  # Ψ_H is never trained after its own stage
+        if model.imu_skip is not None:
+            if stage == "odometry":  # the prior is fitted once, then carried by the weights into finetune
+                fit = fit_imu_skip(model.imu_skip, self.dataset("train", False), self.norm)
+                print(f"imu prior (ridge on the training split): t {fit['t_rmse_m']:.4f} m, "
+                      f"r {fit['r_rmse_deg']:.3f} deg per pair", flush=True)
+            _freeze(model.imu_skip, True)
         params = [p for p in model.parameters() if p.requires_grad]
         ddp = self._wrap(model)
         cfg = self.cfg

@@ -14,6 +14,7 @@ from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.learned import checkpoint, normalisation
 from hybrid_tio.learned.augment import ImuAugmentConfig
 from hybrid_tio.learned.flow_pretrain import FlowPretrainConfig
+from hybrid_tio.learned.imu_prior import fit_imu_skip
 from hybrid_tio.learned.losses import hallucination_loss
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.train import Run, StageConfig, TrainConfig, train
@@ -207,3 +208,19 @@ def test_imu_dropout_everywhere_leaves_the_imu_input_weights_untouched(suite, st
     assert normalisation.load(tmp_path / "drop" / "normalisation.json").thermal_mode == "per_frame"
     head, row = (tmp_path / "drop" / "metrics.csv").read_text().splitlines()[:2]
     assert float(dict(zip(head.split(","), row.split(",")))["pairs_per_s"]) > 0
+
+
+def test_imu_prior_is_fitted_on_the_training_split_then_frozen(suite, tmp_path):
+    cfg = tiny_train_config(epochs=1)
+    cfg.model = dataclasses.replace(cfg.model, imu_skip=True)
+    train("all", cfg, suite, tmp_path, progress=False)
+    o, f = _w(tmp_path / "odometry.safetensors"), _w(tmp_path / "finetune.safetensors")
+    w = _w(tmp_path / "model" / "weights.safetensors")
+    run = Run(cfg, suite, tmp_path / "again", resume=False, progress=False)
+    run.norm = normalisation.load(tmp_path / "normalisation.json")
+    skip = build(cfg.model).imu_skip
+    fit_imu_skip(skip, run.dataset("train", False), run.norm)
+    for k in ("imu_skip.weight", "imu_skip.bias"):
+        torch.testing.assert_close(o[k], getattr(skip, k.split(".")[1]).detach(), rtol=1e-5, atol=1e-6)
+        assert torch.equal(o[k], f[k]) and torch.equal(f[k], w[k])  # frozen through finetune and packaging
+    assert not torch.equal(o["skip_gate.weight"], torch.zeros_like(o["skip_gate.weight"]))  # the gate trains
