@@ -16,6 +16,11 @@ from hybrid_tio.learned.normalisation import Normalisation
 
 RIDGE = 1e-3
 """Ridge strength, relative to the number of pairs (inputs are standardised IMU channels)."""
+TRIM = 3.0
+"""Refits keep the pairs whose residual norm is within this many times the median residual norm: training
+sequences whose IMU clock is offset (1-2 s in the paper suite) pair windows with the wrong motion."""
+REFITS = 3
+"""Trimmed refits after the first fit."""
 
 
 def fit_linear(x: np.ndarray, y: np.ndarray, ridge: float = RIDGE) -> tuple[np.ndarray, np.ndarray]:
@@ -29,18 +34,35 @@ def fit_linear(x: np.ndarray, y: np.ndarray, ridge: float = RIDGE) -> tuple[np.n
     return W, my - W @ mx
 
 
+def fit_trimmed(x: np.ndarray, y: np.ndarray, ridge: float = RIDGE, trim: float = TRIM,
+                refits: int = REFITS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``fit_linear``, refitted ``refits`` times on the pairs whose residual norm is at most ``trim`` x the
+    median; returns W, b and the final inlier mask."""
+    keep = np.ones(len(x), bool)
+    W, b = fit_linear(x, y, ridge)
+    for _ in range(refits):
+        r = np.linalg.norm(x @ W.T + b - y, axis=1)
+        keep = r <= trim * np.median(r)
+        W, b = fit_linear(x[keep], y[keep], ridge)
+    return W, b, keep
+
+
 def fit_imu_skip(skip: torch.nn.Linear, ds: PairDataset, norm: Normalisation) -> dict[str, float]:
-    """Set ``skip`` to the ridge fit over every deterministic cut of ``ds`` (clean windows, thermal-camera labels)
-    and freeze it; returns the fit's per-pair RMSE, translation (m) and rotation (deg)."""
+    """Set ``skip`` to the trimmed ridge fit over every deterministic cut of ``ds`` (clean windows, thermal-camera
+    labels; labels scaled so that translation and rotation weigh alike in the trimming) and freeze it; returns the
+    fit's per-pair RMSE on its inliers, translation (m) and rotation (deg), and the inlier share."""
     cuts = ds.all_cuts()
     x = norm.imu(ds.raw_imu_windows(cuts))
     x = x.reshape(len(x), -1).astype(np.float64)
     y = np.concatenate([ds.cut_labels(c) for c in cuts]).astype(np.float64)
-    W, b = fit_linear(x, y)
+    scale = y.std(0) + 1e-9
+    W, b, keep = fit_trimmed(x, y / scale)
+    W, b = W * scale[:, None], b * scale
     with torch.no_grad():
         skip.weight.copy_(torch.from_numpy(W))
         skip.bias.copy_(torch.from_numpy(b))
     skip.requires_grad_(False)
-    e = x @ W.T + b - y
+    e = (x @ W.T + b - y)[keep]
     return {"t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
-            "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean())))}
+            "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
+            "inliers": float(keep.mean())}

@@ -9,7 +9,7 @@ import torch
 
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.learned.dataset import DataConfig, PairDataset
-from hybrid_tio.learned.imu_prior import fit_imu_skip, fit_linear
+from hybrid_tio.learned.imu_prior import fit_imu_skip, fit_linear, fit_trimmed
 from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
 from tests.support.models import tiny_model_config
@@ -26,6 +26,21 @@ def test_fit_linear_recovers_a_known_map_and_refuses_no_data(rng):
     np.testing.assert_allclose(shrunk, W / 2, rtol=0.1, atol=0.05)
     with pytest.raises(ValueError, match="no pairs"):
         fit_linear(np.zeros((0, 3)), np.zeros((0, 6)))
+
+
+def test_trimmed_fit_ignores_pairs_with_the_wrong_window(rng):
+    """A fifth of the pairs with labels unrelated to their inputs (an offset IMU clock): the plain fit is pulled
+    away, the trimmed one recovers the map and flags them."""
+    x = rng.normal(size=(5000, 10))
+    W = rng.normal(size=(6, 10))
+    y = x @ W.T + 0.01 * rng.normal(size=(5000, 6))
+    bad = rng.random(5000) < 0.2
+    y[bad] = rng.normal(size=(int(bad.sum()), 6)) * 3.0
+    plain, _ = fit_linear(x, y, ridge=0.0)
+    W_hat, _, keep = fit_trimmed(x, y, ridge=0.0)
+    assert np.abs(plain - W).max() > 0.1
+    np.testing.assert_allclose(W_hat, W, atol=0.01)
+    assert keep[~bad].mean() > 0.99 and keep[bad].mean() < 0.2
 
 
 def test_fit_imu_skip_predicts_the_rotation_of_turning_walks_and_freezes(tmp_path):
