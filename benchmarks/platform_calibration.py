@@ -44,7 +44,7 @@ def main() -> None:
     names: dict[str, list[str]] = {}
     for path in a.sequences:
         seq = Sequence.open(path)
-        e, c = unscaled_measurements(seq, a.model)
+        (e, c), _ = unscaled_measurements(seq, a.model)
         _rows({"platform": seq.platform, "sequence": seq.name}, e, c, scales(seq.platform))
         pooled.setdefault(seq.platform, []).append((e, c))
         names.setdefault(seq.platform, []).append(seq.name)
