@@ -259,11 +259,13 @@ def test_ctrl_c_stops_simulate_at_once_leaving_the_folder_unfinished(tmp_path):
     while not (frames.is_dir() and len(list(frames.glob("*.png"))) >= 3):
         assert proc.poll() is None and time.monotonic() < deadline, "simulate did not start rendering"
         time.sleep(0.05)
-    t0 = time.monotonic()
+    at_signal = len(list(frames.glob("*.png")))
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    stopped_after_s = time.monotonic() - t0
-    assert stopped_after_s < 3.0  # about 0.3 s at load 17 on 2 cores; 60 s of frames would take 10-20 s more
+    # stopped at once, measured in frames rather than seconds (a loaded machine stretches both alike): a chain
+    # may finish the frames in flight, not the 60 s; wall time was 0.3 s at load 17 alone, 7.6 s in a full suite
+    # run after the Ray tests
+    assert len(list(frames.glob("*.png"))) - at_signal <= 30  # 2 s of the 15 Hz stream
     assert proc.returncode == 130
     assert f"interrupted: {out} is left unfinished (no sequence.yaml)" in err and "Traceback" not in err
     assert not (out / "sequence.yaml").exists()
