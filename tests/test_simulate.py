@@ -253,7 +253,11 @@ def test_ctrl_c_stops_simulate_at_once_leaving_the_folder_unfinished(tmp_path):
 
     out = tmp_path / "seq"
     cmd = [sys.executable, "-m", "hybrid_tio.app.cli", "simulate", "--duration", "60", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # a child inherits an ignored SIGINT (a shell's background job; here, whatever an earlier test left in this
+    # process), and Python then installs no handler: start it as a terminal would, with SIGINT at its default
+    inherited = signal.getsignal(signal.SIGINT)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     frames = out / "thermal" / "data"
     deadline = time.monotonic() + 120.0
     while not (frames.is_dir() and len(list(frames.glob("*.png"))) >= 3):
@@ -265,7 +269,7 @@ def test_ctrl_c_stops_simulate_at_once_leaving_the_folder_unfinished(tmp_path):
     # stopped at once, measured in frames rather than seconds (a loaded machine stretches both alike): a chain
     # may finish the frames in flight, not the 60 s; wall time was 0.3 s at load 17 alone, 7.6 s in a full suite
     # run after the Ray tests
-    assert len(list(frames.glob("*.png"))) - at_signal <= 30  # 2 s of the 15 Hz stream
+    assert len(list(frames.glob("*.png"))) - at_signal <= 30, f"SIGINT in the test process: {inherited}"
     assert proc.returncode == 130
     assert f"interrupted: {out} is left unfinished (no sequence.yaml)" in err and "Traceback" not in err
     assert not (out / "sequence.yaml").exists()
