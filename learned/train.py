@@ -139,9 +139,12 @@ class TrainConfig:
 def train_preset(name: str, variant_name: str = "all_sf") -> TrainConfig:
     """Training config for a model preset.
 
-    ``compact`` is sized for ``--stage all`` in about 40 min on 2 shared CPU cores whatever the suite
-    size: every epoch is a random draw of at most 320 cuts (80 steps of 4 cuts of 8 pairs), and the
-    flow pre-training is off (on this budget it did not beat the zero-flow baseline; see the model card).
+    ``compact`` is a short budget (``--stage all`` took 12 min 45 s on 2 shared cores at load 5-10, 2026-12-13; the
+    suite size does not change it): every epoch draws at most 320 cuts (80 steps of 4 cuts of 8 pairs), pairs at about
+    4.5 Hz, global thermal normalisation, no flow pre-training and no IMU augmentation. The studies (ablation,
+    rate) train on it. The shipped model used a longer recipe on top of it (``highpass`` frames, pairs at 15 Hz,
+    flow pre-training, IMU augmentation, 64 odometry epochs): its ``--set`` options are in
+    ``models/compact/MODEL_CARD.md``.
     """
     cfg = TrainConfig(model=preset(name, variant_name))
     if name == "compact":
