@@ -278,8 +278,8 @@ def test_an_output_that_cannot_be_created_is_refused_before_the_work(tmp_path, c
 
 
 def test_an_output_the_system_refuses_is_refused_before_the_estimate(tmp_path, capsys, monkeypatch):
-    """The refusal root never meets (see the next test), made by the OS call the write probe uses; an earlier
-    run's results stay as they were and the estimator never starts."""
+    """A refusal made by the OS call the write probe uses, into a folder holding an earlier run: its results stay as
+    they were and the estimator never starts (the next test meets a real refusal)."""
     import tempfile
 
     seq = write_tiny_sequence(tmp_path / "seq")
@@ -298,17 +298,26 @@ def test_an_output_the_system_refuses_is_refused_before_the_estimate(tmp_path, c
     assert calls == [] and {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders: permission bits cannot refuse it")
 def test_a_read_only_output_is_refused_before_the_work(tmp_path, capsys):
+    """A folder the OS refuses to write into: read-only permission bits, or, for root (whom permission bits do not
+    stop), sysfs, which refuses new files to everyone."""
     seq = write_tiny_sequence(tmp_path / "seq")
-    out = tmp_path / "ro"
-    out.mkdir()
-    out.chmod(0o555)
+    if os.geteuid() != 0:
+        out = tmp_path / "ro"
+        out.mkdir()
+        out.chmod(0o555)
+    elif Path("/sys/kernel").is_dir():
+        out = Path("/sys/kernel")
+    else:
+        pytest.skip("running as root without sysfs: no folder refuses root's writes")
+    before = sorted(p.name for p in out.iterdir())
     try:
         code, _, err = run_cli(["run", "--mode", "imu", "--sequence", str(seq), "--out", str(out)], capsys)
     finally:
-        out.chmod(0o755)
-    assert code == 2 and f"error: {out}: cannot write here (Permission denied)" in err and list(out.iterdir()) == []
+        if out.is_relative_to(tmp_path):
+            out.chmod(0o755)
+    assert code == 2 and f"error: {out}: cannot write here (Permission denied)" in err, err
+    assert sorted(p.name for p in out.iterdir()) == before
 
 
 def test_image_faults_name_the_csv_line_and_the_png_and_clear_an_earlier_graph_run(tmp_path, capsys):

@@ -2,6 +2,7 @@
 augmentation."""
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -66,7 +67,6 @@ def test_highpass_lets_phase_correlation_see_a_shift_the_static_pattern_hides():
     """A 5 px pan of a corridor-like scene (flat walls, few edges, 0.5-0.8 K) behind a static pattern
     (vignetting, column stripes, 1-count pixel offsets, a few dead and hot pixels): per_frame frames match the
     pattern (shift ~0), highpass frames match the scene (shift ~5 px)."""
-    cv2 = pytest.importorskip("cv2")
     rng = np.random.default_rng(2)
     yy, xx = np.mgrid[0:96, 0:128]
     r2 = ((xx - 64) ** 2 + (yy - 48) ** 2) / (64**2 + 48**2)
