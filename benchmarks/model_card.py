@@ -33,7 +33,8 @@ def header(model: Path, run: Path | None) -> list[str]:
     cfg, _, norm = load_bundle(model)
     info = model_info(cfg.model)
     rev_file = run / "git_revision.txt" if run else None
-    revision = "`, `".join(rev_file.read_text().split("\n")).strip("`, ") if rev_file and rev_file.is_file() else "?"
+    lines = rev_file.read_text().splitlines() if rev_file and rev_file.is_file() else ["?"]
+    revision = ", ".join(f"`{line}`" for line in lines)
     files = [f"`{p.name}` ({_mb(p)})" for p in sorted(model.glob("*.safetensors"))]
     return [
         f"# DeepTIO {cfg.model.preset} ({cfg.model.variant})",
@@ -46,7 +47,7 @@ def header(model: Path, run: Path | None) -> list[str]:
         f"| pairs | target {cfg.data.target_fps:g} pairs/s (stride = round(camera rate / target)) |",
         f"| parameters | {info['params']:,}; {info['gflop_per_frame']:.3f} GFLOP per pair; imu_skip "
         f"{cfg.model.imu_skip} |",
-        f"| code | training run at git revision `{revision}` (one per invocation of the run) |",
+        f"| code | training run at git revision {revision} (one per invocation of the run) |",
         "",
     ]
 

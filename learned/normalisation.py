@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import cv2
 import numpy as np
@@ -32,7 +32,7 @@ from hybrid_tio.core import atomic
 from hybrid_tio.core.errors import DataError
 
 ThermalMode = Literal["global", "per_frame", "highpass"]
-THERMAL_MODES: tuple[str, ...] = ("global", "per_frame", "highpass")
+THERMAL_MODES: tuple[str, ...] = get_args(ThermalMode)
 PER_FRAME_MIN_SCALE = 2.0
 """Floor of a frame's robust scale, counts (the temporal noise is about 2 counts)."""
 PER_FRAME_CLIP = 8.0

@@ -632,9 +632,10 @@ class Run:
         if model.imu_skip is not None:
             if stage == "odometry":  # the prior is fitted once, then carried by the weights into finetune
                 fit = fit_imu_skip(model.imu_skip, self.dataset("train", False), self.norm)
-                print(f"imu prior (trimmed ridge on the training split): t {fit['t_rmse_m']:.4f} m, "
-                      f"r {fit['r_rmse_deg']:.3f} deg per pair on {100 * fit['inliers']:.1f} % of the pairs",
-                      flush=True)
+                if self.d.main:
+                    print(f"imu prior (trimmed ridge on the training split): t {fit['t_rmse_m']:.4f} m, "
+                          f"r {fit['r_rmse_deg']:.3f} deg per pair on {100 * fit['inliers']:.1f} % of the pairs",
+                          flush=True)
             _freeze(model.imu_skip, True)
         params = [p for p in model.parameters() if p.requires_grad]
         ddp = self._wrap(model)
