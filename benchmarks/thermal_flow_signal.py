@@ -15,6 +15,7 @@ pairs within 2 px, median |predicted| (px). Train/validation sequences only when
 from __future__ import annotations
 
 import argparse
+import itertools
 from pathlib import Path
 
 import cv2
@@ -40,18 +41,16 @@ def found_shift(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([dx, dy])
 
 
-def sequence_shifts(seq: Sequence, stride: int, norm: Normalisation) -> tuple[np.ndarray, np.ndarray]:
-    """(found, predicted) shifts (N, 2) px of the pairs (i, i + stride) of one sequence."""
+def chain(seq: Sequence, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """Raw counts (N + 1, H, W) of the frames 0, stride, 2 stride, ... that ground truth covers, each read once,
+    and the predicted shifts (N, 2) px of their N consecutive pairs."""
     gt = seq.groundtruth_or_raise()
     t = ns_to_s(seq.thermal.stamps_ns)
-    idx = np.flatnonzero((t >= gt.stamps_s[0]) & (t <= gt.stamps_s[-1]))
-    i0, i1 = idx[:-stride:stride], idx[stride::stride]
+    idx = np.flatnonzero((t >= gt.stamps_s[0]) & (t <= gt.stamps_s[-1]))[::stride]
     cam = seq.sensors.thermal
-    T = camera_relative_poses(gt, t[i0], t[i1], cam.T_body_sensor)
+    T = camera_relative_poses(gt, t[idx[:-1]], t[idx[1:]], cam.T_body_sensor)
     pred = np.stack([predicted_shift(cam.K, Ti[:3, :3]) for Ti in T])
-    found = np.stack([found_shift(norm.thermal(seq.thermal.load(a)), norm.thermal(seq.thermal.load(b)))
-                      for a, b in zip(i0, i1)])
-    return found, pred
+    return np.stack([seq.thermal.load(int(i)) for i in idx]), pred
 
 
 def main() -> None:
@@ -60,18 +59,23 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=3, help="frames between the two frames of a pair")
     a = ap.parse_args()
     seqs = [Sequence.open(p) for p in a.sequences]
+    chains = [chain(s, a.stride) for s in seqs]
+    pred = np.concatenate([p for _, p in chains])
+    # global statistics of these sequences' first frames (only the global mode uses them)
+    first = np.stack([c[0].astype(np.float64) for c, _ in chains])
     print("| mode | pairs | corr(dx) | median abs error (px) | within 2 px | median abs predicted (px) |")
     print("|---|---:|---:|---:|---:|---:|")
     for mode in THERMAL_MODES:
-        # global statistics of these sequences' first frames (only the global mode uses them)
-        first = np.stack([s.thermal.load(0).astype(np.float64) for s in seqs])
         norm = Normalisation(float(first.mean()), float(max(first.std(), 1.0)), [0.0] * 3, [1.0] * 3,
                              [0.0] * 7, [1.0] * 7, mode)
-        found, pred = zip(*(sequence_shifts(s, a.stride, norm) for s in seqs))
-        f, p = np.concatenate(found), np.concatenate(pred)
-        err = np.abs(f[:, 0] - p[:, 0])
-        print(f"| {mode} | {len(f)} | {np.corrcoef(f[:, 0], p[:, 0])[0, 1]:.3f} | {np.median(err):.2f} "
-              f"| {np.mean(err < 2.0):.3f} | {np.median(np.abs(p[:, 0])):.2f} |")
+        found = []
+        for counts, _ in chains:
+            frames = norm.thermal(counts)
+            found += [found_shift(x, y) for x, y in itertools.pairwise(frames)]
+        f = np.stack(found)
+        err = np.abs(f[:, 0] - pred[:, 0])
+        print(f"| {mode} | {len(f)} | {np.corrcoef(f[:, 0], pred[:, 0])[0, 1]:.3f} | {np.median(err):.2f} "
+              f"| {np.mean(err < 2.0):.3f} | {np.median(np.abs(pred[:, 0])):.2f} |")
 
 
 if __name__ == "__main__":
