@@ -64,8 +64,9 @@ def measurement_source(seq: Sequence, opts: RunOptions,
     except ImportError as exc:
         raise EstimationError(f"graph mode without --measurements or --oracle needs the network "
                               f"(hybrid_tio.learned.inference), which cannot be imported: {exc}") from None
-    # the network runs with its own defaults: the graph's --set keys belong to GraphConfig, not to InferenceConfig
-    out = inference.estimate_end2end(seq, dataclasses.replace(opts, params={}))
+    # the network runs with its own defaults: the graph's --set keys belong to GraphConfig, not to InferenceConfig;
+    # its IMU is already on the clock the graph chose (estimate_graph), so it is not shifted again
+    out = inference.estimate_end2end(seq, dataclasses.replace(opts, params={"clock.offset": "none"}))
     inflation = float(out.info.get("cov_calibration", {}).get("graph_scale", 1.0))
     return list(out.measurements or []), [], str(opts.model or inference.DEFAULT_MODEL), inflation
 

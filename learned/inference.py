@@ -6,6 +6,10 @@ through the whole sequence. Each pair's camera motion ``T_c(k-1)^-1 T_c(k)`` and
 ``T_body_cam T_c T_body_cam^-1`` and its covariance in GTSAM's tangent space at that motion
 ([rotation, translation]), through ``hybrid_tio.core.conventions``.
 
+The IMU is first moved onto the camera clock (``InferenceConfig.clock``: by default the image-based offset
+estimate every mode shares, ``factors.clock.on_camera_clock``), so the network's IMU window is the one of its
+image pair on a misaligned sequence; the applied offset is in ``run.json`` and the ``time_offset`` event.
+
 Start pose (no ground truth is used): position 0, yaw 0, roll and pitch from the mean of the
 accelerometer over the first 0.2 s from the first network frame (``gravity_aligned_rotation``).
 The trajectory holds the body pose at every network frame.
@@ -23,6 +27,7 @@ from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
+from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.learned.bundle import cov_scale_for, load_bundle
 from hybrid_tio.learned.covariance import label_cov_to_gtsam
 from hybrid_tio.learned.dataset import Cut, PairDataset, frame_stride
@@ -45,6 +50,8 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
         raise DataError(seq.root / "sequence.yaml",
                         f"{'rgb' if teacher else 'thermal'} images are {cam.width}x{cam.height} px but model "
                         f"{folder} takes {cfg.model.width}x{cfg.model.height} px")
+    clock = on_camera_clock(seq, run_cfg.clock)
+    seq = clock.seq
     fast = run_cfg.fast
     net = FastModel(model) if fast else model
     ds = PairDataset([seq], cfg.model.width, cfg.model.height, cfg.model.imu_samples, cfg.data, need_rgb=teacher)
@@ -88,8 +95,8 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
     info = {"model": str(folder), "frames": int(len(chain)), "stride": stride,
             "pair_rate_hz": float(seq.sensors.thermal.rate_hz / stride), "fast_path": bool(fast),
             "bf16": bool(fast and net.bf16), "cov_scale": scale, "cov_calibration": calib,
-            "variant": cfg.model.variant}
-    return EstimatorOutput(trajectory=traj, measurements=meas, info=info, config=run_cfg)
+            "variant": cfg.model.variant, **clock.info()}
+    return EstimatorOutput(trajectory=traj, measurements=meas, events=[clock.event], info=info, config=run_cfg)
 
 
 def estimate_end2end(seq: Sequence, opts: RunOptions) -> EstimatorOutput:

@@ -6,10 +6,11 @@ the choices made at inference time, on top of it. The runner records the tree as
 ``run.json`` beside it."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from hybrid_tio.core.config_tree import positive, require, with_overrides
+from hybrid_tio.factors.baseline_config import ClockConfig
 
 
 @dataclass
@@ -26,6 +27,9 @@ class InferenceConfig:
     """Pairs per network call (the encoders batch over them; the LSTM state flows across calls)."""
     start_window_s: float = 0.2
     """Accelerometer averaging window for the start attitude (roll and pitch), s from the first network frame."""
+    clock: ClockConfig = field(default_factory=ClockConfig)
+    """Camera-IMU clock offset applied before the network reads its IMU windows (``factors/clock.py``, the
+    estimate every mode shares): on a misaligned sequence the network then sees the IMU of its image pair."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""

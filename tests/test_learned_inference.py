@@ -128,6 +128,39 @@ def test_chunking_does_not_change_the_estimate(bundle, seq_path, tmp_path):
         np.testing.assert_allclose(a.cov, b.cov, rtol=1e-5, atol=1e-12)
 
 
+@pytest.mark.parametrize("mode", ["end2end", "vinet"])
+def test_the_network_reads_the_imu_on_the_camera_clock(mode, bundle, seq_path, tmp_path, monkeypatch):
+    """``clock.offset`` moves the IMU before the network's windows are cut: the dataset sees the recorded stamps
+    less the offset, and run.json and the ``time_offset`` event say what was applied."""
+    from hybrid_tio.learned import inference
+
+    seen: list[np.ndarray] = []
+
+    class Recording(inference.PairDataset):
+        def __init__(self, seqs, *args, **kwargs):
+            seen.append(seqs[0].imu.stamps_ns.copy())
+            super().__init__(seqs, *args, **kwargs)
+
+    monkeypatch.setattr(inference, "PairDataset", Recording)
+    recorded = Sequence.open(seq_path).imu.stamps_ns
+    for offset, out in ((0.25, tmp_path / "shifted"), ("none", tmp_path / "raw")):
+        rec = run(mode, seq_path, out, RunOptions(model=bundle, params={"clock.offset": str(offset)}))
+        ev = next(e for e in rec["events"] if e["type"] == "time_offset")
+        applied = 0.0 if offset == "none" else offset
+        assert rec["time_offset_s"] == applied and rec["time_offset_observable"] is None
+        assert ev["offset_s"] == applied and ev["mode"] == ("none" if applied == 0 else "fixed")
+        np.testing.assert_array_equal(seen[-1], recorded - int(round(applied * 1e9)))
+
+
+def test_the_default_clock_is_the_shared_image_estimate(bundle, seq_path, tmp_path):
+    """``auto`` (the default) asks ``factors.clock`` as every baseline does, and records its verdict."""
+    rec = run("end2end", seq_path, tmp_path, RunOptions(model=bundle))
+    ev = next(e for e in rec["events"] if e["type"] == "time_offset")
+    assert ev["mode"] == "estimate" and ev["source"] == "images"
+    assert rec["time_offset_observable"] == ev["observable"]
+    assert rec["time_offset_s"] == ev["offset_s"]
+
+
 def test_unknown_or_bad_inference_setting_is_a_config_error_naming_it(seq_path, tmp_path, capsys):
     for bad, named in (("bogus=1", "bogus"), ("stride=0", "stride"), ("chunk_pairs=0", "chunk_pairs")):
         code, _, err = run_cli(["run", "--mode", "end2end", "--sequence", str(seq_path), "--out", str(tmp_path / "o"),

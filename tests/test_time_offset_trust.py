@@ -31,6 +31,7 @@ def imu_clock_network(recorded: Sequence):
     """A stand-in for the network: exact relative poses of the motion on the clock of the IMU it was fed
     (the recorded clock, unless graph mode shifted the IMU before calling it)."""
     def network(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
+        assert opts.params == {"clock.offset": "none"}  # graph mode has moved the IMU already: not twice
         shifted_ns = int(recorded.imu.stamps_ns[0]) - int(seq.imu.stamps_ns[0])
         d = int(round(OFFSET_S * 1e9)) - shifted_ns  # the IMU clock's lead over the camera's, as fed
         meas = oracle_relative_poses(seq.groundtruth, seq.thermal.stamps_ns - d, 1e-4, 1e-3, np.random.default_rng(0))
