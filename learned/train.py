@@ -21,6 +21,7 @@ averages the gradients (gloo on CPU, nccl on GPU); rank 0 writes the files.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import subprocess
 import time
@@ -42,6 +43,8 @@ from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.factors.baseline_config import ClockConfig
+from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.learned import augment, checkpoint, normalisation
 from hybrid_tio.learned.augment import ImuAugmentConfig
 from hybrid_tio.learned.bundle import BundleConfig, save_bundle
@@ -130,6 +133,12 @@ class TrainConfig:
     """Validation cuts per epoch, evenly spread over the split (0 = all); recalibration uses them all."""
     seed: int = 0
     """Seed of initialisation, cut order and dropout."""
+    imu_clock: Literal["camera", "recorded"] = "camera"
+    """Clock of the training and validation IMU streams. camera: moved by the image-based offset estimate every
+    mode shares (``factors.clock.on_camera_clock``), as ``run --mode end2end`` does before the network reads it,
+    so a misaligned sequence trains on the IMU of its image pairs (``imu_augment`` still shifts some cuts; the
+    offsets applied are in ``imu_clock.json``); recorded: the IMU as recorded (the models trained before this
+    field)."""
     package_from: Literal["finetune", "odometry"] = "finetune"
     """Stage whose weights ``model/`` packages: ``finetune`` (the paper's schedule), or ``odometry`` where the
     validation rows of ``metrics.csv`` show the fine-tuning worsened the pose errors (``--resume`` re-packages a
@@ -318,10 +327,10 @@ class Run:
         if not splits["val"]:  # early stopping, the checkpoint choice and recalibration need held-out data
             raise DataError(Path(data_root) / "manifest.yaml", "the validation split is empty (a training split "
                             "is no stand-in: recalibrating on it would fit the covariance to data the model saw)")
-        self.train_seqs = [Sequence.open(p) for p in splits["train"]]
-        self.val_seqs = [Sequence.open(p) for p in splits["val"]]
         self.out.mkdir(parents=True, exist_ok=True)
         self._record_config()
+        self.train_seqs, self.val_seqs = (self._on_training_clock([Sequence.open(p) for p in splits[split]])
+                                          for split in ("train", "val"))
         self._datasets: dict[tuple[str, bool], PairDataset] = {}
         self.norm = self._normalisation()
 
@@ -337,6 +346,18 @@ class Run:
             rev = self.out / "git_revision.txt"
             earlier = rev.read_text() if self.resume and rev.is_file() else ""
             atomic.write_text(rev, earlier + git_revision() + (" (resumed)" if earlier else "") + "\n")
+
+    def _on_training_clock(self, seqs: list[Sequence]) -> list[Sequence]:
+        """``seqs`` with their IMU on ``cfg.imu_clock``; the applied offsets (s) are merged into ``imu_clock.json``."""
+        if self.cfg.imu_clock == "recorded":
+            return seqs
+        moved = [on_camera_clock(s, ClockConfig()) for s in seqs]
+        if self.d.main:
+            path = self.out / "imu_clock.json"
+            record = json.loads(path.read_text()) if path.is_file() else {}
+            record.update({c.seq.name: {"offset_s": c.offset_s, "observable": c.observable} for c in moved})
+            atomic.write_text(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+        return [c.seq for c in moved]
 
     def dataset(self, split: str, rgb: bool) -> PairDataset:
         key = (split, rgb)

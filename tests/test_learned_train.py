@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 from pathlib import Path
 
@@ -224,3 +225,25 @@ def test_imu_prior_is_fitted_on_the_training_split_then_frozen(suite, tmp_path):
         torch.testing.assert_close(o[k], getattr(skip, k.split(".")[1]).detach(), rtol=1e-5, atol=1e-6)
         assert torch.equal(o[k], f[k]) and torch.equal(f[k], w[k])  # frozen through finetune and packaging
     assert not torch.equal(o["skip_gate.weight"], torch.zeros_like(o["skip_gate.weight"]))  # the gate trains
+
+
+@pytest.mark.parametrize("clock", ["camera", "recorded"])
+def test_training_reads_the_imu_on_the_clock_it_is_told(clock, suite, tmp_path, monkeypatch):
+    """``imu_clock=camera`` moves every train and validation IMU by the shared image estimate (here a stand-in
+    that finds 0.3 s), as end2end does at inference, and records it; ``recorded`` leaves the IMU alone."""
+    from hybrid_tio.core.sequence import Sequence
+    from hybrid_tio.factors import clock as clock_module
+    from hybrid_tio.factors.time_offset import OffsetEstimate
+
+    monkeypatch.setattr(clock_module, "camera_clock_offset", lambda seq, cfg: OffsetEstimate(0.3, True, 2.0, 1e3, 50))
+    cfg = dataclasses.replace(tiny_train_config(), imu_clock=clock)
+    run = Run(cfg, suite, tmp_path, resume=False, progress=False)
+    shift = 300_000_000 if clock == "camera" else 0
+    for seq in run.train_seqs + run.val_seqs:
+        recorded = Sequence.open(seq.root).imu.stamps_ns
+        assert (seq.imu.stamps_ns == recorded - shift).all()
+    record = tmp_path / "imu_clock.json"
+    if clock == "camera":
+        assert json.loads(record.read_text()) == {n: {"offset_s": 0.3, "observable": True} for n in ("a", "b", "c")}
+    else:
+        assert not record.exists()
