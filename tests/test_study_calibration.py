@@ -37,12 +37,17 @@ def fake_end2end(seq, opts):
     return EstimatorOutput(seq.groundtruth, measurements=_fake_measurements(seq))
 
 
+ERROR_SCALE = {"handheld": 2.0, "robot": 0.5}
+"""The stand-in network's error covariance over its reported one, per platform: overconfident on foot,
+conservative on wheels."""
+
+
 def _fake_measurements(seq):
     rng = np.random.default_rng(zlib.crc32(seq.name.encode()))
     gt = seq.groundtruth
     t_ns = np.round(gt.stamps_s * 1e9).astype(np.int64)
     meas = []
-    for k, xi in enumerate(_draw(rng, 2 * SIGMA, len(gt) - 1)):
+    for k, xi in enumerate(_draw(rng, ERROR_SCALE[seq.platform] * SIGMA, len(gt) - 1)):
         T = np.linalg.inv(gt.poses[k]) @ gt.poses[k + 1] @ np.linalg.inv(se3_exp(xi))
         meas.append(RelativePose(int(t_ns[k]), int(t_ns[k + 1]), T, SIGMA))
         if k + 2 < len(gt):  # overlapping two-frame pairs: must not enter the ANEES
@@ -66,12 +71,12 @@ def fake_graph(seq, opts):
                                                  np.repeat(np.eye(3)[None], len(gt), 0)))
 
 
-def _sequence(root, name, tags):
+def _sequence(root, name, tags, platform="handheld"):
     sensors = Sensors(thermal=CameraSensor(rate_hz=20.0, width=8, height=6, intrinsics=[5.0, 5.0, 4.0, 3.0],
                                            radiometry=Radiometry()),
                       imu=ImuSensor(rate_hz=100.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5,
                                     accel_noise_density=1e-3, accel_random_walk=1e-4))
-    w = SequenceWriter(root, name=name, platform="handheld", sensors=sensors)
+    w = SequenceWriter(root, name=name, platform=platform, sensors=sensors)
     t = 1.0 + 0.05 * np.arange(101)
     for ti in t[:2]:
         w.add_frame("thermal", int(round(ti * 1e9)), np.full((6, 8), 16000, np.uint16))
@@ -138,6 +143,39 @@ def test_study_detects_fixes_and_caches(data, tmp_path, monkeypatch):
     assert CALLS == {"end2end": 8, "graph": 4}
 
 
+def test_each_platform_gets_its_own_fit_where_one_pooled_scale_fits_neither(data, tmp_path, monkeypatch):
+    """Hand-held errors are 2x the reported covariance, robot ones 0.5x: the pooled scale (about 1.25) leaves
+    both off, the scale fitted on each platform's own validation sequence puts both on target."""
+    monkeypatch.setattr(study_cache, "code_revision", lambda: "rev1")
+    _sequence(data / "val" / "r1", "r1", [], platform="robot")
+    _sequence(data / "test" / "r2", "r2", [], platform="robot")
+    out = tmp_path / "out"
+    res = sc.run_study(data, None, out, sc.CalibrationStudyConfig(fused=False))
+    rows = res["measurements"]["per_platform"]
+    assert sorted(rows) == ["handheld", "robot"]
+    assert rows["handheld"]["test_raw"]["n"] == 200 and rows["robot"]["test_raw"]["n"] == 100
+    for platform, want in (("handheld", 2.0), ("robot", 0.5)):
+        row = rows[platform]
+        assert row["fit"]["params"][0] == pytest.approx(want, rel=0.2)
+        assert row["test_raw"]["anees_over_d"] == pytest.approx(want, rel=0.2)
+        assert row["goal"]["met"] and 0.8 <= row["test_recalibrated"]["anees_over_d"] <= 1.25
+        lo, hi = row["test_recalibrated"]["anees_bounds"]
+        assert lo < 6 < hi
+    md = (out / "calibration.md").read_text()
+    assert "## Per platform" in md and "- **robot: goal met**" in md and "| robot, test, raw | 100 |" in md
+    for png in ("reliability_handheld.png", "reliability_robot.png", "z_robot_raw.png", "z_robot_scale.png"):
+        assert (out / "plots" / png).stat().st_size > 5000
+
+
+def test_a_platform_missing_from_validation_gets_no_fit(data, tmp_path, monkeypatch):
+    monkeypatch.setattr(study_cache, "code_revision", lambda: "rev1")
+    _sequence(data / "test" / "r2", "r2", [], platform="robot")
+    res = sc.run_study(data, None, tmp_path / "o", sc.CalibrationStudyConfig(fused=False, plots=False))
+    row = res["measurements"]["per_platform"]["robot"]
+    assert row["fit"] is None and row["test_recalibrated"] is None and not row["goal"]["met"]
+    assert "**robot: no fit**" in (tmp_path / "o" / "calibration.md").read_text()
+
+
 def test_oracle_source_runs_the_graph(data, tmp_path, monkeypatch):
     monkeypatch.setattr(study_cache, "code_revision", lambda: "rev1")
     CALLS.update(end2end=0, graph=0)
@@ -168,8 +206,8 @@ def test_analyze_never_fits_on_test():
     rng = np.random.default_rng(0)
     covs = np.repeat(SIGMA[None], 300, 0)
     iv = np.stack([np.arange(300), np.arange(1, 301)], 1)
-    val = sc.SequenceSamples("v", _draw(rng, SIGMA, 300), covs, iv, np.arange(300))
-    test = sc.SequenceSamples("t", _draw(rng, 4 * SIGMA, 300), covs, iv, np.arange(300))
+    val = sc.SequenceSamples("v", _draw(rng, SIGMA, 300), covs, iv, np.arange(300), "handheld")
+    test = sc.SequenceSamples("t", _draw(rng, 4 * SIGMA, 300), covs, iv, np.arange(300), "handheld")
     res, fits = sc.analyze([val], [test], sc.CalibrationStudyConfig(kinds=["scale"]))
     assert fits["scale"].params[0] == pytest.approx(cal.nees(val.errors, covs).mean() / 6)
     assert 0.85 < fits["scale"].params[0] < 1.15  # fitted on the calibrated validation split ...

@@ -82,6 +82,8 @@ class SequenceSamples:
     covs: np.ndarray
     intervals_ns: np.ndarray
     independent: np.ndarray
+    platform: str
+    """``sequence.yaml``'s platform (handheld, robot): the per-platform part of the study groups by it."""
     skipped: list[str] = field(default_factory=list)
 
     @property
@@ -93,11 +95,11 @@ class SequenceSamples:
         return self.covs[self.independent]
 
 
-def samples_from(name: str, meas: list[RelativePose], gt, skipped: list[str] | None = None) -> SequenceSamples:
-    """Errors of ``meas`` against the ground-truth trajectory ``gt`` and their independent subset."""
-    e, c, iv = cal.measurement_errors(meas, gt)
+def samples_from(seq: Sequence, meas: list[RelativePose], skipped: list[str] | None = None) -> SequenceSamples:
+    """Errors of ``meas`` against ``seq``'s ground truth and their independent subset."""
+    e, c, iv = cal.measurement_errors(meas, seq.groundtruth_or_raise())
     ind = cal.non_overlapping(iv) if len(iv) else np.zeros(0, dtype=np.int64)
-    return SequenceSamples(name, e, c, iv, ind, list(skipped or []))
+    return SequenceSamples(seq.name, e, c, iv, ind, seq.platform, list(skipped or []))
 
 
 def _stack(samples: list[SequenceSamples]) -> tuple[np.ndarray, np.ndarray]:
@@ -153,7 +155,31 @@ def analyze(val: list[SequenceSamples], test: list[SequenceSamples],
                                            cfg.primary: summ(s.ind_errors, prim.apply(s.ind_covs))}
     out["goal"] = {"raw": goal_check(out["test_raw"], cfg),
                    cfg.primary: goal_check(out["test_recalibrated"][cfg.primary], cfg)}
+    out["per_platform"] = per_platform(val, test, cfg)
     return out, fits
+
+
+def per_platform(val: list[SequenceSamples], test: list[SequenceSamples], cfg: CalibrationStudyConfig) -> dict:
+    """Per platform of the test split: the validation and test summaries, the primary recalibration fitted on
+    that platform's validation samples alone (as the model bundle stores one per platform), the test split under
+    it and its goal check. A platform without 2 independent validation samples gets no fit (``fit`` None): the
+    validation split must hold enough of every platform."""
+    summ = lambda e, c: cal.summarize(e, c, cfg.confidence, cfg.reliability_bins)  # noqa: E731
+    out: dict = {}
+    for platform in sorted({s.platform for s in test}):
+        ve, vc = _stack([s for s in val if s.platform == platform])
+        te, tc = _stack([s for s in test if s.platform == platform])
+        if len(te) == 0:
+            continue
+        row: dict = {"val_raw": summ(ve, vc), "test_raw": summ(te, tc), "fit": None, "test_recalibrated": None,
+                     "goal": goal_check({}, cfg)}
+        if len(ve) >= 2:
+            fit = cal.fit_recalibration(ve, vc, cfg.primary)  # type: ignore[arg-type]
+            row["fit"] = fit.to_dict()
+            row["test_recalibrated"] = summ(te, fit.apply(tc))
+            row["goal"] = goal_check(row["test_recalibrated"], cfg)
+        out[platform] = row
+    return out
 
 
 def fused_nees(est, gt, stamps_s: np.ndarray, pose_covs: np.ndarray, align: str = "yaw") -> dict:
@@ -218,14 +244,15 @@ def _source_task(job: tuple[Path, str, CalibrationStudyConfig, Path | None, Path
                  ) -> tuple[SequenceSamples | None, int, str | None]:
     """One sequence's (cached) measurement run: its samples and cache hit, or None and the failure note."""
     path, name, cfg, model, rdir = job
-    gt = Sequence.open(path).groundtruth_or_raise()
+    seq = Sequence.open(path)
+    seq.groundtruth_or_raise()
     mode, opts = _source(cfg, model, name)
     try:
         _, hit = cached_run(mode, path, rdir, opts)
     except Exception as exc:  # an estimator failure is a finding of the study, not a crash
         return None, 0, f"{mode} failed on {name}: {exc}"
     meas, skipped = read_measurements(rdir / "measurements.csv")
-    return samples_from(name, meas, gt, skipped), int(hit), None
+    return samples_from(seq, meas, skipped), int(hit), None
 
 
 def _fused_task(job: tuple[Path, Path, Path | None, cal.Recalibration, CalibrationStudyConfig],
@@ -347,6 +374,8 @@ def _write_plots(result: dict, test: list[SequenceSamples], fits: dict[str, cal.
     prim = fits[cfg.primary].apply(tc)
     z_prim = plots.z_histogram_figure(cal.per_axis_z(te, prim), cal.AXES, f"Per-axis z, test split, {cfg.primary}")
     plots.save_png(z_prim, plot_dir / f"z_test_{cfg.primary}.png")
+    for platform, row in m["per_platform"].items():
+        _platform_plots(platform, row, [s for s in test if s.platform == platform], cfg, plot_dir)
     for name, variants in result["fused"].items():
         for variant, f in variants.items():
             if not f.get("n"):
@@ -355,6 +384,25 @@ def _write_plots(result: dict, test: list[SequenceSamples], fits: dict[str, cal.
                 fig = plots.nees_time_figure(np.array(f["t_s"]), np.array(f[block]["nees"]), sl.stop - sl.start,
                                              f"Fused {block} NEES, {name} ({variant})")
                 plots.save_png(fig, plot_dir / _fused_plot_name(name, variant, block))
+
+
+def _platform_plots(platform: str, row: dict, test: list[SequenceSamples], cfg: CalibrationStudyConfig,
+                    plot_dir: Path) -> None:
+    """One platform's reliability diagram (raw and fitted on its validation samples) and per-axis z histograms."""
+    curves = {"raw": row["test_raw"]["reliability"]}
+    if row["test_recalibrated"] is not None:
+        curves[f"{cfg.primary} ({platform} val)"] = row["test_recalibrated"]["reliability"]
+    arrays = {k: (np.array(c["p"]), np.array(c["empirical"])) for k, c in curves.items()}
+    plots.save_png(plots.reliability_figure(arrays, f"Reliability, test split, {platform} (NEES, d = 6)"),
+                   plot_dir / f"reliability_{platform}.png")
+    te, tc = _stack(test)
+    variants = {"raw": tc}
+    if row["fit"] is not None:
+        variants[cfg.primary] = cal.Recalibration.from_dict(row["fit"]).apply(tc)
+    for variant, covs in variants.items():
+        plots.save_png(plots.z_histogram_figure(cal.per_axis_z(te, covs), cal.AXES,
+                                                f"Per-axis z, test split, {platform}, {variant}"),
+                       plot_dir / f"z_{platform}_{variant}.png")
 
 
 def _fused_plot_name(name: str, variant: str, block: str) -> str:
@@ -382,6 +430,30 @@ def _row(label: str, s: dict) -> str:
     return (f"| {label} | {s['n']} | {s['anees_over_d']:.3f} | [{lo / d:.3f}, {hi / d:.3f}] | {c['0.68']:.3f} | "
             f"{c['0.95']:.3f} | {c['0.99']:.3f} | {s['miscalibration_area']:.3f} | "
             f"{bs['rot_rad']:.2e} / {bs['trans_m']:.2e} |")
+
+
+def _platform_markdown(rows: dict, cfg: CalibrationStudyConfig, head: str) -> list[str]:
+    """The per-platform section: summaries with the chi-square bounds, each platform's own fit and verdict."""
+    if not rows:
+        return []
+    lines = ["## Per platform (recalibration fitted on the platform's own validation samples)", "",
+             head.replace("| samples |", "| platform |")]
+    verdicts = []
+    for platform, row in rows.items():
+        lines += [_row(f"{platform}, validation, raw", row["val_raw"]), _row(f"{platform}, test, raw", row["test_raw"])]
+        if row["fit"] is None:
+            verdicts.append(f"- **{platform}: no fit**, fewer than 2 independent validation samples of this platform.")
+            continue
+        s = row["test_recalibrated"]
+        lines.append(_row(f"{platform}, test, {cfg.primary} {json.dumps(row['fit']['params'])}", s))
+        verdicts.append(f"- **{platform}: goal {'met' if row['goal']['met'] else 'NOT met'}**, ANEES/d = "
+                        f"{s['anees_over_d']:.3f}, 95 % coverage = {s['coverage']['0.95']:.3f}.")
+    lines += ["", *verdicts, ""]
+    if cfg.plots:
+        lines += [" ".join(f"![reliability {p}](plots/reliability_{p}.png) ![z {p} raw](plots/z_{p}_raw.png)"
+                           + (f" ![z {p} {cfg.primary}](plots/z_{p}_{cfg.primary}.png)" if r["fit"] else "")
+                           for p, r in rows.items()), ""]
+    return lines
 
 
 def to_markdown(result: dict, cfg: CalibrationStudyConfig) -> str:
@@ -415,6 +487,7 @@ def to_markdown(result: dict, cfg: CalibrationStudyConfig) -> str:
     if cfg.plots:
         lines += ["![reliability](plots/reliability_test.png) ![z raw](plots/z_test_raw.png) "
                   f"![z recalibrated](plots/z_test_{cfg.primary}.png)", ""]
+    lines += _platform_markdown(m["per_platform"], cfg, head)
     if result["fused"]:
         lines += ["## Fused state (graph keyframe marginals vs ground truth)", "",
                   "| sequence | measurements | keyframes | pose ANEES/d | pose cov 95 % | rot ANEES/3 | pos ANEES/3 | "

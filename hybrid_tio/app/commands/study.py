@@ -52,6 +52,12 @@ def calibration(data_dir: Path, model_dir: Path | None, out: Path, val_split: st
     click.echo(f"test ANEES/d {res['measurements']['test_raw']['anees_over_d']:.3f} raw -> "
                f"{s['anees_over_d']:.3f} {primary}; "
                f"95 % coverage {s['coverage']['0.95']:.3f}; goal {verdict} -> {out / 'calibration.md'}")
+    for platform, row in res["measurements"]["per_platform"].items():
+        fitted = row["test_recalibrated"]
+        click.echo(f"  {platform}: test ANEES/d {row['test_raw']['anees_over_d']:.3f} raw"
+                   + (f" -> {fitted['anees_over_d']:.3f} fitted on its own validation samples, 95 % coverage "
+                      f"{fitted['coverage']['0.95']:.3f}; goal {'met' if row['goal']['met'] else 'NOT met'}"
+                      if fitted else "; no validation samples of this platform, no fit"))
 
 
 @study_group.command("zupt")
