@@ -1,7 +1,9 @@
-"""Choose the image-based time-offset estimator's trust thresholds on training and validation data.
+"""Choose the time-offset estimator's trust thresholds on training and validation data.
 
-For every train/validation sequence of a suite (``manifest.yaml``), the thermal-image rotations
-(``factors.image_rotation``) are computed once; then for crops of several lengths and for extra IMU
+For every train/validation sequence of a suite (``manifest.yaml``), the IMU-free rotations are computed once:
+thermal-image rotations (``factors.image_rotation``, ``--source images``), or wheel-odometry windows on the
+robots (``factors.wheel_rotation``, ``--source wheel``, with ``TimeOffsetConfig.wheel_window_s`` and
+``wheel_sigma_rad``); then for crops of several lengths and for extra IMU
 clock shifts (the recorded IMU stamps moved by ``delta``: true offset = the sequence's + ``delta``)
 the offset is searched with every trust threshold off, and its evidence is recorded: windows turning by
 more than ``turning_rad``, the likelihood gap per window, the total gap, and the error against the truth.
@@ -13,7 +15,7 @@ estimates kept are shown per platform and crop length.
 
 Usage::
 
-    python benchmarks/time_offset_thresholds.py data/suite [--tolerance 0.035] [--json out.json]
+    python benchmarks/time_offset_thresholds.py data/suite [--source images|wheel] [--tolerance 0.035] [--json out.json]
     python benchmarks/time_offset_thresholds.py --sequences TRAIN_SEQ...
 """
 from __future__ import annotations
@@ -32,6 +34,7 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.image_rotation import image_rotations
 from hybrid_tio.factors.time_offset import estimate_time_offset, shift_imu
+from hybrid_tio.factors.wheel_rotation import wheel_rotations
 
 CROPS_S: tuple[float | None, ...] = (8.0, 12.0, 20.0, 40.0, None)
 """Crop lengths, s (None: the whole sequence); short crops stand for short recordings."""
@@ -41,9 +44,20 @@ STARTS = 3
 """Crops of one length per sequence, evenly spread."""
 
 
-def evidence(seq: Sequence, cfg: TimeOffsetConfig) -> list[dict]:
+def rotations(seq: Sequence, cfg: TimeOffsetConfig, source: str) -> list:
+    """The IMU-free rotation windows of ``seq`` from ``source`` (images; wheel: none without wheel odometry)."""
+    if source == "images":
+        return image_rotations(seq.thermal, seq.sensors.thermal)
+    if seq.wheel is None or seq.sensors.wheel is None:
+        return []
+    return wheel_rotations(seq.wheel, seq.sensors.wheel, cfg.wheel_window_s, cfg.wheel_sigma_rad)
+
+
+def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images") -> list[dict]:
     """Offset estimates with all trust thresholds off, for every crop and shift of ``seq``."""
-    rots = image_rotations(seq.thermal, seq.sensors.thermal)
+    rots = rotations(seq, cfg, source)
+    if len(rots) < 3:
+        return []
     truth = float(seq.truth.get("time_offset_imu_s", 0.0))
     open_cfg = dataclasses.replace(cfg, min_separation=0.0, min_separation_per_window=0.0)
     t_end = np.array([m.t1_ns for m in rots]) / NS_PER_S
@@ -94,6 +108,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("suite", type=Path, nargs="?", help="suite folder with manifest.yaml (train + validation used)")
     ap.add_argument("--sequences", type=Path, nargs="*", default=[], help="or: these training sequences")
+    ap.add_argument("--source", choices=("images", "wheel"), default="images",
+                    help="rotations compared with the gyro: thermal images, or wheel odometry (robots)")
     ap.add_argument("--tolerance", type=float, default=0.035,
                     help="largest error of a trusted estimate, s (default: about half a 15 Hz frame interval)")
     ap.add_argument("--margin", type=float, default=1.0, help="multiplier on the gap per window found")
@@ -112,8 +128,8 @@ def main() -> None:
             paths = args.sequences
         if not paths:
             ap.error("give a suite folder or --sequences")
-        rows = [r for path in paths for r in evidence(Sequence.open(path), cfg)]
-    print(f"{len(rows)} estimates from {len(paths)} sequences ({args.suite or 'listed'}), "
+        rows = [r for path in paths for r in evidence(Sequence.open(path), cfg, args.source)]
+    print(f"{len(rows)} estimates ({args.source}) from {len(paths)} sequences ({args.suite or 'listed'}), "
           f"load average {os.getloadavg()[0]:.1f}")
     good = np.array([r["inside"] and abs(r["error_s"]) <= args.tolerance for r in rows])
     for platform in sorted({r["platform"] for r in rows}):

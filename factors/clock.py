@@ -6,14 +6,17 @@ Convention (``docs/format.md``, ``truth.time_offset_imu_s``): recorded IMU stamp
 offset, so the IMU moves onto the camera clock by subtracting it (``time_offset.shift_imu``). The offset is
 seen only through rotation: thermal-image rotations (``image_rotation``, pixels only, so independent of the
 IMU) against the body gyro (``time_offset.estimate_time_offset``); on a robot the image estimate is not
-trusted (``TimeOffsetConfig.images_on_robot``), so there every mode reports it unobservable and applies 0 unless
-the offset is given (``clock.offset`` / ``time_offset.mode fixed``) or, in the graph, an IMU-free source pins it.
+trusted (``TimeOffsetConfig.images_on_robot``), so there the wheel odometry's yaw windows (``wheel_rotation``,
+on the camera clock) take the images' place; a robot without wheels reports it unobservable and applies 0
+unless the offset is given (``clock.offset`` / ``time_offset.mode fixed``) or, in the graph, an IMU-free
+source pins it.
 The foot IMU shares the body IMU's clock unless ``ClockConfig.foot_offset`` gives it its own; wheel odometry is
 on the camera clock already.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 
 from hybrid_tio.core.conventions import ns_to_s
@@ -23,16 +26,22 @@ from hybrid_tio.factors.baseline_config import ClockConfig
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.image_rotation import image_rotations
 from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, shift_imu
+from hybrid_tio.factors.wheel_rotation import wheel_rotations
 
 
-def camera_clock_offset(seq: Sequence, cfg: TimeOffsetConfig) -> OffsetEstimate:
-    """The body IMU's clock offset (s) from thermal-image rotations vs the gyro; ``offset_s`` is 0 and
-    ``observable`` False when the motion does not pin it (too few turns, too little evidence), and on a robot
-    unless ``cfg.images_on_robot`` (the images are not searched, ``used`` is 0): one decision for every mode."""
+def camera_clock_offset(seq: Sequence, cfg: TimeOffsetConfig) -> tuple[OffsetEstimate, str | None]:
+    """The body IMU's clock offset (s) and its source: thermal-image rotations vs the gyro (``images``), or on a
+    robot unless ``cfg.images_on_robot`` its wheel odometry's (``wheel``; source None and ``used`` 0 without
+    wheels). ``offset_s`` is 0 and ``observable`` False when the motion does not pin it (too few turns, too
+    little evidence): one decision for every mode."""
     if seq.platform == "robot" and not cfg.images_on_robot:
-        return OffsetEstimate(0.0, False, 1.0, 0.0, 0)
+        if seq.wheel is None or seq.sensors.wheel is None:
+            return OffsetEstimate(0.0, False, 1.0, 0.0, 0), None
+        wheel_cfg = dataclasses.replace(cfg, min_separation_per_window=cfg.wheel_min_separation_per_window)
+        rotations = wheel_rotations(seq.wheel, seq.sensors.wheel, cfg.wheel_window_s, cfg.wheel_sigma_rad)
+        return estimate_time_offset(rotations, seq.imu, wheel_cfg, min_turning=cfg.wheel_min_turning_windows), "wheel"
     return estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
-                                min_turning=cfg.min_turning_windows)
+                                min_turning=cfg.min_turning_windows), "images"
 
 
 def offset_event(seq: Sequence, offset_s: float, mode: str, est: OffsetEstimate | None = None,
@@ -70,9 +79,9 @@ class CameraClock:
 def on_camera_clock(seq: Sequence, cfg: ClockConfig, estimate: TimeOffsetConfig | None = None) -> CameraClock:
     """``seq`` with its IMU streams on the camera clock per ``cfg.offset`` (``auto``: ``camera_clock_offset``
     with ``estimate`` settings, default the graph's; ``none``: the raw clock; a number: that offset, s)."""
-    est = None
+    est, source = None, None
     if cfg.offset == "auto":
-        est = camera_clock_offset(seq, estimate or TimeOffsetConfig())
+        est, source = camera_clock_offset(seq, estimate or TimeOffsetConfig())
         offset, mode = est.offset_s, "estimate"
     else:
         offset, mode = (0.0, "none") if cfg.offset == "none" else (float(cfg.offset), "fixed")
@@ -83,5 +92,5 @@ def on_camera_clock(seq: Sequence, cfg: ClockConfig, estimate: TimeOffsetConfig 
     out.imu = shift_imu(seq.imu, offset)
     if seq.foot_imu is not None:
         out.foot_imu = shift_imu(seq.foot_imu, foot)
-    ev = offset_event(seq, offset, mode, est, "images" if est is not None else None, foot_offset_s=foot)
+    ev = offset_event(seq, offset, mode, est, source, foot_offset_s=foot)
     return CameraClock(out, offset, foot, None if est is None else est.observable, ev)

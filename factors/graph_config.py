@@ -228,7 +228,8 @@ class TimeOffsetConfig:
     """estimate: from rotations vs gyro; fixed: use ``value_s``."""
     source: Literal["images", "measurements"] = "images"
     """Rotations compared with the gyro. images: global thermal-image shifts
-    (``factors.image_rotation``), independent of the IMU; measurements: the relative poses fed to the
+    (``factors.image_rotation``), independent of the IMU, or on a robot its wheel odometry (``factors.clock``);
+    measurements: the relative poses fed to the
     graph. The network reads the IMU itself, so its rotations follow the IMU clock and hide an offset:
     use measurements only for IMU-free sources (the oracle). When the images leave the offset
     unobservable (no texture, no turns) the oracle's measurements are tried next; the network's never."""
@@ -260,18 +261,35 @@ class TimeOffsetConfig:
     """Trust the image estimate on a robot. Off: of the robot's train and validation estimates passing the
     hand-held thresholds, 5 of 10 were 93-108 ms wrong, and the best robot-only thresholds (a gap of 6.25
     per window) keep 1 of 1196 (a slow planar robot's image shifts are dominated by parallax), so a
-    robot's offset comes from an IMU-free source or is reported unobservable."""
+    robot's offset comes from its wheel odometry (``wheel_*``), another IMU-free source, or is reported
+    unobservable."""
+    wheel_window_s: float = 0.1
+    """Length of the wheel-odometry rotation windows compared with the gyro on a robot
+    (``factors.wheel_rotation``), s."""
+    wheel_sigma_rad: float = 1.0e-3
+    """Per-axis sigma of a wheel window's rotation against the gyro's, rad: wheel yaw-rate noise, gyro noise and
+    gyro bias over ``wheel_window_s`` (the RMS residual per axis at the true offset was 0.4-1.3 mrad on the
+    training robot rb_lab_train_1)."""
+    wheel_min_turning_windows: int = 30
+    """``min_turning_windows`` for the wheel source (robots). With ``wheel_min_separation_per_window`` chosen on
+    the suite's train and validation robots (``benchmarks/time_offset_thresholds.py data/suite --source wheel``:
+    1196 estimates from 23 robots, simulated at d2c7525, cropped to 8-40 s and shifted by -0.7..+1.9 s) as the
+    grid point accepting no error above 35 ms that keeps the most: 630 accepted, median error 1.8 ms, p95 9.2 ms,
+    worst 22.5 ms."""
+    wheel_min_separation_per_window: float = 7.75
+    """``min_separation_per_window`` for the wheel source (robots); see ``wheel_min_turning_windows``."""
     measurements_imu_free: bool = False
     """A ``--measurements`` file's rotations do not come from the IMU (e.g. an oracle's), so they may
     carry the offset when the images do not. Off by default: a network's file follows the IMU clock."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
-        require(self, where, positive(self, "search_s", "coarse_step_s") + [
+        require(self, where, positive(self, "search_s", "coarse_step_s", "wheel_window_s", "wheel_sigma_rad") + [
             ("value_s", math.isfinite(self.value_s), "must be finite"),
             ("coarse_step_s", self.coarse_step_s < self.search_s, "must be < search_s"),
             *((name, getattr(self, name) >= 0, "must be >= 0") for name in
-              ("min_separation", "min_turning_windows", "turning_rad", "min_separation_per_window"))])
+              ("min_separation", "min_turning_windows", "turning_rad", "min_separation_per_window",
+               "wheel_min_turning_windows", "wheel_min_separation_per_window"))])
 
 
 @dataclass

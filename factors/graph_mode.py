@@ -98,22 +98,25 @@ def _nuc_freezes(seq: Sequence, meas: list[RelativePose],
     return meas, events
 
 
-def _time_offset(seq: Sequence, meas: list[RelativePose], from_images: OffsetEstimate | None,
+def _time_offset(seq: Sequence, meas: list[RelativePose], independent: tuple[OffsetEstimate, str | None] | None,
                  cfg: GraphConfig, imu_free: bool) -> tuple[float, RunEvent]:
-    """The camera-IMU offset (s) to apply and its event: fixed, from the images, or from the measurements
-    when the images leave it unobservable and the measurements do not read the IMU (``imu_free``: the
-    oracle). The network's rotations follow the IMU clock, so they always 'find' an offset near 0: a 12 s
-    walk with +1.2 s gave -0.007 s, marked observable; without the images the offset stays unobservable."""
+    """The camera-IMU offset (s) to apply and its event: fixed, the IMU-free sensors' estimate (``independent``:
+    images, or a robot's wheels, with its source), or from the measurements when that leaves it unobservable and
+    the measurements do not read the IMU (``imu_free``: the oracle). The network's rotations follow the IMU clock,
+    so they always 'find' an offset near 0: a 12 s walk with +1.2 s gave -0.007 s, marked observable; without
+    the images the offset stays unobservable."""
     if cfg.time_offset.mode == "fixed":
         return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed")
-    est, used_source = from_images, "images"
+    est, used_source = independent if independent is not None else (None, None)
     if (est is None or not est.observable) and (imu_free or cfg.time_offset.source == "measurements"):
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
+    assert est is not None  # source "images" always gives an independent estimate
     return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source)
 
 
-def _offset_from_images(seq: Sequence, cfg: GraphConfig) -> OffsetEstimate | None:
-    """The offset from thermal-image rotations vs the gyro, when the config asks for it (before the network runs)."""
+def _independent_offset(seq: Sequence, cfg: GraphConfig) -> tuple[OffsetEstimate, str | None] | None:
+    """The offset from the IMU-free sensors (``factors.clock.camera_clock_offset``: thermal images, a robot's
+    wheels) with its source, when the config asks for it (before the network runs)."""
     if cfg.time_offset.mode != "estimate" or cfg.time_offset.source != "images":
         return None
     return camera_clock_offset(seq, cfg.time_offset)
@@ -145,17 +148,17 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     if seq.imu is None or len(seq.imu) < 2:
         raise DataError(seq.root / "imu" / "data.csv", "graph mode needs the body IMU: fewer than 2 samples")
     used = sensors_to_use(seq, cfg.sensors)
-    # The offset from the images comes first, so that the network reads IMU windows of the right time.
-    from_images = _offset_from_images(seq, cfg)
+    # The offset from the IMU-free sensors comes first, so that the network reads IMU windows of the right time.
+    independent = _independent_offset(seq, cfg)
     net_seq = seq
-    if from_images is not None and from_images.observable and opts.measurements is None and opts.oracle is None:
+    if independent is not None and independent[0].observable and opts.measurements is None and opts.oracle is None:
         net_seq = copy.copy(seq)
-        net_seq.imu = shift_imu(seq.imu, from_images.offset_s)
+        net_seq.imu = shift_imu(seq.imu, independent[0].offset_s)
     meas, events, source, inflation = (measurement_source(net_seq, opts, cfg) if "thermal" in used
                                        else ([], [], None, 1.0))
     meas, nuc_events = _nuc_freezes(seq, meas, cfg)
     imu_free = opts.oracle is not None or (opts.measurements is not None and cfg.time_offset.measurements_imu_free)
-    offset, offset_event = _time_offset(seq, meas, from_images, cfg, imu_free=imu_free)
+    offset, offset_event = _time_offset(seq, meas, independent, cfg, imu_free=imu_free)
     events += [*nuc_events, offset_event]
     imu = shift_imu(seq.imu, offset)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None

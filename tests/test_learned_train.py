@@ -235,7 +235,8 @@ def test_training_reads_the_imu_on_the_clock_it_is_told(clock, suite, tmp_path, 
     from hybrid_tio.factors import clock as clock_module
     from hybrid_tio.factors.time_offset import OffsetEstimate
 
-    monkeypatch.setattr(clock_module, "camera_clock_offset", lambda seq, cfg: OffsetEstimate(0.3, True, 2.0, 1e3, 50))
+    found = (OffsetEstimate(0.3, True, 2.0, 1e3, 50), "images")
+    monkeypatch.setattr(clock_module, "camera_clock_offset", lambda seq, cfg: found)
     cfg = dataclasses.replace(tiny_train_config(), imu_clock=clock)
     run = Run(cfg, suite, tmp_path, resume=False, progress=False)
     shift = 300_000_000 if clock == "camera" else 0
