@@ -15,11 +15,14 @@ bound; the bound printed is for the final keyframes of the independent sequences
 By default the graph fuses every sensor the sequence has (wheel odometry on the robot, the foot IMU
 hand-held); ``--set sensors=imu,thermal`` isolates the IMU + oracle estimator. ``--true-offset`` gives it
 the true camera-IMU offset, separating the offset estimate's error from the fusion's consistency.
+``--sequences`` runs on those folders instead (e.g. a suite's validation split, to choose a setting there: the
+fixed seeds above then stay unseen); their true offset is ``truth.time_offset_imu_s``. The ATE (se3-aligned
+RMSE, m) is printed beside the NEES, so that a setting is never chosen for consistency alone.
 
 Usage::
 
     python benchmarks/graph_consistency.py [--oracle 0.005,0.02 | --model models/compact] [--duration 30]
-        [--true-offset] [--set sensors=imu,thermal smoother.lag_s=10]
+        [--true-offset] [--set sensors=imu,thermal smoother.lag_s=10] [--sequences SEQ ...]
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ from hybrid_tio.core.covariance_file import read_covariance_csv
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.calibration import anees_bounds, nees, state_errors
+from hybrid_tio.eval.metrics import evaluate
 
 SEQUENCES: tuple[tuple[str, str, int, float], ...] = (
     ("handheld", "corridor", 9101, 0.0), ("handheld", "office", 9102, 1.2), ("handheld", "lab", 9103, 1.7),
@@ -66,10 +70,12 @@ def consistency(seq_dir: Path, out: Path, opts: RunOptions) -> dict:
     RMS, the offset used."""
     rec = run("graph", seq_dir, out, opts)
     est = read_tum(out / "trajectory.tum")
+    gt = Sequence.open(seq_dir).groundtruth_or_raise()
     stamps, P, _ = read_covariance_csv(out / "covariance.csv")
-    e, idx = state_errors(est, Sequence.open(seq_dir).groundtruth_or_raise(), stamps, "yaw")
+    e, idx = state_errors(est, gt, stamps, "yaw")
     P = P[idx]
-    row: dict = {"keyframes": len(idx), "time_offset_s": rec["time_offset_s"]}
+    row: dict = {"keyframes": len(idx), "time_offset_s": rec["time_offset_s"],
+                 "ate_m": float(evaluate(gt, est, align="se3")["ate_rmse_m"])}
     for name, sl in BLOCKS.items():
         eps = nees(e[:, sl], P[:, sl, sl])
         d = sl.stop - sl.start
@@ -95,6 +101,14 @@ def parse_set(items: list[str]) -> dict:
     return out
 
 
+def _sequences(args: argparse.Namespace) -> list[tuple[Path, float]]:
+    """(folder, true IMU offset s): the folders of ``--sequences``, else the simulated fixed-seed set."""
+    if args.sequences:
+        return [(p, float(Sequence.open(p).truth.get("time_offset_imu_s", 0.0))) for p in args.sequences]
+    return [(simulated(args.work / "sequences", platform, scenario, seed, offset_s, args.duration), offset_s)
+            for platform, scenario, seed, offset_s in SEQUENCES]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--oracle", default="0.005,0.02", help="oracle sigmas 'rot_rad,trans_m'")
@@ -105,15 +119,17 @@ def main() -> None:
     ap.add_argument("--true-offset", action="store_true", help="use the true time offset, do not estimate it")
     ap.add_argument("--only", default=None, help="run only sequences whose name contains this")
     ap.add_argument("--json", type=Path, default=None, help="also write the table as JSON here")
+    ap.add_argument("--sequences", type=Path, nargs="*", default=[],
+                    help="run on these sequence folders instead of the simulated set")
     args = ap.parse_args()
     overrides = parse_set(args.set)
     rows = {}
     source = f"model {args.model}" if args.model else f"oracle {args.oracle}"
     print(f"{source}, overrides {overrides}, true offset {args.true_offset}, "
           f"load average {os.getloadavg()[0]:.1f}")
-    print(f"{'sequence':36s} {'rot':>6s} {'pos':>6s} {'pose':>6s} {'offset err ms':>13s}   z RMS [rx ry rz tx ty tz]")
-    for k, (platform, scenario, seed, offset_s) in enumerate(SEQUENCES):
-        seq_dir = simulated(args.work / "sequences", platform, scenario, seed, offset_s, args.duration)
+    print(f"{'sequence':36s} {'rot':>6s} {'pos':>6s} {'pose':>6s} {'ATE m':>7s} {'offset err ms':>13s}   "
+          "z RMS [rx ry rz tx ty tz]")
+    for k, (seq_dir, offset_s) in enumerate(_sequences(args)):
         if args.only and args.only not in seq_dir.name:
             continue
         params = {"time_offset.mode": "fixed", "time_offset.value_s": offset_s} if args.true_offset else {}
@@ -123,8 +139,8 @@ def main() -> None:
         r = consistency(seq_dir, runs / seq_dir.name, opts)
         r["offset_error_ms"] = 1e3 * (r.pop("time_offset_s") - offset_s)
         rows[seq_dir.name] = r
-        print(f"{seq_dir.name:36s} {r['rot']:6.2f} {r['pos']:6.2f} {r['pose']:6.2f} {r['offset_error_ms']:13.1f}   "
-              f"{r['z_rms']}")
+        print(f"{seq_dir.name:36s} {r['rot']:6.2f} {r['pos']:6.2f} {r['pose']:6.2f} {r['ate_m']:7.3f} "
+              f"{r['offset_error_ms']:13.1f}   {r['z_rms']}")
     if rows:
         lo, hi = anees_bounds(len(rows), 6)
         final = np.mean([r["pose_final"] for r in rows.values()]) / 6
