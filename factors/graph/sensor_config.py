@@ -30,8 +30,13 @@ class WheelFactorConfig:
     """Multiplier on ``sensors.wheel.speed_noise`` (white, per sample; density = sigma / sqrt(rate))."""
     yaw_rate_noise_scale: float = 1.0
     """Multiplier on ``sensors.wheel.yaw_rate_noise`` (white, per sample)."""
-    slip_speed_fraction: float = 0.05
-    """Sigma of the speed error held over a keyframe interval, fraction of the mean |v| (slip, wheel radius)."""
+    slip_speed_fraction: float = 0.1
+    """Sigma of the speed error held over a keyframe interval, fraction of the mean |v| (slip, wheel radius). A slip
+    lasts 0.3-1.5 s, many keyframe intervals, so the per-interval fit (0.05) made the fused position
+    over-confident; 0.1 is the smallest of 0.05 / 0.1 / 0.15 / 0.25 with every validation robot's fused pose
+    ANEES/6 at most 2 (``benchmarks/graph_consistency.py --sequences`` on data/suite_v2's validation robots, oracle
+    0.005,0.02: rb_corridor_train_8 2.37 / 1.49 / 1.14 / 0.99; ATE 0.050 / 0.052 / 0.051 / 0.056 m; rb_lab_train_9
+    ATE 0.014 / 0.018 / 0.023 / 0.033 m)."""
     slip_yaw_rate_fraction: float = 0.03
     """Sigma of the yaw-rate error held over an interval, fraction of the mean |yaw rate| (track width)."""
     slip_yaw_rate_per_speed: float = 0.03
