@@ -176,6 +176,33 @@ def test_a_platform_missing_from_validation_gets_no_fit(data, tmp_path, monkeypa
     assert "**robot: no fit**" in (tmp_path / "o" / "calibration.md").read_text()
 
 
+GRAPH_PARAMS: list[dict] = []
+"""The ``--set`` params of every graph run of ``recording_graph``."""
+
+
+def calibrated_end2end(seq, opts):
+    """``fake_end2end`` whose run records a graph_scale of 4, as a calibrated model's does."""
+    out = fake_end2end(seq, opts)
+    out.info["cov_calibration"] = {"platform": seq.platform, "scale": 1.0, "graph_scale": 4.0, "source": "platform"}
+    return out
+
+
+def recording_graph(seq, opts):
+    GRAPH_PARAMS.append(dict(opts.params))
+    return fake_graph(seq, opts)
+
+
+def test_the_fused_runs_inflate_the_network_factors_as_graph_mode_does(data, tmp_path, monkeypatch):
+    """The network's source run records the model's graph_scale for the platform; the study's graph runs on its
+    measurements file get it as relpose.cov_scale, as ``run --mode graph`` applies it to the network."""
+    monkeypatch.setattr(study_cache, "code_revision", lambda: "rev-inflation")
+    monkeypatch.setitem(runner.MODES, "end2end", f"{__name__}:calibrated_end2end")
+    monkeypatch.setitem(runner.MODES, "graph", f"{__name__}:recording_graph")
+    GRAPH_PARAMS.clear()
+    sc.run_study(data, None, tmp_path / "o", sc.CalibrationStudyConfig(plots=False))
+    assert GRAPH_PARAMS == [{"relpose.cov_scale": 4.0}] * 4
+
+
 def test_oracle_source_runs_the_graph(data, tmp_path, monkeypatch):
     monkeypatch.setattr(study_cache, "code_revision", lambda: "rev1")
     CALLS.update(end2end=0, graph=0)

@@ -337,11 +337,13 @@ def _fused_for(seq: Sequence, sdir: Path, model: Path | None, recal: cal.Recalib
     covs = recal.apply(np.array([m.cov for m in meas])) if meas else np.zeros((0, 6, 6))
     write_measurements(recal_csv, [RelativePose(m.t0_ns, m.t1_ns, m.T, c) for m, c in zip(meas, covs)])
     out, hits = {}, 0
+    inflation = graph_inflation(sdir / "source")
     for variant, csv in (("raw", raw_csv), (cfg.primary, recal_csv)):
         rdir = sdir / f"graph_{variant}"
         try:
             # the oracle's relative poses do not read the IMU: they may carry the time offset
-            params = {"time_offset.measurements_imu_free": True} if cfg.oracle is not None else {}
+            params: dict = ({"time_offset.measurements_imu_free": True} if cfg.oracle is not None
+                            else {"relpose.cov_scale": inflation})
             _, hit = cached_run("graph", seq.root, rdir, RunOptions(model=model, measurements=csv, params=params))
         except Exception as exc:
             notes.append(f"graph ({variant}) failed on {seq.name}: {exc}")
@@ -357,6 +359,14 @@ def _fused_for(seq: Sequence, sdir: Path, model: Path | None, recal: cal.Recalib
             notes.append(f"graph ({variant}) on {seq.name}: {out[variant]['not_positive_definite']} keyframe "
                          "marginals not positive definite, left out")
     return out, hits
+
+
+def graph_inflation(source_dir: Path) -> float:
+    """The factor inflation ``run --mode graph`` gives the network's relative poses on this sequence (the model's
+    ``graph_scale`` for its platform, from the source run's ``run.json`` ``cov_calibration``; 1 for the oracle),
+    so that the study's graph fuses the measurements file as the graph fuses the network."""
+    rec = json.loads((source_dir / "run.json").read_text())
+    return float((rec.get("cov_calibration") or {}).get("graph_scale", 1.0))
 
 
 def _write_plots(result: dict, test: list[SequenceSamples], fits: dict[str, cal.Recalibration],
