@@ -5,17 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys import Stores, get_typestore
 
 from hybrid_tio.core.conventions import R_from_euler, make_T, quat_xyzw_from_R
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.importers.rosbag import decode_image, import_rosbag
 from tests.support.cli import run_cli
-
-pytest.importorskip("rosbags")
-from rosbags.rosbag1 import Writer as Writer1
-from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_typestore
 
 H, W = 6, 8
 T0 = 1_600_000_000_000_000_000  # header stamps, ns
