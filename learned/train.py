@@ -348,15 +348,18 @@ class Run:
             atomic.write_text(rev, earlier + git_revision() + (" (resumed)" if earlier else "") + "\n")
 
     def _on_training_clock(self, seqs: list[Sequence]) -> list[Sequence]:
-        """``seqs`` with their IMU on ``cfg.imu_clock``; the applied offsets (s) are merged into ``imu_clock.json``."""
+        """``seqs`` with their IMU on ``cfg.imu_clock``. The applied offsets (s) are recorded in ``imu_clock.json``;
+        a sequence already recorded there (a resumed run) gets its recorded offset, not a second estimate."""
         if self.cfg.imu_clock == "recorded":
             return seqs
-        moved = [on_camera_clock(s, ClockConfig()) for s in seqs]
-        if self.d.main:
-            path = self.out / "imu_clock.json"
-            record = json.loads(path.read_text()) if path.is_file() else {}
-            record.update({c.seq.name: {"offset_s": c.offset_s, "observable": c.observable} for c in moved})
-            atomic.write_text(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+        path = self.out / "imu_clock.json"
+        record = json.loads(path.read_text()) if path.is_file() else {}
+        moved = [on_camera_clock(s, ClockConfig(offset=record[s.name]["offset_s"]) if s.name in record
+                                 else ClockConfig()) for s in seqs]
+        new = {c.seq.name: {"offset_s": c.offset_s, "observable": c.observable} for c in moved
+               if c.seq.name not in record}
+        if new and self.d.main:
+            atomic.write_text(path, json.dumps({**record, **new}, indent=1, sort_keys=True) + "\n")
         return [c.seq for c in moved]
 
     def dataset(self, split: str, rgb: bool) -> PairDataset:

@@ -248,3 +248,23 @@ def test_training_reads_the_imu_on_the_clock_it_is_told(clock, suite, tmp_path, 
         assert json.loads(record.read_text()) == {n: {"offset_s": 0.3, "observable": True} for n in ("a", "b", "c")}
     else:
         assert not record.exists()
+
+
+def test_a_resumed_run_reuses_the_recorded_offsets(suite, tmp_path, monkeypatch):
+    """The offsets in ``imu_clock.json`` are applied again on resume; the images are not searched twice."""
+    from hybrid_tio.core.sequence import Sequence
+    from hybrid_tio.factors import clock as clock_module
+    from hybrid_tio.factors.time_offset import OffsetEstimate
+
+    found = (OffsetEstimate(0.3, True, 2.0, 1e3, 50), "images")
+    monkeypatch.setattr(clock_module, "camera_clock_offset", lambda seq, cfg: found)
+    Run(tiny_train_config(), suite, tmp_path, resume=False, progress=False)
+
+    def no_second_search(seq, cfg):
+        raise AssertionError(f"{seq.name}: estimated again")
+
+    monkeypatch.setattr(clock_module, "camera_clock_offset", no_second_search)
+    run = Run(tiny_train_config(), suite, tmp_path, resume=True, progress=False)
+    for seq in run.train_seqs + run.val_seqs:
+        assert (seq.imu.stamps_ns == Sequence.open(seq.root).imu.stamps_ns - 300_000_000).all()
+    assert json.loads((tmp_path / "imu_clock.json").read_text())["a"] == {"offset_s": 0.3, "observable": True}

@@ -121,6 +121,11 @@ def goal_check(summary: dict, cfg: CalibrationStudyConfig) -> dict:
     return {"anees_ok": ok_a, "coverage95_ok": ok_c, "met": ok_a and ok_c}
 
 
+def _summarizer(cfg: CalibrationStudyConfig):
+    """``cal.summarize`` with the study's confidence and reliability grid."""
+    return lambda e, c: cal.summarize(e, c, cfg.confidence, cfg.reliability_bins)
+
+
 def analyze(val: list[SequenceSamples], test: list[SequenceSamples],
             cfg: CalibrationStudyConfig) -> tuple[dict, dict[str, cal.Recalibration]]:
     """Fit every recalibration on the pooled independent validation samples, apply to the test split.
@@ -136,7 +141,7 @@ def analyze(val: list[SequenceSamples], test: list[SequenceSamples],
                         f"only {len(ve)} independent validation samples: cannot fit a recalibration")
     if len(te) == 0:
         raise DataError(test[0].name if test else "test split", "no test samples inside the ground truth")
-    summ = lambda e, c: cal.summarize(e, c, cfg.confidence, cfg.reliability_bins)  # noqa: E731
+    summ = _summarizer(cfg)
     fits = {k: cal.fit_recalibration(ve, vc, k) for k in cfg.kinds}  # type: ignore[arg-type]
     out: dict = {
         "val_raw": summ(ve, vc),
@@ -164,7 +169,7 @@ def per_platform(val: list[SequenceSamples], test: list[SequenceSamples], cfg: C
     that platform's validation samples alone (as the model bundle stores one per platform), the test split under
     it and its goal check. A platform without 2 independent validation samples gets no fit (``fit`` None): the
     validation split must hold enough of every platform."""
-    summ = lambda e, c: cal.summarize(e, c, cfg.confidence, cfg.reliability_bins)  # noqa: E731
+    summ = _summarizer(cfg)
     out: dict = {}
     for platform in sorted({s.platform for s in test}):
         ve, vc = _stack([s for s in val if s.platform == platform])
