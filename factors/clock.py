@@ -16,7 +16,6 @@ on the camera clock already.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from dataclasses import dataclass
 
 from hybrid_tio.core.conventions import ns_to_s
@@ -37,9 +36,9 @@ def camera_clock_offset(seq: Sequence, cfg: TimeOffsetConfig) -> tuple[OffsetEst
     if seq.platform == "robot" and not cfg.images_on_robot:
         if seq.wheel is None or seq.sensors.wheel is None:
             return OffsetEstimate(0.0, False, 1.0, 0.0, 0), None
-        wheel_cfg = dataclasses.replace(cfg, min_separation_per_window=cfg.wheel_min_separation_per_window)
         rotations = wheel_rotations(seq.wheel, seq.sensors.wheel, cfg.wheel_window_s, cfg.wheel_sigma_rad)
-        return estimate_time_offset(rotations, seq.imu, wheel_cfg, min_turning=cfg.wheel_min_turning_windows), "wheel"
+        return estimate_time_offset(rotations, seq.imu, cfg, min_turning=cfg.wheel_min_turning_windows,
+                                    min_separation_per_window=cfg.wheel_min_separation_per_window), "wheel"
     return estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
                                 min_turning=cfg.min_turning_windows), "images"
 

@@ -65,11 +65,13 @@ def offset_cost(meas: list[RelativePose], imu: ImuData, offsets_s: np.ndarray) -
 
 
 def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffsetConfig,
-                         min_turning: int = 0) -> OffsetEstimate:
+                         min_turning: int = 0, min_separation_per_window: float | None = None) -> OffsetEstimate:
     """Search ``[-cfg.search_s, cfg.search_s]`` for the offset that best aligns rotations with the gyro.
 
     ``min_turning``: windows turning by more than ``cfg.turning_rad`` needed for an observable estimate
-    (noisy sources such as image shifts need many; precise relative poses need none)."""
+    (noisy sources such as image shifts need many; precise relative poses need none);
+    ``min_separation_per_window``: the source's gap per window (None: ``cfg.min_separation_per_window``)."""
+    per_window = cfg.min_separation_per_window if min_separation_per_window is None else min_separation_per_window
     if len(meas) < 3 or len(imu) < 2:
         return OffsetEstimate(0.0, False, 1.0, 0.0, len(meas))
     grid = np.arange(-cfg.search_s, cfg.search_s + 0.5 * cfg.coarse_step_s, cfg.coarse_step_s)
@@ -93,7 +95,7 @@ def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffset
     inside = abs(offset) < cfg.search_s - cfg.coarse_step_s
     turning = sum(1 for m in meas if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
     observable = (inside and turning >= min_turning and separation >= cfg.min_separation
-                  and separation >= cfg.min_separation_per_window * len(meas))
+                  and separation >= per_window * len(meas))
     return OffsetEstimate(offset if observable else 0.0, observable, med / best_cost, separation, len(meas))
 
 
