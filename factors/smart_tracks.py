@@ -3,8 +3,8 @@
 
 Each track with at least ``min_track_keyframes`` keyframe observations is one
 ``SmartProjectionPoseFactorCal3_S2`` on the body poses ``X(k)`` (``body_P_sensor`` = the camera's
-``T_body_sensor``; HESSIAN, ZERO_ON_DEGENERACY, landmark distance and outlier limits). A track that gains an
-observation gets a new factor and its old one is removed through the smoother's ``factorsToRemove`` (the
+``T_body_sensor``; a linearisation mode, ZERO_ON_DEGENERACY, landmark distance and outlier limits). A track
+that gains an observation gets a new factor and its old one is removed through the smoother's ``factorsToRemove`` (the
 caller passes :meth:`SmartTracks.observe`'s removal slots to the update and the update's new factor indices
 to :meth:`SmartTracks.placed`; GTSAM issue #1976: a smart factor cannot be changed in place). A track is
 frozen once its first keyframe nears the end of the window, so that no update removes or references a
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import gtsam
 import numpy as np
@@ -33,12 +34,15 @@ class SmartFactorSettings:
     """Dynamic outlier rejection threshold, fraction of the image width."""
     min_track_keyframes: int
     """Keyframe observations before a track's factor enters the graph."""
+    linearization: Literal["HESSIAN", "JACOBIAN_SVD", "JACOBIAN_Q"] = "HESSIAN"
+    """GTSAM linearisation mode of the factors: HESSIAN (Kimera's) gives a Schur-complemented Hessian factor,
+    the JACOBIAN modes a Jacobian factor on the null space of the point."""
 
 
 def smart_params(s: SmartFactorSettings, width: int) -> gtsam.SmartProjectionParams:
     """Kimera-like smart-factor settings (outlier threshold scaled to the image width, px)."""
     p = gtsam.SmartProjectionParams()
-    p.setLinearizationMode(gtsam.LinearizationMode.HESSIAN)
+    p.setLinearizationMode(getattr(gtsam.LinearizationMode, s.linearization))
     p.setDegeneracyMode(gtsam.DegeneracyMode.ZERO_ON_DEGENERACY)
     p.setLandmarkDistanceThreshold(s.landmark_distance_threshold)
     p.setDynamicOutlierRejectionThreshold(s.outlier_threshold_frac * width)

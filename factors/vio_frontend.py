@@ -163,18 +163,26 @@ def _bearings(pts: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 
 def epipolar_px(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray, f: float) -> np.ndarray:
-    """Sampson distance (px) of rays ``x0`` and rotated rays ``x1r = R x1`` under translation ``t``
-    (E = [t]x R), for focal length ``f``."""
-    l1 = np.cross(t, x1r)  # E x1
-    l0 = np.cross(x0, t)  # E^T x0 = -[t]x x0 -> x0 x t
-    num = np.abs(np.sum(x0 * l1, axis=1))
-    den = np.sqrt(l1[:, 0] ** 2 + l1[:, 1] ** 2 + l0[:, 0] ** 2 + l0[:, 1] ** 2)
-    return num / np.maximum(den, 1e-12) * f
+    """Sampson distance (px) of rays ``x0`` and rotated rays ``x1r = R x1`` (N,3) under translation ``t``
+    (E = [t]x R), for focal length ``f``: (N,) for one ``t`` (3,), (M,N) for M hypotheses (M,3)."""
+    T = np.atleast_2d(t)[:, None, :]  # (M,1,3)
+    x0, x1r = x0[None], x1r[None]  # (1,N,3)
+    # l1 = E x1 = t x x1r, l0 = E^T x0 = x0 x t; only their first two components enter the Sampson distance
+    l1x = T[..., 1] * x1r[..., 2] - T[..., 2] * x1r[..., 1]
+    l1y = T[..., 2] * x1r[..., 0] - T[..., 0] * x1r[..., 2]
+    l1z = T[..., 0] * x1r[..., 1] - T[..., 1] * x1r[..., 0]
+    l0x = x0[..., 1] * T[..., 2] - x0[..., 2] * T[..., 1]
+    l0y = x0[..., 2] * T[..., 0] - x0[..., 0] * T[..., 2]
+    num = np.abs(x0[..., 0] * l1x + x0[..., 1] * l1y + x0[..., 2] * l1z)
+    den = np.sqrt(l1x**2 + l1y**2 + l0x**2 + l0y**2)
+    d = num / np.maximum(den, 1e-12) * f
+    return d[0] if np.ndim(t) == 1 else d
 
 
 def ransac_known_rotation(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, R_c0_c1: np.ndarray, thr_px: float,
                           iterations: int, seed: int = 0) -> np.ndarray:
-    """Inlier mask of the 2-point translation RANSAC given the rotation (x0 ~ R x1 + t).
+    """Inlier mask of the 2-point translation RANSAC given the rotation (x0 ~ R x1 + t): ``iterations``
+    pairs drawn with ``seed``, all scored at once; the first hypothesis with the most inliers wins.
 
     Without parallax (rotation-compensated flow below ``thr_px`` for most tracks) the translation is
     unobservable: a track is then an inlier when its rotation-compensated flow is below ``2 thr_px``,
@@ -190,16 +198,15 @@ def ransac_known_rotation(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, R_c0_c1
         return flow < 2.0 * thr_px
     nrm = np.cross(x0, x1r)  # each row is orthogonal to t
     rng = np.random.default_rng(seed)
-    best, best_count = np.ones(n, bool), -1
-    for _ in range(iterations):
-        i, j = rng.choice(n, 2, replace=False)
-        t = np.cross(nrm[i], nrm[j])
-        if np.linalg.norm(t) < 1e-12:
-            continue
-        inl = epipolar_px(x0, x1r, t / np.linalg.norm(t), f) < thr_px
-        if inl.sum() > best_count:
-            best, best_count = inl, int(inl.sum())
-    if best_count >= 2:  # refine t on the inliers (smallest singular vector) and re-score
-        t = np.linalg.svd(nrm[best])[2][-1]
+    pairs = np.array([rng.choice(n, 2, replace=False) for _ in range(iterations)]).reshape(-1, 2)
+    T = np.cross(nrm[pairs[:, 0]], nrm[pairs[:, 1]])
+    norms = np.linalg.norm(T, axis=1)
+    ok = norms >= 1e-12
+    if not ok.any():
+        return np.ones(n, bool)
+    inliers = epipolar_px(x0, x1r, T[ok] / norms[ok, None], f) < thr_px  # (M,N)
+    best = inliers[int(np.argmax(inliers.sum(axis=1)))]
+    if best.sum() >= 2:  # refine t on the inliers (smallest singular vector) and re-score
+        t = np.linalg.eigh(nrm[best].T @ nrm[best])[1][:, 0]
         best = epipolar_px(x0, x1r, t, f) < thr_px
     return best

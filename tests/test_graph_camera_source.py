@@ -14,7 +14,7 @@ from hybrid_tio.factors.graph.camera_source import CameraSource
 from hybrid_tio.factors.graph.fusion import fuse
 from hybrid_tio.factors.graph_config import GraphConfig
 from hybrid_tio.factors.oracle import oracle_relative_poses
-from hybrid_tio.factors.smart_tracks import SmartFactorSettings, SmartTracks
+from hybrid_tio.factors.smart_tracks import SmartFactorSettings, SmartTracks, Track
 from hybrid_tio.factors.smoother import X
 from tests.support.sequences import write_moving_sequence
 
@@ -50,6 +50,39 @@ def test_smart_tracks_cap_the_factors_longest_first_and_replace_them_by_their_sl
     assert g.size() == 1 and remove == [] and sorted(st.live_slots()) == []  # 1 and 3 frozen; 4 rebuilt
     with pytest.raises(ValueError):
         st.placed([30, 31])  # one factor was added, not two
+
+
+def test_smart_factor_linearisation_modes_share_error_and_information_but_not_the_factor_form():
+    """Two cameras 1 m apart see a point 4 m ahead: every mode has the same reprojection error and the same
+    information on the poses (the point's Schur complement, rank 1: 2 views x 2 rows - 3 point dof); HESSIAN
+    (the VIO's) stores it as a Hessian factor, the graph's default JACOBIAN_SVD as that one Jacobian row."""
+    import gtsam
+
+    assert CameraFactorConfig().linearization == "JACOBIAN_SVD"
+    cam = CameraSensor(rate_hz=15.0, width=64, height=48, intrinsics=[32.0, 32.0, 32.0, 24.0],
+                       T_body_sensor=np.eye(4))
+    point = gtsam.Point3(0.2, -0.1, 4.0)
+    poses = [gtsam.Pose3(), gtsam.Pose3(gtsam.Rot3(), gtsam.Point3(1.0, 0.0, 0.0))]
+    K = gtsam.Cal3_S2(32.0, 32.0, 0.0, 32.0, 24.0)
+    pixels = [gtsam.PinholeCameraCal3_S2(p, K).project(point) + np.array([0.5, -0.25]) * i
+              for i, p in enumerate(poses)]
+    values = gtsam.Values()
+    for i, p in enumerate(poses):
+        values.insert(X(i), p)
+    error, information, lin = {}, {}, {}
+    for mode in ("HESSIAN", "JACOBIAN_SVD", "JACOBIAN_Q"):
+        f = SmartTracks(cam, SmartFactorSettings(1.0, 20.0, 0.5, 2, mode), X).factor(Track(obs=list(enumerate(pixels))))
+        error[mode], lin[mode] = f.error(values), f.linearize(values)
+        information[mode] = lin[mode].information()
+    # the 0.25 px vertical offset is off the (horizontal) epipolar line and is split between the views; the 0.5 px
+    # horizontal one moves the point in depth: error = 0.5 * 2 * 0.125^2
+    assert error["HESSIAN"] == pytest.approx(0.5 * 2 * 0.125**2, rel=1e-3)
+    for mode in ("JACOBIAN_SVD", "JACOBIAN_Q"):
+        assert error[mode] == pytest.approx(error["HESSIAN"], rel=1e-9)
+        np.testing.assert_allclose(information[mode], information["HESSIAN"], rtol=1e-7, atol=1e-9)
+    assert np.linalg.matrix_rank(information["HESSIAN"]) == 1
+    assert isinstance(lin["HESSIAN"], gtsam.RegularHessianFactor6)
+    assert lin["JACOBIAN_SVD"].jacobian()[0].shape == (1, 12)
 
 
 class _DarkAfter:
