@@ -68,9 +68,10 @@ class CalibrationStudyConfig:
     plots: bool = True
     """Write the reliability diagram, per-axis z histograms and fused NEES plots (PNG)."""
     anees_goal: tuple[float, float] = (0.8, 1.25)
-    """Target interval of ANEES/d on the test split after recalibration (issue [5/5])."""
-    coverage95_goal: tuple[float, float] = (0.92, 0.98)
-    """Target interval of the 95 % region's coverage on the test split after recalibration."""
+    """Target interval of ANEES/d on the test split after recalibration (issues [5/5] and [2/5])."""
+    coverage95_goal: tuple[float, float] = (0.90, 0.98)
+    """Target interval of the 95 % region's coverage on the test split after recalibration (issue [2/5]'s
+    interval; issue [5/5] had asked for 0.92-0.98)."""
 
 
 @dataclass
