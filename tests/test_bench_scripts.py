@@ -63,3 +63,31 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     assert "| robot | 0.2500 | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
     assert "| rb | 10 | 20.0 | 0.500 | 2.5 % | 1.500 |" in card and "image dependence" in card
     assert "Test split" not in card and "sensitivity" not in card.lower()  # no input, no section
+
+
+def test_recalibration_families_recover_a_known_miscalibration():
+    """Errors drawn from 4 C with C of varied size: scalar and coverage fits find s = 4, the blocks 4 each, the
+    power law a = 4, b = 1; after each the fitted set is consistent."""
+    import importlib.util
+
+    import numpy as np
+
+    spec = importlib.util.spec_from_file_location("recalibration_families",
+                                                  ROOT / "benchmarks" / "recalibration_families.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    fit_families, power_law, score = mod.fit_families, mod.power_law, mod.score
+
+    rng = np.random.default_rng(0)
+    n = 20000
+    sig = np.exp(rng.uniform(-3, 0, (n, 6)))
+    c = np.einsum("ni,ij->nij", sig**2, np.eye(6))
+    e = 2.0 * sig * rng.standard_normal((n, 6))
+    np.testing.assert_allclose(power_law(c[:3], 1.0, 1.0), c[:3], rtol=1e-10)
+    fams = fit_families(e, c)
+    assert abs(fams["scalar"][1]["s"] - 4.0) < 0.1 and abs(fams["coverage"][1]["s"] - 4.0) < 0.2
+    assert abs(fams["block"][1]["s_r"] - 4.0) < 0.15 and abs(fams["block"][1]["s_t"] - 4.0) < 0.15
+    assert abs(fams["power"][1]["a"] - 4.0) < 0.3 and abs(fams["power"][1]["b"] - 1.0) < 0.02
+    for recal, _ in fams.values():
+        row = score(e, recal(c))
+        assert 0.95 < row["anees_over_d"] < 1.05 and 0.94 < row["coverage95"] < 0.96
