@@ -84,6 +84,9 @@ class StageConfig:
     """Fraction the learning rate drops by at each step (paper: 25 %)."""
     batch_cuts: int = 4
     """Cuts of consecutive pairs per optimiser step (global, over all DDP ranks)."""
+    imu_dropout: float | None = None
+    """Fraction of this stage's cuts whose IMU windows are dropped; None: ``imu_augment.dropout`` (stages that
+    read no IMU ignore it)."""
 
 
 @dataclass
@@ -440,7 +443,8 @@ class Run:
             for k in bar:
                 mine = cuts[k * sc.batch_cuts : (k + 1) * sc.batch_cuts][self.d.rank :: self.d.world]
                 loss = self._step_loss(
-                    step_loss, ds, mine, epoch, corrupt_imu, _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k)
+                    step_loss, ds, mine, epoch, self._imu_augment(sc) if corrupt_imu else None,
+                    _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k),
                 )
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
@@ -474,18 +478,27 @@ class Run:
         ds: PairDataset,
         cuts: list,
         epoch: int,
-        corrupt_imu: bool,
+        corruption: augment.ImuAugmentConfig | None,
         seed: int,
     ) -> torch.Tensor:
-        """One batch's loss: IMU corruption (``imu_augment``) where the stage reads the IMU, bf16 autocast if set."""
-        if corrupt_imu and self.cfg.imu_augment.active():
-            c = augment.draw(self.cfg.imu_augment, len(cuts), np.random.default_rng(seed))
+        """One batch's loss: IMU corruption (``corruption``; None where the stage reads no IMU), bf16 autocast if
+        set."""
+        if corruption is not None and corruption.active():
+            c = augment.draw(corruption, len(cuts), np.random.default_rng(seed))
             b = ds.batch(cuts, self.norm, imu_shift_ns=c.shift_ns)
             b.imu = augment.drop(b.imu, c.dropped)
         else:
             b = ds.batch(cuts, self.norm)
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16_autocast):
             return step_loss(b, epoch)
+
+    def _imu_augment(self, sc: StageConfig) -> augment.ImuAugmentConfig:
+        """The run's IMU corruption with the stage's own dropout fraction, if it has one."""
+        if sc.imu_dropout is None:
+            return self.cfg.imu_augment
+        if not 0.0 <= sc.imu_dropout <= 1.0:
+            raise ConfigError(f"imu_dropout {sc.imu_dropout} of a stage must be in [0, 1]")
+        return dataclasses.replace(self.cfg.imu_augment, dropout=sc.imu_dropout)
 
     def _append_metrics(self, row: dict) -> None:
         path = self.out / "metrics.csv"

@@ -196,7 +196,9 @@ def test_imu_dropout_everywhere_leaves_the_imu_input_weights_untouched(suite, st
     cfg.bf16_autocast = True
     cfg.imu_augment = ImuAugmentConfig(dropout=1.0)
     shifted = dataclasses.replace(cfg, imu_augment=ImuAugmentConfig(offset_fraction=1.0, offset_max_s=0.5))
-    for name, c in (("drop", cfg), ("shift", shifted)):
+    per_stage = dataclasses.replace(cfg, imu_augment=ImuAugmentConfig(dropout=0.0),
+                                    odometry=dataclasses.replace(cfg.odometry, imu_dropout=1.0))
+    for name, c in (("drop", cfg), ("shift", shifted), ("stage", per_stage)):
         (tmp_path / name).mkdir()
         shutil.copy(staged / "hallucination.safetensors", tmp_path / name)
         train("odometry", c, suite, tmp_path / name, progress=False)
@@ -204,6 +206,12 @@ def test_imu_dropout_everywhere_leaves_the_imu_input_weights_untouched(suite, st
     drop, shift = _w(tmp_path / "drop" / "odometry.safetensors"), _w(tmp_path / "shift" / "odometry.safetensors")
     k = "imu.lstm.weight_ih_l0"  # multiplies the IMU samples: no gradient when every window is zero
     assert torch.equal(drop[k], init[k]) and not torch.equal(shift[k], init[k])
+    assert torch.equal(_w(tmp_path / "stage" / "odometry.safetensors")[k], init[k])  # the stage's own dropout
+    bad = dataclasses.replace(cfg, odometry=dataclasses.replace(cfg.odometry, imu_dropout=1.5))
+    (tmp_path / "bad").mkdir()
+    shutil.copy(staged / "hallucination.safetensors", tmp_path / "bad")
+    with pytest.raises(ConfigError, match=r"imu_dropout 1\.5"):
+        train("odometry", bad, suite, tmp_path / "bad", progress=False)
     assert not torch.equal(drop["imu.lstm.weight_hh_l0"], init["imu.lstm.weight_hh_l0"])
     assert all(v.dtype == torch.float32 for v in drop.values())  # bf16 autocast keeps fp32 weights
     assert normalisation.load(tmp_path / "drop" / "normalisation.json").thermal_mode == "per_frame"
