@@ -2,8 +2,8 @@
 [0.8, 1.25] and 95 % coverage in [0.90, 0.98]) per platform? Each family is fitted on ``--fit`` sequences
 (validation) and scored on both those and ``--score`` sequences (new walks), GTSAM tangent space, 6 dof:
 
-* ``scalar``: C -> s C with ANEES/6 = 1 on the fit set (what ``hybrid-tio calibrate`` stores per platform);
-* ``coverage``: C -> s C with 95 % coverage = 0.95 on the fit set (s = NEES quantile / chi-square quantile);
+* ``scalar``: C -> s C with ANEES/6 = 1 on the fit set (``hybrid-tio calibrate``, the default criterion);
+* ``coverage``: C -> s C with 95 % coverage = 0.95 on the fit set (``hybrid-tio calibrate --criterion coverage95``);
 * ``block``: rotation and translation blocks scaled apart, s_r and s_t from the blocks' own ANEES/3 (the
   cross terms follow, sqrt(s_r s_t));
 * ``power``: C -> a V diag(w^b) V^T in C's eigenbasis (w its eigenvalues), a and b fitted by Gaussian NLL:
@@ -22,12 +22,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 from scipy.optimize import minimize
 
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.learned.calibrate import unscaled_measurements
+from hybrid_tio.learned.calibrate import scale_for, unscaled_measurements
 
 Recal = Callable[[np.ndarray], np.ndarray]
 """Covariances (N,6,6) -> recalibrated covariances."""
@@ -46,8 +45,7 @@ def gaussian_nll(e: np.ndarray, c: np.ndarray) -> float:
 
 def fit_families(e: np.ndarray, c: np.ndarray) -> dict[str, tuple[Recal, dict[str, float]]]:
     """Each family fitted on errors ``e`` (N,6) and unscaled covariances ``c`` (N,6,6), with its parameters."""
-    s = consistency(nees(e, c), 6)["anees_over_d"]
-    s_cov = float(np.quantile(nees(e, c), 0.95) / stats.chi2.ppf(0.95, 6))
+    s, s_cov = scale_for(e, c, "anees"), scale_for(e, c, "coverage95")
     s_r = consistency(nees(e[:, :3], c[:, :3, :3]), 3)["anees_over_d"]
     s_t = consistency(nees(e[:, 3:], c[:, 3:, 3:]), 3)["anees_over_d"]
     d = np.sqrt(np.r_[[s_r] * 3, [s_t] * 3])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from torch import nn
 
@@ -20,13 +21,17 @@ from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
 from hybrid_tio.learned.presets import ModelConfig
 
+Criterion = Literal["anees", "coverage95"]
+"""What a platform's closed-form scale makes exact on its fit pairs: ANEES/6 = 1, or 95 % coverage = 0.95."""
+
 
 @dataclass
 class PlatformCalibration:
     """The closed-form covariance scale of one platform, fitted on the validation split only."""
 
     scale: float
-    """s* = ANEES/d of that platform's validation pairs (GTSAM tangent space, d = 6); multiplies the covariance."""
+    """s* of that platform's validation pairs by ``criterion`` (GTSAM tangent space, d = 6); multiplies the
+    covariance."""
     pairs: int = 0
     """Number of relative-pose pairs it was fitted on."""
     sequences: list[str] = field(default_factory=list)
@@ -39,6 +44,9 @@ class PlatformCalibration:
     lowest geometric-mean graph ATE on that platform's sequences (1 = not fitted)."""
     graph_ate_m: dict[str, list[float]] = field(default_factory=dict)
     """The fit's record: candidate graph_scale -> graph ATE (m) of each of ``sequences``, in that order."""
+    criterion: Criterion = "anees"
+    """What ``scale`` makes exact on those pairs (``learned.calibrate.scale_for``): ``anees`` (ANEES/d = 1) or
+    ``coverage95`` (95 % coverage = 0.95)."""
 
 
 @dataclass

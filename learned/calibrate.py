@@ -1,12 +1,13 @@
 """Per-platform covariance recalibration of a model folder, fitted on a suite's validation split only.
 
-For each platform the scale is the closed-form s* = ANEES/d (d = 6) of the network's relative-pose
-measurements on that platform's validation sequences, against ground truth, in GTSAM's tangent space
-([rotation, translation]) and before any recalibration: multiplying those covariances by s* makes their
-ANEES/d exactly 1. The graph inflation (``PlatformCalibration.graph_scale``) is then chosen from
-``GRAPH_SCALES`` by running ``run --mode graph`` (default sensors) on the same sequences with the recalibrated
-measurements: the candidate with the lowest geometric-mean ATE, the smallest on a tie. The test split is never
-read.
+For each platform the scale is closed-form, from the NEES of the network's relative-pose measurements on that
+platform's validation sequences, against ground truth, in GTSAM's tangent space ([rotation, translation]) and
+before any recalibration. Criterion ``anees``: s* = ANEES/d (d = 6), which makes their ANEES/d exactly 1;
+``coverage95``: s* = the NEES's 95 % quantile over chi-square_6's, which makes exactly 95 % of them fall inside
+their 95 % region (heavy-tailed errors need the second: at ANEES/d = 1 the coverage falls short). The graph
+inflation (``PlatformCalibration.graph_scale``) is then chosen from ``GRAPH_SCALES`` by running
+``run --mode graph`` (default sensors) on the same sequences with the recalibrated measurements: the candidate
+with the lowest geometric-mean ATE, the smallest on a tie. The test split is never read.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from collections.abc import Sequence as Seq
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import save_yaml
@@ -29,7 +31,7 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval.calibration import measurement_errors
 from hybrid_tio.eval.metrics import evaluate_result
 from hybrid_tio.factors.graph_mode import estimate_graph
-from hybrid_tio.learned.bundle import BundleConfig, PlatformCalibration, load_bundle
+from hybrid_tio.learned.bundle import BundleConfig, Criterion, PlatformCalibration, load_bundle
 from hybrid_tio.learned.inference import estimate_end2end
 
 PLATFORMS: tuple[str, ...] = ("handheld", "robot")
@@ -41,18 +43,29 @@ GRAPH_SCALES: tuple[float, ...] = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
 Samples = tuple[np.ndarray, np.ndarray]
 """(errors (N,6), covariances (N,6,6)) in GTSAM's tangent space, before recalibration."""
 
+def scale_for(e: np.ndarray, c: np.ndarray, criterion: Criterion = "anees") -> float:
+    """The covariance multiplier s* that meets ``criterion`` on errors ``e`` (N,6) and covariances ``c``."""
+    values = nees(e, c)
+    if len(values) == 0:
+        raise ValueError("no pairs to fit on")
+    if criterion == "anees":
+        return float(consistency(values, 6)["anees_over_d"])
+    if criterion == "coverage95":
+        return float(np.quantile(values, 0.95) / stats.chi2.ppf(0.95, 6))
+    raise ValueError(f"unknown calibration criterion {criterion!r}; choose anees or coverage95")
 
-def fit_platform_scales(samples: Mapping[str, list[Samples]],
-                        sequences: Mapping[str, list[str]]) -> dict[str, PlatformCalibration]:
-    """s* = ANEES/6 per platform over all its pairs (``samples[platform]``: one (errors, covs) per sequence)."""
+
+def fit_platform_scales(samples: Mapping[str, list[Samples]], sequences: Mapping[str, list[str]],
+                        criterion: Criterion = "anees") -> dict[str, PlatformCalibration]:
+    """s* per platform over all its pairs (``samples[platform]``: one (errors, covs) per sequence)."""
     out = {}
     for platform, parts in samples.items():
         e = np.concatenate([p[0] for p in parts])
         c = np.concatenate([p[1] for p in parts])
-        scale = consistency(nees(e, c), 6)["anees_over_d"]
-        if scale is None:
+        if len(e) == 0:
             raise ValueError(f"platform {platform!r} has no pairs to fit on")
-        out[platform] = PlatformCalibration(scale=scale, pairs=len(e), sequences=list(sequences[platform]))
+        out[platform] = PlatformCalibration(scale=scale_for(e, c, criterion), pairs=len(e),
+                                            sequences=list(sequences[platform]), criterion=criterion)
     return out
 
 
@@ -84,8 +97,9 @@ def fit_graph_scale(ates: Mapping[float, Seq[float]]) -> float:
 
 
 def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None,
-              graph_scales: Seq[float] = GRAPH_SCALES) -> BundleConfig:
-    """Fit the per-platform calibration of ``model`` on ``data``'s validation split (the pair scale, then the
+              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criterion = "anees") -> BundleConfig:
+    """Fit the per-platform calibration of ``model`` on ``data``'s validation split (the pair scale by
+    ``criterion``, then the
     graph inflation from ``graph_scales``; empty: graph_scale 1) and write it into ``out/config.yaml`` (default:
     ``model`` itself; otherwise the folder's files are copied there first), each file atomically.
     A validation split without sequences of every platform in ``PLATFORMS`` is a ``DataError``."""
@@ -105,7 +119,7 @@ def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None
     if missing:
         raise DataError(data / "manifest.yaml", f"the validation split holds no {' or '.join(missing)} sequence: "
                         "a per-platform calibration needs every platform")
-    cfg.calibration = fit_platform_scales(samples, names)
+    cfg.calibration = fit_platform_scales(samples, names, criterion)
     if graph_scales:
         with tempfile.TemporaryDirectory() as tmp:
             for platform, c in cfg.calibration.items():

@@ -60,7 +60,7 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     assert "`abc1234`" in card and "normalisation `highpass`" in card
     assert "| flow | 2 | 50 |" in card and "| odometry | 2 | 42 |" in card  # flow: since the stage began
     assert "Training wall time, all stages: 1.5 min" in card
-    assert "| robot | 0.2500 | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
+    assert "| robot | 0.2500 | anees | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
     assert "| rb | 10 | 20.0 | 0.500 | 2.5 % | 1.500 |" in card and "image dependence" in card
     assert "Test split" not in card and "sensitivity" not in card.lower()  # no input, no section
 

@@ -20,6 +20,7 @@ from hybrid_tio.learned.calibrate import (
     calibrate,
     fit_graph_scale,
     fit_platform_scales,
+    scale_for,
     unscaled_measurements,
 )
 from hybrid_tio.learned.dataset import DataConfig
@@ -78,6 +79,23 @@ def test_fit_recovers_known_scale_per_platform():
         assert fit[platform].scale == pytest.approx(s, rel=0.03) and fit[platform].pairs == 8000
 
 
+def test_scale_criteria_have_exact_closed_forms():
+    """NEES of 1, 2, ..., 100 (unit covariances, errors along one axis): ``anees`` gives mean/6 = 50.5/6,
+    ``coverage95`` the 95 % quantile (95.05) over chi-square_6's 12.5916; each then meets its own goal."""
+    nees_values = np.arange(1.0, 101.0)
+    e = np.zeros((100, 6))
+    e[:, 2] = np.sqrt(nees_values)
+    c = np.broadcast_to(np.eye(6), (100, 6, 6)).copy()
+    assert scale_for(e, c, "anees") == pytest.approx(50.5 / 6, rel=1e-12)
+    s = scale_for(e, c, "coverage95")
+    assert s == pytest.approx(95.05 / 12.591587243743977, rel=1e-9)
+    assert np.mean(nees_values / s <= 12.591587243743977) == pytest.approx(0.95)
+    with pytest.raises(ValueError, match="unknown calibration criterion"):
+        scale_for(e, c, "median")
+    fit = fit_platform_scales({"robot": [(e, c)]}, {"robot": ["r"]}, criterion="coverage95")
+    assert fit["robot"].scale == pytest.approx(s) and fit["robot"].criterion == "coverage95"
+
+
 def test_bundle_round_trip_and_checks(bundle, tmp_path):
     cfg, model, _ = load_bundle(bundle)
     assert cfg.calibration == {}
@@ -120,6 +138,14 @@ def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_p
         meas, _ = read_measurements(tmp_path / name / "measurements.csv")
         np.testing.assert_allclose(np.array([m.cov for m in meas]), scaled, rtol=1e-5, atol=1e-12)
     assert cfg.calibration["handheld"].scale != pytest.approx(cfg.calibration["robot"].scale)
+    assert {c.criterion for c in cfg.calibration.values()} == {"anees"}
+    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out",
+                                 str(tmp_path / "by_coverage"), "--criterion", "coverage95"], capsys)
+    assert code == 0, err
+    assert "robot: scale" in stdout and "(coverage95)" in stdout
+    for platform, c in load_bundle(tmp_path / "by_coverage")[0].calibration.items():
+        (e, raw), _ = unscaled_measurements(Sequence.open(suite / ("hh" if platform == "handheld" else "rb")), bundle)
+        assert c.criterion == "coverage95" and c.scale == pytest.approx(scale_for(e, raw, "coverage95"), rel=1e-9)
 
 
 def test_graph_scale_fit_takes_the_lowest_geometric_mean_and_the_smaller_on_a_tie():

@@ -13,9 +13,11 @@ import click
               help="Suite folder with manifest.yaml; only its validation split is read.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder to write the calibrated model to (default: rewrite --model's config.yaml in place).")
-def calibrate_cmd(model: Path | None, data: Path, out: Path | None) -> None:
-    """Fit s* = ANEES/6 per platform (handheld, robot) on the validation split, and the graph's inflation of
-    the learned factor, and store both in the bundle.
+@click.option("--criterion", type=click.Choice(["anees", "coverage95"]), default="anees", show_default=True,
+              help="What the pair scale makes exact on the validation pairs: ANEES/6 = 1, or 95 % coverage = 0.95.")
+def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: str) -> None:
+    """Fit the pair scale s* per platform (handheld, robot) on the validation split (``--criterion``), and the
+    graph's inflation of the learned factor, and store both in the bundle.
 
     Runs DeepTIO on every validation sequence; inference then applies the scale of each sequence's platform
     (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one. Then runs the
@@ -25,8 +27,8 @@ def calibrate_cmd(model: Path | None, data: Path, out: Path | None) -> None:
     from hybrid_tio.learned.inference import DEFAULT_MODEL
 
     model = model or DEFAULT_MODEL
-    cfg = calibrate(model, data, out)
+    cfg = calibrate(model, data, out, criterion=criterion)
     for name, c in sorted(cfg.calibration.items()):
-        click.echo(f"{name}: scale {c.scale:.4f} from {c.pairs} pairs of {', '.join(c.sequences)}; "
+        click.echo(f"{name}: scale {c.scale:.4f} ({c.criterion}) from {c.pairs} pairs of {', '.join(c.sequences)}; "
                    f"graph_scale {c.graph_scale:g}")
     click.echo(f"calibrate: wrote {(out or model) / 'config.yaml'}")
