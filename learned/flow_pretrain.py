@@ -9,7 +9,10 @@ The encoder gets one 3x3 flow-prediction head on each of conv3_1, conv4_1, conv5
 (FlowNet's multi-scale supervision, without its refinement decoder); the loss is the masked mean
 end-point error (px at full resolution) of each level against the average-pooled true flow, with
 FlowNet's level weights. Only the encoder weights are kept (``flow.safetensors``); they initialise
-Ψ_T, Ψ_H and the teacher's Ψ_V. Frames are normalised as the run's later stages normalise them when that mode
+Ψ_T, Ψ_H and, unless it has its own, the teacher's Ψ_V. With ``rgb_epochs`` a second encoder is pre-trained the
+same way on the RGB camera's frames of the same walks (its own intrinsics and mount; ``flow_rgb.safetensors``),
+and initialises Ψ_V: the thermal encoder, run on RGB, gave a teacher that ignored its images. Thermal frames are
+normalised as the run's later stages normalise them when that mode
 needs no statistics (``per_frame``, ``highpass``); a ``global`` run normalises each pair by its own mean/std, since
 training-split statistics do not exist yet at this stage.
 """
@@ -17,6 +20,7 @@ training-split statistics do not exist yet at this stage.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +53,9 @@ class FlowPretrainConfig:
     """Time between consecutive pairs along the walk, s."""
     epochs: int = 4
     """Passes over the pairs (0 skips the stage)."""
+    rgb_epochs: int = 0
+    """Passes of the RGB encoder's pre-training over RGB pairs of the same walks (0: none; the teacher's Ψ_V then
+    starts from the thermal encoder)."""
     lr: float = 1e-3
     """Adam learning rate."""
     batch: int = 8
@@ -56,14 +63,22 @@ class FlowPretrainConfig:
 
 
 def render_flow_pairs(
-    cfg: FlowPretrainConfig, width: int, height: int, seed: int, thermal_mode: ThermalMode = "global"
+    cfg: FlowPretrainConfig,
+    width: int,
+    height: int,
+    seed: int,
+    thermal_mode: ThermalMode = "global",
+    rgb_norm: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(pairs (M, 2, H, W) float32 normalised as ``thermal_mode`` (module docstring), flow (M, 2, H, W) px,
-    valid (M, 1, H, W) float32)."""
+    """(pairs, flow (M, 2, H, W) px, valid (M, 1, H, W) float32). Thermal (``rgb_norm`` None): pairs
+    (M, 2, H, W) float32 normalised as ``thermal_mode`` (module docstring). RGB: the RGB camera's frames of the
+    same walks, uint8 (2, H, W, 3) -> float32 (2, 3, H, W) by ``rgb_norm`` (the run's ``Normalisation.rgb``),
+    pairs (M, 6, H, W)."""
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.flow import flow_between
     from hybrid_tio.sim.motion import generate_walker
     from hybrid_tio.sim.raycast import cast
+    from hybrid_tio.sim.rgb_camera import RgbCamera
     from hybrid_tio.sim.scene import build_scene
     from hybrid_tio.sim.simulate import camera_sensors
     from hybrid_tio.sim.thermal_camera import ThermalCamera
@@ -79,19 +94,22 @@ def render_flow_pairs(
         scene = build_scene(scenario, rng, sim.scene)
         route = scene.route(rng, length_m=2.0 * duration + 10.0, clearance_m=sim.route_clearance_m)
         body = generate_walker(route, duration, dataclasses.replace(sim.walker, start_hold_s=0.0), rng).body
-        sensor, _ = camera_sensors(sim)
-        camera = ThermalCamera(sim.thermal, sensor, rng, duration)
+        thermal_sensor, rgb_sensor = camera_sensors(sim)
+        sensor = thermal_sensor if rgb_norm is None else rgb_sensor
+        thermal = ThermalCamera(sim.thermal, sensor, rng, duration) if rgb_norm is None else None
+        rgb = RgbCamera(sim.rgb, sensor, rng, "benign", 0.0) if rgb_norm is not None else None
         for i in range(cfg.pairs_per_scene):
             t0 = 0.5 + i * cfg.spacing_s
             T0, T1 = (P @ sensor.T_body_sensor for P in body.poses(np.array([t0, t0 + cfg.gap_s])))
-            pair = np.stack(
-                [
-                    camera.render(t, cast(scene, T, sensor.K, width, height, t), scene, 0.0)
-                    for t, T in ((t0, T0), (t0 + cfg.gap_s, T1))
-                ]
-            )
+            frames = []
+            for t, T in ((t0, T0), (t0 + cfg.gap_s, T1)):
+                hit = cast(scene, T, sensor.K, width, height, t)
+                frames.append(thermal.render(t, hit, scene, 0.0) if thermal else rgb.render(t, hit, scene))
+            pair = np.stack(frames)
             flow, valid = flow_between(scene, T0, T1, sensor.K, width, height, t0)
-            if thermal_mode == "global":
+            if rgb_norm is not None:
+                pairs.append(rgb_norm(pair).reshape(6, height, width))
+            elif thermal_mode == "global":
                 pair = pair.astype(np.float32)
                 pairs.append((pair - pair.mean()) / max(float(pair.std()), 1.0))
             else:
@@ -140,7 +158,8 @@ def pretrain_encoder(
     seed: int,
     on_epoch=None,
 ) -> list[float]:
-    """Train ``encoder`` (+ throw-away heads) on flow pairs; returns the mean loss of each epoch."""
+    """Train ``encoder`` (+ throw-away heads) on flow pairs (thermal (M, 2, H, W), each frame fed to the three
+    channels of its half as the later stages do, or RGB (M, 6, H, W)); returns the mean loss of each epoch."""
     pairs, flow, valid = (torch.from_numpy(a) for a in data)
     torch.manual_seed(seed)
     heads = FlowHeads(channels)
@@ -151,7 +170,7 @@ def pretrain_encoder(
         ep = []
         for k in range(0, len(order) - cfg.batch + 1, cfg.batch):
             idx = order[k : k + cfg.batch]
-            x = pairs[idx].repeat_interleave(3, dim=1)
+            x = pairs[idx] if pairs.shape[1] == 6 else pairs[idx].repeat_interleave(3, dim=1)
             loss = multiscale_epe(heads(encoder, x), flow[idx], valid[idx])
             opt.zero_grad(set_to_none=True)
             loss.backward()

@@ -531,17 +531,19 @@ class Run:
         checkpoint.load_weights(path, model, self.cfg.model)
 
     def _new(self, teacher: bool) -> nn.Module:
-        """A fresh model; its FlowNetS encoders start from ``flow.safetensors`` when that exists."""
+        """A fresh model; its FlowNetS encoders start from ``flow.safetensors`` when that exists, the teacher's RGB
+        encoder from ``flow_rgb.safetensors`` when that exists."""
         torch.manual_seed(_seed(self.cfg.seed, 99, int(teacher)))
         model = build(self.cfg.model, teacher=teacher)
-        flow = self.out / "flow.safetensors"
-        if flow.is_file():
-            state = load_file(str(flow))
-            for name in ("thermal", "halluc", "visual"):
-                branch = getattr(model, name, None)
-                if branch is not None:
-                    checkpoint.check_state(flow, branch.encoder, state)
-                    branch.encoder.load_state_dict(state)
+        for name in ("thermal", "halluc", "visual"):
+            branch = getattr(model, name, None)
+            flow = self.out / ("flow_rgb.safetensors" if name == "visual" else "flow.safetensors")
+            if name == "visual" and not flow.is_file():
+                flow = self.out / "flow.safetensors"
+            if branch is not None and flow.is_file():
+                state = load_file(str(flow))
+                checkpoint.check_state(flow, branch.encoder, state)
+                branch.encoder.load_state_dict(state)
         return model.to(self.device)
 
     def _odo_validate(self, model: nn.Module, teacher: bool) -> Callable[[], dict[str, float]]:
@@ -556,12 +558,28 @@ class Run:
 
     # -- stages
     def flow(self) -> None:
+        """Pre-train the thermal encoder (``flow.safetensors``) and, with ``flow.rgb_epochs``, the teacher's RGB
+        encoder (``flow_rgb.safetensors``); a resumed run keeps whichever of the two already exists."""
         fc, m = self.cfg.flow, self.cfg.model
-        torch.manual_seed(_seed(self.cfg.seed, 0, 0))
+        rgb = fc.rgb_epochs > 0 and variant(m.variant).halluc
+        if (fc.epochs > 0 or not rgb) and not (self.resume and (self.out / "flow.safetensors").is_file()):
+            self._pretrain("flow", fc.epochs, lambda: render_flow_pairs(fc, m.width, m.height, self.cfg.seed,
+                                                                        self.cfg.data.thermal_norm))
+        if rgb and not (self.resume and (self.out / "flow_rgb.safetensors").is_file()):
+            self._pretrain("flow_rgb", fc.rgb_epochs,
+                           lambda: render_flow_pairs(fc, m.width, m.height, self.cfg.seed, rgb_norm=self.norm.rgb))
+
+    def _pretrain(self, name: str, epochs: int, render: Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]]
+                  ) -> None:
+        """One encoder's flow pre-training (``epochs`` passes over ``render()``'s pairs) into ``<name>.safetensors``;
+        its rows in ``metrics.csv`` have stage ``name``."""
+        fc, m = self.cfg.flow, self.cfg.model
+        sub = 0 if name == "flow" else 2
+        torch.manual_seed(_seed(self.cfg.seed, 0, sub))
         encoder = FlowNetSEncoder(m.encoder.channels)
-        if fc.epochs > 0:
+        if epochs > 0:
             t0 = time.perf_counter()
-            data = render_flow_pairs(fc, m.width, m.height, self.cfg.seed, self.cfg.data.thermal_norm)
+            data = render()
             zero = float(
                 multiscale_epe(
                     [torch.zeros(len(data[1]), 2, *s) for s in _level_sizes(encoder, m)],
@@ -574,7 +592,7 @@ class Run:
                 if self.d.main:
                     self._append_metrics(
                         {
-                            "stage": "flow",
+                            "stage": name,
                             "epoch": epoch,
                             "lr": fc.lr,
                             "train_loss": loss,
@@ -583,9 +601,10 @@ class Run:
                         }
                     )
 
-            pretrain_encoder(encoder, m.encoder.channels, data, fc, _seed(self.cfg.seed, 0, 1), record)
+            pretrain_encoder(encoder, m.encoder.channels, data, dataclasses.replace(fc, epochs=epochs),
+                             _seed(self.cfg.seed, 0, sub + 1), record)
         if self.d.main:
-            _save_state(self.out / "flow.safetensors", encoder)
+            _save_state(self.out / f"{name}.safetensors", encoder)
         if self.d.world > 1:
             dist.barrier()
 
@@ -769,9 +788,11 @@ def train(
         for s in STAGES:
             if s in ("teacher", "hallucination") and not has_h:
                 continue
-            if s == "flow" and cfg.flow.epochs == 0:
+            rgb_flow = cfg.flow.rgb_epochs > 0 and has_h
+            if s == "flow" and cfg.flow.epochs == 0 and not rgb_flow:
                 continue
-            if resume and (run.out / f"{s}.safetensors").is_file():
+            if resume and (run.out / f"{s}.safetensors").is_file() and not (
+                    s == "flow" and rgb_flow and not (run.out / "flow_rgb.safetensors").is_file()):
                 continue
             getattr(run, s)()
         return run.package()

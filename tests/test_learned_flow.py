@@ -59,6 +59,23 @@ def test_rendered_pairs_follow_a_statistics_free_thermal_mode():
     np.testing.assert_array_equal(flow, render_flow_pairs(cfg, 64, 48, seed=0)[1])
 
 
+def test_rgb_pairs_come_from_the_rgb_camera_of_the_same_walks():
+    """RGB pairs: both frames' three channels stacked (6, H, W) through the given normalisation, the RGB camera's
+    own flow (another mount and field of view than the thermal camera), deterministic."""
+    cfg = FlowPretrainConfig(scenarios=["corridor"], pairs_per_scene=2)
+
+    def norm(img: np.ndarray) -> np.ndarray:
+        assert img.shape == (2, 48, 64, 3) and img.dtype == np.uint8
+        return np.moveaxis((img.astype(np.float32) - 100.0) / 50.0, -1, -3)
+
+    pairs, flow, valid = render_flow_pairs(cfg, 64, 48, seed=0, rgb_norm=norm)
+    assert pairs.shape == (2, 6, 48, 64) and flow.shape == (2, 2, 48, 64) and valid.shape == (2, 1, 48, 64)
+    assert pairs.std() > 0.05 and valid.mean() > 0.3 and np.all(np.isfinite(flow))
+    thermal_flow = render_flow_pairs(cfg, 64, 48, seed=0)[1]
+    assert not np.allclose(flow, thermal_flow)
+    np.testing.assert_array_equal(render_flow_pairs(cfg, 64, 48, seed=0, rgb_norm=norm)[0], pairs)
+
+
 def test_pretraining_reduces_the_loss_on_a_constant_shift():
     rng = np.random.default_rng(0)
     tex = rng.normal(size=(16, 48, 70)).astype(np.float32)

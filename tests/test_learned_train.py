@@ -189,6 +189,26 @@ def test_stage_without_its_input_is_a_clear_error(suite, tmp_path):
         train("hallucination", cfg, suite, tmp_path / "x", progress=False)
 
 
+def test_rgb_flow_pretraining_initialises_the_teachers_rgb_encoder(suite, tmp_path):
+    """flow.rgb_epochs: a second encoder pre-trained on RGB pairs (flow_rgb.safetensors, its own metrics rows);
+    the teacher's Ψ_V starts from it, Ψ_T and Ψ_H from the thermal one; a resumed run trains neither again."""
+    cfg = tiny_train_config(epochs=1)
+    cfg.flow.epochs, cfg.flow.rgb_epochs = 1, 1
+    train("flow", cfg, suite, tmp_path, progress=False)
+    thermal, rgb = _w(tmp_path / "flow.safetensors"), _w(tmp_path / "flow_rgb.safetensors")
+    assert any(not torch.equal(thermal[k], rgb[k]) for k in thermal)
+    stages = [r.split(",")[0] for r in (tmp_path / "metrics.csv").read_text().splitlines()[1:]]
+    assert stages == ["flow", "flow_rgb"]
+    run = Run(cfg, suite, tmp_path, resume=True, progress=False)
+    teacher, student = run._new(teacher=True), run._new(teacher=False)
+    assert all(torch.equal(v, rgb[k]) for k, v in teacher.visual.encoder.state_dict().items())
+    assert all(torch.equal(v, thermal[k]) for k, v in student.thermal.encoder.state_dict().items())
+    assert all(torch.equal(v, thermal[k]) for k, v in student.halluc.encoder.state_dict().items())
+    before = (tmp_path / "metrics.csv").read_text()
+    run.flow()
+    assert (tmp_path / "metrics.csv").read_text() == before
+
+
 def test_imu_dropout_everywhere_leaves_the_imu_input_weights_untouched(suite, staged, tmp_path):
     cfg = tiny_train_config(epochs=1)
     cfg.uncertainty.nll_warmup_epochs = 5
