@@ -162,10 +162,14 @@ class SmootherConfig:
 
     lag_s: float = 5.0
     """Fixed lag of the IncrementalFixedLagSmoother, s."""
-    output_delay_s: float = 1.0
+    output_delay_s: float = 4.5
     """A key's estimate and marginals are output once it is this old (capped at the lag); it stays in
-    the window until ``lag_s``. The marginal of a key about to leave a 5 s window costs ~2 ms per
-    variable, of a 1 s old key ~5x less; 1 s holds most of the smoothing at network rates, s."""
+    the window until ``lag_s``. Older keys' marginals cost more (deeper in the Bayes tree), but 4.5 s keeps
+    nearly all of the 5 s window's smoothing, as the VIO baseline's output does. Chosen on the validation split
+    of data/suite_v2 and a development walk (office, 160 s, seed 9811), graph ATE at 1.0 / 4.5 s:
+    hh_corridor_4 0.128 / 0.112 m, hh_library_5 0.440 / 0.427, rb_lab_train_9 0.0184 / 0.0159,
+    rb_corridor_train_8 0.0499 / 0.0485, rb_office_train_6 0.0109 / 0.0104, office walk 0.166 / 0.138;
+    update p95 at most 18.6 ms at either, s."""
     factorization: Literal["QR", "CHOLESKY"] = "QR"
     """ISAM2 factorisation. QR survives the poorly conditioned re-initialisation priors (1 m) where
     Cholesky reports an indeterminate system; Cholesky is ~0.3 ms faster per update."""

@@ -10,7 +10,7 @@ from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.eval.calibration import state_errors
 from hybrid_tio.factors.graph.fusion import fuse
-from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig
+from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig, graph_config_from_params
 from hybrid_tio.factors.oracle import oracle_relative_poses
 from hybrid_tio.factors.smoother import KeyframeSmoother
 from hybrid_tio.factors.time_offset import estimate_time_offset, shift_imu
@@ -168,7 +168,7 @@ def test_fused_nees_consistent_over_oracle_runs():
 
 def test_moving_start_gets_a_wide_tilt_prior_and_converges():
     imu, sensor, gt, _, rng = scenario(6, duration_s=6.0, hold_s=0.0, motion=1.5)
-    res = fuse(imu, sensor, oracle(gt, rng), GraphConfig())
+    res = fuse(imu, sensor, oracle(gt, rng), graph_config_from_params({"smoother.output_delay_s": 1.0}))
     init = next(e for e in res.events if e.type == "init")
     assert init.details["stationary"] is False
     assert np.sqrt(res.states[0].pose_cov[0, 0]) > 0.005  # the wide prior, shrunk by the first second of data
