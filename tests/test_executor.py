@@ -19,7 +19,7 @@ TASKS = [("four", 4.0), ("negative", -1.0), ("nine", 9.0)]
 @pytest.fixture(scope="module")
 def ray_local():
     """A local Ray instance of 2 CPUs shared by the module's tests (executors leave it running)."""
-    ray = pytest.importorskip("ray", reason="Ray is the [cluster] extra, included in the test extras")
+    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
     ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
     yield ray
     ray.shutdown()

@@ -8,16 +8,15 @@ import copy
 
 import numpy as np
 import pytest
+from evo.core import filters
+from evo.core import metrics as evo_metrics
+from evo.core import sync as evo_sync
+from evo.core.trajectory import PoseTrajectory3D
 
 from hybrid_tio.core.conventions import make_T
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.eval.metrics import Alignment, evaluate, rpe_pairs
 from tests.support.trajectories import SIMILARITY, figure_eight, perturbed
-
-evo_sync = pytest.importorskip("evo.core.sync", reason="evo (test extra) cross-checks the metrics")
-from evo.core import filters  # noqa: E402  (after the importorskip)
-from evo.core import metrics as evo_metrics  # noqa: E402
-from evo.core.trajectory import PoseTrajectory3D  # noqa: E402
 
 
 def _evo(traj: Trajectory) -> PoseTrajectory3D:

@@ -1,6 +1,7 @@
 """End-to-end simulation (hybrid_tio.sim.simulate), the suites (hybrid_tio.sim.suite) and ``hybrid-tio simulate``."""
 from __future__ import annotations
 
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -331,12 +332,12 @@ def test_chains_fork_only_from_a_single_threaded_process():
         helper.join()
 
 
+@pytest.mark.skipif(sys.platform != "linux", reason="pipe buffer sizes (fcntl F_GETPIPE_SZ) exist only on Linux; "
+                    "elsewhere _widen keeps the default and there is nothing to measure")
 def test_chain_pipes_hold_many_frames_on_linux():
+    import fcntl
     import multiprocessing as mp
 
-    fcntl = pytest.importorskip("fcntl", reason="pipe sizes are a POSIX feature")
-    if not hasattr(fcntl, "F_GETPIPE_SZ"):
-        pytest.skip("F_GETPIPE_SZ is Linux-only")
     from hybrid_tio.sim import simulate as sim_mod
 
     recv, send = mp.Pipe(duplex=False)

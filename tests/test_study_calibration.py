@@ -255,7 +255,8 @@ def register_fake_modes() -> None:
 
 
 def test_study_on_ray_gives_the_local_result(data, tmp_path):
-    ray = pytest.importorskip("ray", reason="Ray is the [cluster] extra, included in the test extras")
+    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
+
     from hybrid_tio.app.executor import RayExecutor
 
     cfg = sc.CalibrationStudyConfig(plots=False)

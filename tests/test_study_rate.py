@@ -98,7 +98,8 @@ def test_ablation_with_the_same_cache_reuses_the_single_rate_model(study):
 
 
 def test_study_on_ray_gives_the_local_rows(study, tmp_path):
-    ray = pytest.importorskip("ray", reason="Ray is the [cluster] extra, included in the test extras")
+    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
+
     from hybrid_tio.app.executor import RayExecutor
 
     out, cfg, first, _ = study

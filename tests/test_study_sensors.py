@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate
@@ -61,7 +59,8 @@ def _without_timing(result: dict) -> dict:
 
 
 def test_study_on_ray_gives_the_local_rows_in_the_local_order(tmp_path):
-    ray = pytest.importorskip("ray", reason="Ray is the [cluster] extra, included in the test extras")
+    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
+
     from hybrid_tio.app.executor import RayExecutor
 
     write_moving_sequence(tmp_path / "data" / "a", seconds=2.0, rgb=False)
