@@ -419,6 +419,7 @@ class Run:
         if sc.batch_cuts % self.d.world:
             raise ConfigError(f"batch_cuts {sc.batch_cuts} is not divisible by the {self.d.world} DDP ranks")
         stage_id = STAGES.index(stage)
+        corruption = self._imu_augment(sc) if corrupt_imu else None
         for epoch in range(start, sc.epochs):
             t0 = time.perf_counter()
             if before_epoch:
@@ -443,8 +444,7 @@ class Run:
             for k in bar:
                 mine = cuts[k * sc.batch_cuts : (k + 1) * sc.batch_cuts][self.d.rank :: self.d.world]
                 loss = self._step_loss(
-                    step_loss, ds, mine, epoch, self._imu_augment(sc) if corrupt_imu else None,
-                    _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k),
+                    step_loss, ds, mine, epoch, corruption, _seed(self.cfg.seed, stage_id, epoch, 2 + self.d.rank, k)
                 )
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
@@ -535,15 +535,16 @@ class Run:
         encoder from ``flow_rgb.safetensors`` when that exists."""
         torch.manual_seed(_seed(self.cfg.seed, 99, int(teacher)))
         model = build(self.cfg.model, teacher=teacher)
+        thermal, rgb = self.out / "flow.safetensors", self.out / "flow_rgb.safetensors"
+        states: dict[Path, dict[str, torch.Tensor]] = {}
         for name in ("thermal", "halluc", "visual"):
             branch = getattr(model, name, None)
-            flow = self.out / ("flow_rgb.safetensors" if name == "visual" else "flow.safetensors")
-            if name == "visual" and not flow.is_file():
-                flow = self.out / "flow.safetensors"
-            if branch is not None and flow.is_file():
-                state = load_file(str(flow))
-                checkpoint.check_state(flow, branch.encoder, state)
-                branch.encoder.load_state_dict(state)
+            path = rgb if name == "visual" and rgb.is_file() else thermal
+            if branch is not None and path.is_file():
+                if path not in states:
+                    states[path] = load_file(str(path))
+                checkpoint.check_state(path, branch.encoder, states[path])
+                branch.encoder.load_state_dict(states[path])
         return model.to(self.device)
 
     def _odo_validate(self, model: nn.Module, teacher: bool) -> Callable[[], dict[str, float]]:
@@ -557,25 +558,28 @@ class Run:
         return run
 
     # -- stages
+    @property
+    def rgb_flow(self) -> bool:
+        """Whether the flow stage also pre-trains the teacher's RGB encoder (``flow.rgb_epochs``, a teacher)."""
+        return self.cfg.flow.rgb_epochs > 0 and variant(self.cfg.model.variant).halluc
+
     def flow(self) -> None:
         """Pre-train the thermal encoder (``flow.safetensors``) and, with ``flow.rgb_epochs``, the teacher's RGB
         encoder (``flow_rgb.safetensors``); a resumed run keeps whichever of the two already exists."""
         fc, m = self.cfg.flow, self.cfg.model
-        rgb = fc.rgb_epochs > 0 and variant(m.variant).halluc
-        if (fc.epochs > 0 or not rgb) and not (self.resume and (self.out / "flow.safetensors").is_file()):
-            self._pretrain("flow", fc.epochs, lambda: render_flow_pairs(fc, m.width, m.height, self.cfg.seed,
-                                                                        self.cfg.data.thermal_norm))
-        if rgb and not (self.resume and (self.out / "flow_rgb.safetensors").is_file()):
-            self._pretrain("flow_rgb", fc.rgb_epochs,
+        if (fc.epochs > 0 or not self.rgb_flow) and not (self.resume and (self.out / "flow.safetensors").is_file()):
+            self._pretrain("flow", 0, fc.epochs, lambda: render_flow_pairs(fc, m.width, m.height, self.cfg.seed,
+                                                                           self.cfg.data.thermal_norm))
+        if self.rgb_flow and not (self.resume and (self.out / "flow_rgb.safetensors").is_file()):
+            self._pretrain("flow_rgb", 2, fc.rgb_epochs,
                            lambda: render_flow_pairs(fc, m.width, m.height, self.cfg.seed, rgb_norm=self.norm.rgb))
 
-    def _pretrain(self, name: str, epochs: int, render: Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]]
-                  ) -> None:
+    def _pretrain(self, name: str, seed_slot: int, epochs: int,
+                  render: Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
         """One encoder's flow pre-training (``epochs`` passes over ``render()``'s pairs) into ``<name>.safetensors``;
-        its rows in ``metrics.csv`` have stage ``name``."""
+        its rows in ``metrics.csv`` have stage ``name``. Seeds: ``seed_slot`` (init), ``seed_slot + 1`` (order)."""
         fc, m = self.cfg.flow, self.cfg.model
-        sub = 0 if name == "flow" else 2
-        torch.manual_seed(_seed(self.cfg.seed, 0, sub))
+        torch.manual_seed(_seed(self.cfg.seed, 0, seed_slot))
         encoder = FlowNetSEncoder(m.encoder.channels)
         if epochs > 0:
             t0 = time.perf_counter()
@@ -602,7 +606,7 @@ class Run:
                     )
 
             pretrain_encoder(encoder, m.encoder.channels, data, dataclasses.replace(fc, epochs=epochs),
-                             _seed(self.cfg.seed, 0, sub + 1), record)
+                             _seed(self.cfg.seed, 0, seed_slot + 1), record)
         if self.d.main:
             _save_state(self.out / f"{name}.safetensors", encoder)
         if self.d.world > 1:
@@ -788,12 +792,10 @@ def train(
         for s in STAGES:
             if s in ("teacher", "hallucination") and not has_h:
                 continue
-            rgb_flow = cfg.flow.rgb_epochs > 0 and has_h
-            if s == "flow" and cfg.flow.epochs == 0 and not rgb_flow:
+            if s == "flow" and cfg.flow.epochs == 0 and not run.rgb_flow:
                 continue
-            if resume and (run.out / f"{s}.safetensors").is_file() and not (
-                    s == "flow" and rgb_flow and not (run.out / "flow_rgb.safetensors").is_file()):
-                continue
+            if resume and s != "flow" and (run.out / f"{s}.safetensors").is_file():
+                continue  # a resumed flow stage itself keeps each encoder it already has
             getattr(run, s)()
         return run.package()
     finally:

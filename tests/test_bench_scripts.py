@@ -66,8 +66,9 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
 
 
 def test_recalibration_families_recover_a_known_miscalibration():
-    """Errors drawn from 4 C with C of varied size: scalar and coverage fits find s = 4, the blocks 4 each, the
-    power law a = 4, b = 1; after each the fitted set is consistent."""
+    """Errors drawn from 4 C with C of varied size: scale and coverage fits find s = 4, per_axis a log std
+    multiplier of ln 2 on every axis, log_affine alpha = 1 and exp(beta) = 4; after each the fitted set is
+    consistent."""
     import importlib.util
 
     import numpy as np
@@ -76,18 +77,18 @@ def test_recalibration_families_recover_a_known_miscalibration():
                                                   ROOT / "benchmarks" / "recalibration_families.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    fit_families, power_law, score = mod.fit_families, mod.power_law, mod.score
 
     rng = np.random.default_rng(0)
     n = 20000
     sig = np.exp(rng.uniform(-3, 0, (n, 6)))
     c = np.einsum("ni,ij->nij", sig**2, np.eye(6))
     e = 2.0 * sig * rng.standard_normal((n, 6))
-    np.testing.assert_allclose(power_law(c[:3], 1.0, 1.0), c[:3], rtol=1e-10)
-    fams = fit_families(e, c)
-    assert abs(fams["scalar"][1]["s"] - 4.0) < 0.1 and abs(fams["coverage"][1]["s"] - 4.0) < 0.2
-    assert abs(fams["block"][1]["s_r"] - 4.0) < 0.15 and abs(fams["block"][1]["s_t"] - 4.0) < 0.15
-    assert abs(fams["power"][1]["a"] - 4.0) < 0.3 and abs(fams["power"][1]["b"] - 1.0) < 0.02
-    for recal, _ in fams.values():
-        row = score(e, recal(c))
+    fams = mod.fit_families(e, c)
+    assert sorted(fams) == ["coverage", "log_affine", "per_axis", "scale"]
+    assert abs(fams["scale"].params[0] - 4.0) < 0.1 and abs(fams["coverage"].params[0] - 4.0) < 0.2
+    np.testing.assert_allclose(fams["per_axis"].params, np.log(2.0), atol=0.02)
+    alpha, beta = fams["log_affine"].params
+    assert abs(alpha - 1.0) < 0.02 and abs(np.exp(beta) - 4.0) < 0.3
+    for recal in fams.values():
+        row = mod.score(e, recal.apply(c))
         assert 0.95 < row["anees_over_d"] < 1.05 and 0.94 < row["coverage95"] < 0.96
