@@ -21,6 +21,10 @@ import numpy as np
 
 from hybrid_tio.core.sensors import CameraSensor
 
+Linearization = Literal["HESSIAN", "JACOBIAN_SVD", "JACOBIAN_Q"]
+"""GTSAM's smart-factor linearisation modes: HESSIAN (Kimera's) gives a Schur-complemented Hessian factor, the
+JACOBIAN modes a Jacobian factor on the null space of the point."""
+
 
 @dataclass(frozen=True)
 class SmartFactorSettings:
@@ -34,9 +38,8 @@ class SmartFactorSettings:
     """Dynamic outlier rejection threshold, fraction of the image width."""
     min_track_keyframes: int
     """Keyframe observations before a track's factor enters the graph."""
-    linearization: Literal["HESSIAN", "JACOBIAN_SVD", "JACOBIAN_Q"] = "HESSIAN"
-    """GTSAM linearisation mode of the factors: HESSIAN (Kimera's) gives a Schur-complemented Hessian factor,
-    the JACOBIAN modes a Jacobian factor on the null space of the point."""
+    linearization: Linearization = "HESSIAN"
+    """Linearisation mode of the factors."""
 
 
 def smart_params(s: SmartFactorSettings, width: int) -> gtsam.SmartProjectionParams:

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from hybrid_tio.core.config_tree import positive, require
+from hybrid_tio.factors.smart_tracks import Linearization
 
 
 @dataclass
@@ -36,7 +37,7 @@ class CameraFactorConfig:
     """Smart-factor dynamic outlier rejection threshold, fraction of the image width."""
     min_track_keyframes: int = 3
     """Keyframe observations before a track's smart factor enters the graph."""
-    linearization: Literal["HESSIAN", "JACOBIAN_SVD", "JACOBIAN_Q"] = "JACOBIAN_SVD"
+    linearization: Linearization = "JACOBIAN_SVD"
     """Smart-factor linearisation. Not the VIO's HESSIAN: in this graph (network-rate keys, relative-pose and foot
     factors) HESSIAN factors made the smoother's linear system indeterminate, 9 window restarts on the validation
     walk hh_corridor_4 (ATE 0.185 m, 0.128 m without RGB); JACOBIAN_SVD: none, ATE 0.114 m."""
