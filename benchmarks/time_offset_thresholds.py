@@ -13,9 +13,16 @@ The thresholds printed, per platform, are the grid point that accepts no estimat
 offset is unobservable); the gap per window is then multiplied by ``--margin``. With them, the
 estimates kept are shown per platform and crop length.
 
+``--source agreement`` (robots) pairs each crop's wheel estimate with the thermal images' over the same span and
+chooses ``TimeOffsetConfig.wheel_agreement_min_separation_per_window``: a wheel estimate that misses the wheel
+thresholds is kept when the images' estimate (no thresholds) agrees within ``wheel_agreement_s`` and the wheel gap
+per window reaches that value; printed is the edge with no accepted error above ``--tolerance``, and what each
+value on a grid above it keeps.
+
 Usage::
 
-    python benchmarks/time_offset_thresholds.py data/suite [--source images|wheel] [--tolerance 0.035] [--json out.json]
+    python benchmarks/time_offset_thresholds.py data/suite [--source images|wheel|agreement] [--tolerance 0.035]
+        [--json out.json]
     python benchmarks/time_offset_thresholds.py --sequences TRAIN_SEQ...
 """
 from __future__ import annotations
@@ -53,15 +60,17 @@ def rotations(seq: Sequence, cfg: TimeOffsetConfig, source: str) -> list:
     return wheel_rotations(seq.wheel, seq.sensors.wheel, cfg.wheel_window_s, cfg.wheel_sigma_rad)
 
 
-def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images") -> list[dict]:
-    """Offset estimates with all trust thresholds off, for every crop and shift of ``seq``."""
+def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images",
+             span_s: tuple[float, float] | None = None) -> list[dict]:
+    """Offset estimates with all trust thresholds off, for every crop and shift of ``seq``; the crops are laid over
+    ``span_s`` (s, default: the source's own windows), so that two sources' rows can be paired."""
     rots = rotations(seq, cfg, source)
     if len(rots) < 3:
         return []
     truth = float(seq.truth.get("time_offset_imu_s", 0.0))
     open_cfg = dataclasses.replace(cfg, min_separation=0.0, min_separation_per_window=0.0)
     t_end = np.array([m.t1_ns for m in rots]) / NS_PER_S
-    t0, t1 = t_end[0], t_end[-1]
+    t0, t1 = (t_end[0], t_end[-1]) if span_s is None else span_s
     rows = []
     for crop in CROPS_S:
         length = t1 - t0 if crop is None else crop
@@ -78,7 +87,7 @@ def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images") -> li
                 rows.append({"sequence": seq.name, "platform": seq.platform, "crop_s": float(length),
                              "start_s": float(s), "delta_s": delta, "windows": len(sel), "turning": turning,
                              "separation": est.separation, "per_window": est.separation / max(len(sel), 1),
-                             "inside": est.observable, "error_s": error})
+                             "inside": est.observable, "error_s": error, "offset_s": est.offset_s})
     return rows
 
 
@@ -104,12 +113,65 @@ def choose(rows: list[dict], tolerance: float, total: float) -> tuple[int, float
     return (best[1], float(best[2])) if best else (300, 10.0)
 
 
+def paired_evidence(seq: Sequence, cfg: TimeOffsetConfig) -> list[dict]:
+    """A robot's wheel rows (``evidence``), each with the thermal images' estimate over the same crop and shift
+    (``images_inside``, ``images_offset_s``); none without wheel odometry."""
+    wheel = rotations(seq, cfg, "wheel")
+    if len(wheel) < 3:
+        return []
+    t_end = np.array([m.t1_ns for m in wheel]) / NS_PER_S
+    rows = evidence(seq, cfg, "wheel")
+    images = evidence(seq, cfg, "images", span_s=(t_end[0], t_end[-1]))
+    if len(images) != len(rows):  # too few image windows: no pairs
+        return []
+    for r, i in zip(rows, images):
+        r["images_inside"], r["images_offset_s"] = i["inside"], i["offset_s"]
+    return rows
+
+
+def agreed(rows: list[dict], cfg: TimeOffsetConfig, per_window: float) -> np.ndarray:
+    """Mask of the wheel estimates the images confirm: inside, the gap per window at least ``per_window`` and
+    ``cfg.min_separation`` in all, and the images' estimate within ``cfg.wheel_agreement_s``."""
+    return np.array([r["inside"] and r["images_inside"] and r["per_window"] >= per_window
+                     and r["separation"] >= cfg.min_separation
+                     and abs(r["offset_s"] - r["images_offset_s"]) <= cfg.wheel_agreement_s for r in rows], dtype=bool)
+
+
+def choose_agreement(rows: list[dict], cfg: TimeOffsetConfig, tolerance: float) -> float:
+    """The smallest gap per window (grid step 0.25) whose confirmed estimates, with those the wheel thresholds
+    accept alone, hold no error above ``tolerance``."""
+    good = np.array([r["inside"] and abs(r["error_s"]) <= tolerance for r in rows])
+    alone = accepted(rows, cfg.wheel_min_turning_windows, cfg.wheel_min_separation_per_window, cfg.min_separation)
+    for pw in np.arange(0.0, cfg.wheel_min_separation_per_window + 1e-9, 0.25):
+        if not ((alone | agreed(rows, cfg, pw)) & ~good).any():
+            return float(pw)
+    return cfg.wheel_min_separation_per_window
+
+
+def report_agreement(rows: list[dict], cfg: TimeOffsetConfig, tolerance: float) -> None:
+    """Print the agreement threshold's edge, and what it and larger values keep, in all and per crop length."""
+    good = np.array([r["inside"] and abs(r["error_s"]) <= tolerance for r in rows])
+    alone = accepted(rows, cfg.wheel_min_turning_windows, cfg.wheel_min_separation_per_window, cfg.min_separation)
+    edge = choose_agreement(rows, cfg, tolerance)
+    print(f"  robot: wheel thresholds alone accept {int(alone.sum())} of {len(rows)} ({int(good.sum())} good); "
+          f"with the images agreeing within {1e3 * cfg.wheel_agreement_s:.0f} ms the edge with no error above "
+          f"{1e3 * tolerance:.0f} ms is a wheel gap per window of {edge:.2f}")
+    for pw in sorted({edge, 1.0, 2.0, 3.0, 4.0, 5.0} - {v for v in (1.0, 2.0, 3.0, 4.0, 5.0) if v < edge}):
+        acc = alone | agreed(rows, cfg, pw)
+        err = np.array([abs(r["error_s"]) for r in rows])[acc]
+        per_crop = ", ".join(f"{crop:g} s {int((acc & np.array([r['crop_s'] == crop for r in rows])).sum())}"
+                             for crop in CROPS_S[:-1])
+        print(f"    gap per window {pw:.2f}: {int(acc.sum())} accepted, {int((acc & ~good).sum())} wrong, worst "
+              f"{1e3 * err.max():.1f} ms ({per_crop})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("suite", type=Path, nargs="?", help="suite folder with manifest.yaml (train + validation used)")
     ap.add_argument("--sequences", type=Path, nargs="*", default=[], help="or: these training sequences")
-    ap.add_argument("--source", choices=("images", "wheel"), default="images",
-                    help="rotations compared with the gyro: thermal images, or wheel odometry (robots)")
+    ap.add_argument("--source", choices=("images", "wheel", "agreement"), default="images",
+                    help="rotations compared with the gyro: thermal images, or wheel odometry (robots), or wheel "
+                         "estimates confirmed by the images (robots)")
     ap.add_argument("--tolerance", type=float, default=0.035,
                     help="largest error of a trusted estimate, s (default: about half a 15 Hz frame interval)")
     ap.add_argument("--margin", type=float, default=1.0, help="multiplier on the gap per window found")
@@ -128,9 +190,17 @@ def main() -> None:
             paths = args.sequences
         if not paths:
             ap.error("give a suite folder or --sequences")
-        rows = [r for path in paths for r in evidence(Sequence.open(path), cfg, args.source)]
+        if args.source == "agreement":
+            rows = [r for path in paths for r in paired_evidence(Sequence.open(path), cfg)]
+        else:
+            rows = [r for path in paths for r in evidence(Sequence.open(path), cfg, args.source)]
     print(f"{len(rows)} estimates ({args.source}) from {len(paths)} sequences ({args.suite or 'listed'}), "
           f"load average {os.getloadavg()[0]:.1f}")
+    if args.source == "agreement":
+        report_agreement(rows, cfg, args.tolerance)
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        return
     good = np.array([r["inside"] and abs(r["error_s"]) <= args.tolerance for r in rows])
     for platform in sorted({r["platform"] for r in rows}):
         sel = [r for r in rows if r["platform"] == platform]

@@ -7,7 +7,9 @@ offset, so the IMU moves onto the camera clock by subtracting it (``time_offset.
 seen only through rotation: thermal-image rotations (``image_rotation``, pixels only, so independent of the
 IMU) against the body gyro (``time_offset.estimate_time_offset``); on a robot the image estimate is not
 trusted (``TimeOffsetConfig.images_on_robot``), so there the wheel odometry's yaw windows (``wheel_rotation``,
-on the camera clock) take the images' place; a robot without wheels reports it unobservable and applies 0
+on the camera clock) take the images' place, and a wheel estimate short of its thresholds is kept when the images'
+estimate agrees with it (two independent sources, ``TimeOffsetConfig.wheel_agreement_s``); a robot without wheels
+reports it unobservable and applies 0
 unless the offset is given (``clock.offset`` / ``time_offset.mode fixed``) or, in the graph, an IMU-free
 source pins it.
 The foot IMU shares the body IMU's clock unless ``ClockConfig.foot_offset`` gives it its own; wheel odometry is
@@ -16,10 +18,12 @@ on the camera clock already.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 
 from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.events import EventType, RunEvent, event
+from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.baseline_config import ClockConfig
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
@@ -30,17 +34,35 @@ from hybrid_tio.factors.wheel_rotation import wheel_rotations
 
 def camera_clock_offset(seq: Sequence, cfg: TimeOffsetConfig) -> tuple[OffsetEstimate, str | None]:
     """The body IMU's clock offset (s) and its source: thermal-image rotations vs the gyro (``images``), or on a
-    robot unless ``cfg.images_on_robot`` its wheel odometry's (``wheel``; source None and ``used`` 0 without
-    wheels). ``offset_s`` is 0 and ``observable`` False when the motion does not pin it (too few turns, too
-    little evidence): one decision for every mode."""
+    robot unless ``cfg.images_on_robot`` its wheel odometry's (``wheel``, or ``wheel+images`` when only the images'
+    agreement confirms it; source None and ``used`` 0 without wheels). ``offset_s`` is 0 and ``observable`` False
+    when the motion does not pin it (too few turns, too little evidence): one decision for every mode."""
     if seq.platform == "robot" and not cfg.images_on_robot:
         if seq.wheel is None or seq.sensors.wheel is None:
             return OffsetEstimate(0.0, False, 1.0, 0.0, 0), None
         rotations = wheel_rotations(seq.wheel, seq.sensors.wheel, cfg.wheel_window_s, cfg.wheel_sigma_rad)
-        return estimate_time_offset(rotations, seq.imu, cfg, min_turning=cfg.wheel_min_turning_windows,
-                                    min_separation_per_window=cfg.wheel_min_separation_per_window), "wheel"
+        est = estimate_time_offset(rotations, seq.imu, cfg, min_turning=cfg.wheel_min_turning_windows,
+                                   min_separation_per_window=cfg.wheel_min_separation_per_window)
+        if est.observable or cfg.wheel_agreement_s <= 0:
+            return est, "wheel"
+        confirmed = images_confirm(seq, rotations, cfg)
+        return (confirmed, "wheel+images") if confirmed is not None else (est, "wheel")
     return estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
                                 min_turning=cfg.min_turning_windows), "images"
+
+
+def images_confirm(seq: Sequence, wheel: list[RelativePose], cfg: TimeOffsetConfig) -> OffsetEstimate | None:
+    """The wheel windows' estimate when the thermal images' (no thresholds) agrees with it within
+    ``cfg.wheel_agreement_s`` and its own gap reaches ``wheel_agreement_min_separation_per_window`` per window and
+    ``min_separation`` in all; else None."""
+    open_cfg = dataclasses.replace(cfg, min_separation=0.0)
+    w = estimate_time_offset(wheel, seq.imu, open_cfg, min_separation_per_window=0.0)
+    if not (w.observable and w.separation >= cfg.min_separation
+            and w.separation >= cfg.wheel_agreement_min_separation_per_window * w.used):
+        return None
+    i = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, open_cfg,
+                             min_separation_per_window=0.0)
+    return w if i.observable and abs(i.offset_s - w.offset_s) <= cfg.wheel_agreement_s else None
 
 
 def offset_event(seq: Sequence, offset_s: float, mode: str, est: OffsetEstimate | None = None,

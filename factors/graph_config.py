@@ -282,6 +282,17 @@ class TimeOffsetConfig:
     worst 22.5 ms."""
     wheel_min_separation_per_window: float = 7.75
     """``min_separation_per_window`` for the wheel source (robots); see ``wheel_min_turning_windows``."""
+    wheel_agreement_s: float = 0.035
+    """A wheel estimate that misses the two thresholds above is still kept when the thermal images' estimate (no
+    thresholds: two IMU-free sources) lies within this of it, s, and the wheel evidence reaches
+    ``wheel_agreement_min_separation_per_window`` and ``min_separation``; 0 turns the check off."""
+    wheel_agreement_min_separation_per_window: float = 3.0
+    """The wheel's gap per window for an estimate the images confirm. ``benchmarks/time_offset_thresholds.py
+    data/suite_v2 --source agreement`` (the same 1196 train and validation robot estimates, paired with the images'
+    over each crop): no confirmed estimate is wrong by more than 35 ms even at 0 (``min_separation`` alone refuses
+    the one wrong agreement, an 8 s crop of rb_lab_train_2 that barely turns, where both sources found the same
+    1.19 s alias); 3.0 keeps a margin and accepts 693 estimates instead of the wheel thresholds' 630 (worst error
+    22.5 ms)."""
     measurements_imu_free: bool = False
     """A ``--measurements`` file's rotations do not come from the IMU (e.g. an oracle's), so they may
     carry the offset when the images do not. Off by default: a network's file follows the IMU clock."""
@@ -293,7 +304,8 @@ class TimeOffsetConfig:
             ("coarse_step_s", self.coarse_step_s < self.search_s, "must be < search_s"),
             *((name, getattr(self, name) >= 0, "must be >= 0") for name in
               ("min_separation", "min_turning_windows", "turning_rad", "min_separation_per_window",
-               "wheel_min_turning_windows", "wheel_min_separation_per_window"))])
+               "wheel_min_turning_windows", "wheel_min_separation_per_window", "wheel_agreement_s",
+               "wheel_agreement_min_separation_per_window"))])
 
 
 @dataclass

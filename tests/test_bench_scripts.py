@@ -92,3 +92,28 @@ def test_recalibration_families_recover_a_known_miscalibration():
     for recal in fams.values():
         row = mod.score(e, recal.apply(c))
         assert 0.95 < row["anees_over_d"] < 1.05 and 0.94 < row["coverage95"] < 0.96
+
+
+def test_time_offset_agreement_edge_is_the_smallest_gap_that_refuses_every_wrong_confirmation():
+    """Four paired robot rows: one the wheel thresholds accept alone; one weak, confirmed and right (gap 2 per
+    window); one weak, confirmed and a 1.19 s alias (gap 0.5); one the images contradict. The edge is 0.75, the
+    first grid step above the alias's gap."""
+    import importlib.util
+
+    from hybrid_tio.factors.graph_config import TimeOffsetConfig
+
+    spec = importlib.util.spec_from_file_location("time_offset_thresholds",
+                                                  ROOT / "benchmarks" / "time_offset_thresholds.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def row(turning, per_window, offset, images, error):
+        return {"inside": True, "turning": turning, "per_window": per_window, "separation": 400 * per_window,
+                "offset_s": offset, "images_inside": True, "images_offset_s": images, "error_s": error}
+
+    rows = [row(50, 9.0, 1.2, 1.5, 0.001), row(10, 2.0, 1.2, 1.21, 0.002), row(0, 0.5, 2.39, 2.40, 1.19),
+            row(0, 2.0, 0.9, 1.0, -0.3)]
+    cfg = TimeOffsetConfig()
+    assert mod.agreed(rows, cfg, 0.0).tolist() == [False, True, True, False]  # 1.5 vs 1.2 and 1.0 vs 0.9 disagree
+    assert mod.choose_agreement(rows, cfg, 0.035) == 0.75
+    assert mod.agreed(rows, cfg, 0.75).tolist() == [False, True, False, False]

@@ -1,4 +1,6 @@
 """Wheel-odometry rotation windows (known answers) and the robot's camera clock from them, through every mode."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -70,3 +72,19 @@ def test_a_robot_without_wheels_reports_its_offset_unobservable(misaligned_robot
     seq.wheel = None
     est, source = camera_clock_offset(seq, TimeOffsetConfig())
     assert source is None and not est.observable and est.offset_s == 0.0 and est.used == 0
+
+
+def test_a_weak_wheel_estimate_is_kept_only_when_the_images_agree(misaligned_robot):
+    """On this 16 s robot the wheel windows give 1.198 s and the thermal images 1.134 s."""
+    seq = Sequence.open(misaligned_robot)
+    strict = TimeOffsetConfig(wheel_min_separation_per_window=1e9)  # the wheel thresholds alone now refuse it
+    loose = dataclasses.replace(strict, wheel_agreement_s=0.1)
+    est, source = camera_clock_offset(seq, loose)
+    assert source == "wheel+images" and est.observable and est.offset_s == pytest.approx(OFFSET_S, abs=0.01)
+    for cfg in (strict,  # 0.035 s: the two are 0.064 s apart
+                dataclasses.replace(loose, wheel_agreement_s=0.0),  # the check off
+                dataclasses.replace(loose, wheel_agreement_min_separation_per_window=1e9)):  # too little evidence
+        refused, source = camera_clock_offset(seq, cfg)
+        assert source == "wheel" and not refused.observable and refused.offset_s == 0.0
+    seq.thermal.stamps_ns = seq.thermal.stamps_ns + 300_000_000  # images 0.3 s off the wheels
+    assert camera_clock_offset(seq, loose)[1] == "wheel"
