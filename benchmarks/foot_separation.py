@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.manifest import tuning_sequences
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import interpolate_poses, read_tum
 
@@ -49,13 +49,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("suite", type=Path)
     parser.add_argument("--split", action="append", default=None, help="manifest split(s); default train")
     args = parser.parse_args(argv)
-    splits = [{"validation": "val"}.get(s, s) for s in (args.split or ["train"])]
-    if "test" in splits:
-        print("foot_separation: derive defaults on train and validation splits only", file=sys.stderr)
+    try:
+        paths = tuning_sequences(args.suite, args.split)
+    except ValueError as exc:
+        print(f"foot_separation: {exc}", file=sys.stderr)
         return 2
-    manifest = read_manifest(args.suite)
     rows = []
-    for path in (p for split in splits for p in manifest[split]):
+    for path in paths:
         seq = Sequence.open(path)
         if seq.platform != "handheld" or not (path / "truth" / "stance.csv").is_file():
             continue

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from hybrid_tio.core.conventions import NS_PER_S, euler_from_R, inv_T, relative_pose
-from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.manifest import tuning_sequences
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import interpolate_poses
 from hybrid_tio.factors.graph.wheel_source import wheel_noise
@@ -53,12 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
     params = dict(kv.split("=", 1) for kv in args.overrides)
-    splits = [{"validation": "val"}.get(s, s) for s in (args.split or ["train"])]
-    if "test" in splits:
-        print("wheel_noise: tune on train and validation splits only", file=sys.stderr)
+    try:
+        paths = tuning_sequences(args.suite, args.split)
+    except ValueError as exc:
+        print(f"wheel_noise: {exc}", file=sys.stderr)
         return 2
-    manifest = read_manifest(args.suite)
-    seqs = [Sequence.open(p) for split in splits for p in manifest[split]]
+    seqs = [Sequence.open(p) for p in paths]
     print(f"{'sequence':24s} {'n':>5s} {'NEES/3':>7s} {'>95%':>6s} {'yaw rms':>9s} {'xy rms':>8s}")
     all_nees = []
     for seq in (s for s in seqs if s.platform == "robot" and s.wheel is not None):

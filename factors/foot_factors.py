@@ -9,6 +9,11 @@ stance foot. The separation is ``d = f - c(X)``.
 - ``bound``: the range constraint of the dual foot-mounted INS literature, ``e = max(0, |d| - r_max)`` (1-dof):
   zero inside the ball of radius ``r_max``, growing linearly outside.
 
+Between two foot points, ``displacement``: ``e = f_j - f_i - Rz(psi) d`` (3-dof), the foot ZUPT-INS displacement
+``d`` (its own frame) rotated into the world by that frame's heading ``psi``, a ``Rot2`` state of the graph: the
+ZUPT-INS yaw drifts (the foot gyro's z bias is unobservable to it), so its heading is estimated with the body's
+states, not fed in as a measurement. ``de/df_j = I``, ``de/df_i = -I``, ``de/dpsi = -Rz(psi) [-d_y, d_x, 0]``.
+
 Jacobians (GTSAM right perturbation ``X Exp([w, v])``: ``t -> t + R v``, ``R -> R Exp(w)``):
 ``dd/df = I``, ``dd/dw = P_h R [o]x``, ``dd/dv = -R``; for the bound ``de/d. = (d / |d|)^T dd/d.`` outside, 0 inside.
 """
@@ -79,3 +84,30 @@ def bound_factor(body_key: int, foot_key: int, offset_xy: np.ndarray, height: fl
         return np.array([e]), g[None, :]
 
     return _custom(gtsam.noiseModel.Isotropic.Sigma(1, sigma), body_key, foot_key, error, offset_xy, height)
+
+
+def displacement_error(f_i: np.ndarray, f_j: np.ndarray, psi: float,
+                       d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``e = f_j - f_i - Rz(psi) d`` (m) and its Jacobian with respect to ``psi`` (3x1, rad -> m)."""
+    c, s = np.cos(psi), np.sin(psi)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    e = np.asarray(f_j, float) - np.asarray(f_i, float) - Rz @ d
+    return e, -(Rz @ np.array([-d[1], d[0], 0.0]))[:, None]
+
+
+def displacement_factor(foot_i: int, foot_j: int, heading_key: int, d: np.ndarray,
+                        cov: np.ndarray) -> gtsam.CustomFactor:
+    """The ZUPT-INS displacement ``d`` (its frame, m) between foot points ``foot_i`` and ``foot_j`` under the heading
+    ``heading_key`` (``Rot2``, world from ZUPT-INS frame), with world covariance ``cov`` (m^2)."""
+    d = np.asarray(d, float)
+
+    def evaluate(this: gtsam.CustomFactor, values: gtsam.Values, H: list[np.ndarray] | None) -> np.ndarray:
+        keys = this.keys()
+        e, J_psi = displacement_error(values.atPoint3(keys[0]), values.atPoint3(keys[1]),
+                                      values.atRot2(keys[2]).theta(), d)
+        if H is not None:
+            H[0], H[1], H[2] = -np.eye(3), np.eye(3), J_psi
+        return e
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, float)),
+                              [foot_i, foot_j, heading_key], evaluate)

@@ -1,14 +1,22 @@
-"""Body-foot separation factors: exact values, the bound's dead zone, and whitened Jacobians."""
+"""Body-foot separation and foot displacement factors: exact values, the bound's dead zone, and whitened
+Jacobians."""
 from __future__ import annotations
 
 import gtsam
 import numpy as np
 
 from hybrid_tio.core.conventions import make_T, so3_exp
-from hybrid_tio.factors.foot_factors import anchor_factor, bound_error, bound_factor, separation
+from hybrid_tio.factors.foot_factors import (
+    anchor_factor,
+    bound_error,
+    bound_factor,
+    displacement_error,
+    displacement_factor,
+    separation,
+)
 from tests.support.jacobians import assert_factor_jacobians, whitened_error
 
-X, F = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.F
+X, F, H = gtsam.symbol_shorthand.X, gtsam.symbol_shorthand.F, gtsam.symbol_shorthand.H
 OFFSET, HEIGHT = np.array([0.01, -0.09]), 1.32
 
 
@@ -56,3 +64,21 @@ def test_whitened_jacobians_match_central_differences():
     assert_factor_jacobians(anchor_factor(X(0), F(0), OFFSET, HEIGHT, np.array([0.06, 0.06, 0.02])), values)
     assert_factor_jacobians(bound_factor(X(0), F(0), OFFSET, HEIGHT, 0.1, 0.01), values)
     assert_factor_jacobians(bound_factor(X(0), F(0), OFFSET, HEIGHT, 1.0, 0.01), values)  # dead zone: all zero
+
+
+def test_displacement_error_rotates_the_zupt_displacement_by_the_heading():
+    # a 1 m step along the ZUPT frame's x, 5 cm down, under a 90 deg heading: world +y
+    e, J = displacement_error(np.array([1.0, 2.0, 0.0]), np.array([1.0, 3.0, -0.05]), np.pi / 2,
+                              np.array([1.0, 0.0, -0.05]))
+    np.testing.assert_allclose(e, 0.0, atol=1e-15)
+    np.testing.assert_allclose(J[:, 0], [1.0, 0.0, 0.0], atol=1e-15)  # turning further left swings the step to -x
+    factor = displacement_factor(F(0), F(1), H(1), np.array([1.0, 0.0, -0.05]), np.diag([0.01, 0.04, 0.0025]))
+    values = {F(0): np.array([1.0, 2.0, 0.0]), F(1): np.array([1.2, 2.9, -0.02]), H(1): gtsam.Rot2(np.pi / 2)}
+    np.testing.assert_allclose(whitened_error(factor, values), [0.2 / 0.1, -0.1 / 0.2, 0.03 / 0.05], rtol=1e-12)
+
+
+def test_displacement_jacobians_match_central_differences():
+    cov = np.array([[0.01, 0.002, 0.0], [0.002, 0.02, 0.001], [0.0, 0.001, 0.004]])
+    factor = displacement_factor(F(0), F(1), H(1), np.array([0.8, -0.6, 0.03]), cov)
+    values = {F(0): np.array([1.0, 2.0, 0.0]), F(1): np.array([1.5, 2.9, -0.02]), H(1): gtsam.Rot2(0.4)}
+    assert_factor_jacobians(factor, values)

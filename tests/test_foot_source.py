@@ -13,7 +13,7 @@ from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate_result
 from hybrid_tio.factors.graph.foot_config import FootFactorConfig
-from hybrid_tio.factors.graph.foot_source import FootSource, displacement_in_world, heading
+from hybrid_tio.factors.graph.foot_source import FootSource, displacement_covariance, heading
 from hybrid_tio.sim.config import CameraRigConfig, SimConfig
 from hybrid_tio.sim.simulate import simulate_sequence
 
@@ -26,12 +26,11 @@ def test_heading_is_the_rotation_from_foot_to_body_displacements():
     assert heading([(f, 1.7 * R @ f) for f in foot]) == pytest.approx(psi, abs=1e-14)
 
 
-def test_displacement_is_rotated_with_an_across_track_heading_term():
-    cfg = FootFactorConfig(displacement_sigma_fraction=0.0, displacement_floor_m=0.01, heading_sigma_rad=0.1)
-    d_w, cov = displacement_in_world(np.array([2.0, 0.0, 0.1]), np.array([1e-4, 4e-4, 0.0]), np.pi / 2, cfg)
-    np.testing.assert_allclose(d_w, [0.0, 2.0, 0.1], atol=1e-15)
-    # axes swap under the 90 deg turn; across-track (world x) gets (0.1 rad x 2 m)^2
-    expected = np.diag([4e-4 + 1e-4 + 0.04, 1e-4 + 1e-4, 1e-4])
+def test_displacement_covariance_is_rotated_by_the_heading_guess():
+    cfg = FootFactorConfig(displacement_sigma_fraction=0.01, displacement_floor_m=0.01)
+    cov = displacement_covariance(np.array([2.0, 0.0, 0.0]), np.array([1e-4, 4e-4, 0.0]), np.pi / 2, cfg)
+    # per axis: growth + (1 % of 2 m)^2 + floor^2; the ZUPT frame's x and y swap under the 90 deg heading
+    expected = np.diag([4e-4 + 4e-4 + 1e-4, 1e-4 + 4e-4 + 1e-4, 4e-4 + 1e-4])
     np.testing.assert_allclose(cov, expected, atol=1e-15)
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hybrid_tio.core.errors import DataError
-from hybrid_tio.core.manifest import read_manifest
+from hybrid_tio.core.manifest import read_manifest, tuning_sequences
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.learned.dataset import DataConfig, PairDataset, frame_stride, imu_window
@@ -69,6 +69,14 @@ def test_manifest_reading(tmp_path):
     from hybrid_tio.core.errors import DataError
     with pytest.raises(DataError, match="train split is empty"):
         read_manifest(tmp_path)
+
+
+def test_tuning_sequences_are_train_and_validation_never_test(tmp_path):
+    (tmp_path / "manifest.yaml").write_text("train: [a, b]\nval: [c]\ntest: [d]\n")
+    assert tuning_sequences(tmp_path) == [tmp_path / "a", tmp_path / "b"]
+    assert tuning_sequences(tmp_path, ["validation", "train"]) == [tmp_path / "c", tmp_path / "a", tmp_path / "b"]
+    with pytest.raises(ValueError, match="not on test"):
+        tuning_sequences(tmp_path, ["train", "test"])
 
 
 def test_conv_output_size_matches_network():

@@ -29,26 +29,34 @@ class FootFactorConfig:
     """Radius of the separation bound about the anchor centre, m (largest distance on train/validation: 0.25 m)."""
     bound_sigma_m: float = 0.01
     """Sigma of the excess beyond ``r_max_m``, m (a near-hard bound)."""
-    displacement_sigma_fraction: float = 0.02
-    """Sigma of the ZUPT-INS displacement between stances per axis, fraction of its length (ZUPT distance errors are
-    1-2 %), added to the growth of the filter's position sigma."""
+    displacement_sigma_fraction: float = 0.04
+    """Sigma of the ZUPT-INS displacement between stances per axis, fraction of its length, added to the growth of
+    the filter's position sigma. Per-stride errors of the ZUPT-INS on the suite's hand-held train and validation
+    walks (``benchmarks/foot_zupt_errors.py data/suite_v2 --split train --split validation``): pooled RMS 5.6 cm
+    along and 4.0 cm across the track for 1.07 m strides (1.5-10 cm per walk). With the heading state, graph ATE
+    with the shipped network on hh_corridor_4 / hh_library_5 (validation) and a 160 s development office walk
+    (seed 9811): 0.139 / 0.279 / 0.091 m at 0.02, 0.132 / 0.242 / 0.096 m at 0.04, 0.150 / 0.217 / 0.102 m at 0.06."""
     displacement_floor_m: float = 0.01
     """Floor on the displacement sigma per axis, m."""
-    heading_sigma_rad: float = 0.02
-    """Sigma of the ZUPT-INS-to-world heading used to rotate a displacement, rad (across-track sigma = this x
-    length): the heading comes from the body (averaged over ``heading_strides``), the foot gives distance and
-    height. Graph ATE with the network on train hh_library_3 / validation hh_corridor_4: 0.232 / 0.256 m with
-    0.02, 0.286 / 0.308 m with 0.05, 0.378 m with 0.2 (ZUPT baseline 0.248 / 0.247 m)."""
+    heading_rate_sigma_rad_s: float = 0.01
+    """Random walk of the ZUPT-INS frame's heading between stances, as a drift rate, rad s^-1: consecutive heading
+    states differ by a sigma of this x the time between their stances. The ZUPT-INS cannot see its foot gyro's z
+    bias, so its yaw drifts: up to 0.45 deg/s (7.8e-3 rad s^-1) on the hand-held train and validation walks
+    (``benchmarks/foot_zupt_errors.py``). Graph ATE on the walks of ``displacement_sigma_fraction``, at 0.04:
+    0.131 / 0.371 / 0.127 m at 0.003, 0.132 / 0.242 / 0.096 m at 0.01; with the heading fed in from the body as a
+    measurement instead (the design before, sigma 0.02 rad, fraction 0.02): 0.112 / 0.427 / 0.138 m."""
     heading_strides: int = 10
-    """Recent strides whose body and foot displacements give that heading (least-squares angle)."""
+    """Recent strides whose body and foot displacements give a new chain's first heading guess (least-squares
+    angle); the guess is only a linearisation point."""
     min_strides: int = 3
-    """Displacement factors start once this many strides longer than ``min_stride_m`` give the heading."""
+    """A chain of displacement factors starts once this many strides longer than ``min_stride_m`` give the
+    guess, with a stride at least that long (its heading is then observable)."""
     min_stride_m: float = 0.3
-    """Horizontal foot displacement for a stride to count towards the heading, m."""
+    """Horizontal foot displacement for a stride to count towards the heading guess, m."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "height_m", "anchor_sigma_xy_m", "anchor_sigma_z_m", "r_max_m",
-                                      "bound_sigma_m", "displacement_floor_m", "heading_sigma_rad", "heading_strides",
-                                      "min_strides", "min_stride_m") + [
+                                      "bound_sigma_m", "displacement_floor_m", "heading_rate_sigma_rad_s",
+                                      "heading_strides", "min_strides", "min_stride_m") + [
             ("displacement_sigma_fraction", self.displacement_sigma_fraction >= 0, "must be >= 0")])

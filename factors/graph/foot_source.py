@@ -6,10 +6,13 @@ clock). At each stance midpoint it gives the foot position in its own frame (yaw
 follows a stance, ``F(j)`` enters the graph with
 
 - the separation factors to that keyframe's body pose (``foot_factors``: a Gaussian anchor and the bound), and
-- a ``BetweenFactorPoint3`` from the previous foot point: the ZUPT-INS displacement rotated into the world by the
-  heading of the ZUPT-INS frame, the least-squares angle between recent foot and body displacements, with an
-  across-track sigma ``heading_sigma_rad`` x length (the heading comes from the body, distance and height from the
-  foot). Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
+- a displacement factor from the previous foot point (``foot_factors.displacement_factor``): the ZUPT-INS
+  displacement rotated into the world by the heading ``H(j)`` (``Rot2``) of the ZUPT-INS frame, a state of the
+  graph chained by a random walk (``heading_rate_sigma_rad_s``). The body gives the heading, the foot distance and
+  height. A chain starts from the least-squares angle between recent foot and body displacements, used only as
+  the heading's first guess: fed in as a measurement, the body's own heading came back as evidence and the body
+  drifted with the lagging guess (validation walk hh_library_5, oracle measurements: yaw error 8.5 deg after 114 s
+  against a marginal sigma of 0.6 deg). Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
 """
 from __future__ import annotations
 
@@ -18,12 +21,13 @@ from collections import deque
 import gtsam
 import numpy as np
 
+from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import ImuSensor
 from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.factors.baseline_config import ZuptConfig
-from hybrid_tio.factors.foot_factors import anchor_factor, bound_factor, separation
+from hybrid_tio.factors.foot_factors import anchor_factor, bound_factor, displacement_factor, separation
 from hybrid_tio.factors.graph.foot_config import FootFactorConfig
 from hybrid_tio.factors.graph.step import KeyframeStep
 from hybrid_tio.factors.smoother import X
@@ -33,6 +37,8 @@ from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
 
 F = gtsam.symbol_shorthand.F
 """Foot point keys, one per stance."""
+H = gtsam.symbol_shorthand.H
+"""Heading keys of the ZUPT-INS frame (``Rot2``, world from that frame), one per foot point with a displacement."""
 
 
 def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -59,19 +65,14 @@ def heading(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
     return float(np.arctan2(cross, dot))
 
 
-def displacement_in_world(d: np.ndarray, var_growth: np.ndarray, psi: float,
-                          cfg: FootFactorConfig) -> tuple[np.ndarray, np.ndarray]:
-    """A ZUPT-frame displacement (m) rotated by ``psi`` about z, and its world covariance (m^2): the filter's sigma
-    growth, a fraction of the length and a floor per axis, plus the heading's across-track term."""
+def displacement_covariance(d: np.ndarray, var_growth: np.ndarray, psi: float, cfg: FootFactorConfig) -> np.ndarray:
+    """World covariance (m^2) of a ZUPT-frame displacement ``d`` (m) under the heading ``psi`` (rad): the filter's
+    sigma growth, a fraction of the length and a floor per axis of that frame, rotated by ``psi`` about z."""
     c, s = np.cos(psi), np.sin(psi)
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    length = float(np.linalg.norm(d))
-    per_axis = (np.maximum(var_growth, 0.0) + (cfg.displacement_sigma_fraction * length) ** 2
+    per_axis = (np.maximum(var_growth, 0.0) + (cfg.displacement_sigma_fraction * float(np.linalg.norm(d))) ** 2
                 + cfg.displacement_floor_m**2)
-    d_w = Rz @ d
-    across = np.array([-d_w[1], d_w[0], 0.0])  # horizontal, perpendicular, |across| = horizontal length
-    cov = Rz @ np.diag(per_axis) @ Rz.T + cfg.heading_sigma_rad**2 * np.outer(across, across)
-    return d_w, cov
+    return Rz @ np.diag(per_axis) @ Rz.T
 
 
 class FootSource:
@@ -93,6 +94,8 @@ class FootSource:
         self.next = 0
         self.last: tuple[int, int, np.ndarray] | None = None
         """(stance index, body key, body position) of the newest foot point in the graph."""
+        self.last_heading: tuple[int, int] | None = None
+        """(stance index, body key) of the newest heading state ``H`` in the chain."""
         self.strides: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=cfg.heading_strides)
         self.fused = 0
         """Foot points added to the graph."""
@@ -112,7 +115,7 @@ class FootSource:
 
     def _add_foot(self, j: int, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
         """Foot point ``F(j)`` at its anchor centre, its separation factors to ``X(step.k)``, and the displacement
-        from the previous foot point when that one is still in the window and the heading is known."""
+        from the previous foot point when that one is still in the window (see the module doc)."""
         cfg, body = self.cfg, step.guess.pose
         values.insert(F(j), -separation(body, np.zeros(3), self.offset_xy, cfg.height_m)[0])  # the anchor centre
         graph.add(anchor_factor(X(step.k), F(j), self.offset_xy, cfg.height_m, self.anchor_sigmas))
@@ -121,13 +124,32 @@ class FootSource:
         if self.last is not None and step.smoother.in_window(self.last[1], step.t_ns):
             i, _, body_i = self.last
             d = self.p[j] - self.p[i]
-            if np.linalg.norm(d[:2]) > cfg.min_stride_m:
+            long_stride = np.linalg.norm(d[:2]) > cfg.min_stride_m
+            if long_stride:
                 self.strides.append((d[:2], body[:2, 3] - body_i[:2]))
-            if len(self.strides) >= cfg.min_strides:
-                d_w, cov = displacement_in_world(d, self.sigma[j] ** 2 - self.sigma[i] ** 2,
-                                                 heading(list(self.strides)), cfg)
-                graph.add(gtsam.BetweenFactorPoint3(F(i), F(j), d_w, gtsam.noiseModel.Gaussian.Covariance(cov)))
-                self.chained += 1
+            prev = self.last_heading
+            if prev is not None and not step.smoother.in_window(prev[1], step.t_ns):
+                prev = None
+            if prev is not None or (long_stride and len(self.strides) >= cfg.min_strides):
+                self._chain(i, j, d, prev, step, graph, values)
         else:
             self.strides.clear()  # the chain starts again (first stance, or the window restarted)
+            self.last_heading = None
         self.last = (j, step.k, body[:3, 3].copy())
+
+    def _chain(self, i: int, j: int, d: np.ndarray, prev: tuple[int, int] | None, step: KeyframeStep,
+               graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """Heading state ``H(j)`` (first guess: the recent strides' angle), the displacement factor ``F(i) -> F(j)``
+        under it, and its random walk from the previous heading state ``prev`` (none at a chain's start)."""
+        cfg = self.cfg
+        psi = heading(list(self.strides)) if self.strides else 0.0
+        values.insert(H(j), gtsam.Rot2(psi))
+        cov = displacement_covariance(d, self.sigma[j] ** 2 - self.sigma[i] ** 2, psi, cfg)
+        graph.add(displacement_factor(F(i), F(j), H(j), d, cov))
+        if prev is not None:
+            dt_s = ns_to_s(int(self.t_ns[j] - self.t_ns[prev[0]]))
+            sigma = max(cfg.heading_rate_sigma_rad_s * dt_s, 1e-6)
+            graph.add(gtsam.BetweenFactorRot2(H(prev[0]), H(j), gtsam.Rot2(0.0),
+                                              gtsam.noiseModel.Isotropic.Sigma(1, sigma)))
+        self.last_heading = (j, step.k)
+        self.chained += 1

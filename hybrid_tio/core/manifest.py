@@ -47,3 +47,13 @@ def read_manifest(root: str | Path) -> dict[str, list[Path]]:
     if not out["train"]:
         raise DataError(path, "the train split is empty")
     return out
+
+
+def tuning_sequences(root: str | Path, splits: list[str] | None = None) -> list[Path]:
+    """The sequences of ``splits`` (default train; ``validation`` means ``val``) of the suite at ``root``, for
+    choosing a default. Raises ``ValueError`` for the test split: it is for reporting only."""
+    names = [{"validation": "val"}.get(s, s) for s in (splits or ["train"])]
+    if "test" in names:
+        raise ValueError("defaults are derived on the train and validation splits only, not on test")
+    manifest = read_manifest(root)
+    return [p for split in names for p in manifest[split]]
