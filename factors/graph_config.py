@@ -293,6 +293,17 @@ class TimeOffsetConfig:
     the one wrong agreement, an 8 s crop of rb_lab_train_2 that barely turns, where both sources found the same
     1.19 s alias); 3.0 keeps a margin and accepts 693 estimates instead of the wheel thresholds' 630 (worst error
     22.5 ms)."""
+    estimate_sigma_s: float = 0.01
+    """One-sigma error of an estimated offset from the images or the measurements, s: it widens the output pose
+    marginals by ``sigma^2 xi xi^T`` (``time_offset.offset_pose_covariance``; the state at camera time t is the
+    motion at t + error), since the graph fuses the offset as if exact. Not applied to a fixed or unobservable
+    offset; 0 turns it off. ``benchmarks/time_offset_thresholds.py data/suite_v2`` (train and validation, at these
+    thresholds): the hand-held whole sequences' errors have an RMS of 8.4 ms (-13.7 to +14.6 ms), the crops' that
+    are within 35 ms 12.4 ms. With oracle measurements a 7.6 ms error had made a hand-held corridor's fused pose
+    ANEES/6 2.3, against 0.7 with the true offset."""
+    wheel_estimate_sigma_s: float = 0.005
+    """The same for an offset from a robot's wheels (``wheel``, ``wheel+images``), s: RMS error 4.7 ms of the 693
+    train and validation robot estimates accepted (``--source agreement``)."""
     measurements_imu_free: bool = False
     """A ``--measurements`` file's rotations do not come from the IMU (e.g. an oracle's), so they may
     carry the offset when the images do not. Off by default: a network's file follows the IMU clock."""
@@ -305,7 +316,7 @@ class TimeOffsetConfig:
             *((name, getattr(self, name) >= 0, "must be >= 0") for name in
               ("min_separation", "min_turning_windows", "turning_rad", "min_separation_per_window",
                "wheel_min_turning_windows", "wheel_min_separation_per_window", "wheel_agreement_s",
-               "wheel_agreement_min_separation_per_window"))])
+               "wheel_agreement_min_separation_per_window", "estimate_sigma_s", "wheel_estimate_sigma_s"))])
 
 
 @dataclass

@@ -36,10 +36,10 @@ from hybrid_tio.factors.graph.fusion import FusionResult, fuse
 from hybrid_tio.factors.graph.propagation import imu_rate_poses
 from hybrid_tio.factors.graph.sensor_selection import sensors_to_use
 from hybrid_tio.factors.graph.sensor_sources import sensor_sources
-from hybrid_tio.factors.graph_config import GraphConfig, graph_config_from_params
+from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig, graph_config_from_params
 from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, widen
 from hybrid_tio.factors.oracle import oracle_relative_poses, parse_oracle_sigmas
-from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, shift_imu
+from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, offset_pose_covariance, shift_imu
 
 
 def measurement_source(seq: Sequence, opts: RunOptions,
@@ -131,15 +131,36 @@ def _timing_info(res: FusionResult) -> dict[str, float | None]:
     return out
 
 
-def _trajectory(res: FusionResult, imu: ImuData, seq: Sequence, opts: RunOptions, cfg: GraphConfig) -> Trajectory:
-    """Keyframe poses with covariances, or IMU-rate poses (``imu_rate_output``; covariances only exist at keyframes)."""
+def _offset_sigma(ev: RunEvent, cfg: TimeOffsetConfig) -> float:
+    """The one-sigma error (s) of the offset an event applied: ``estimate_sigma_s`` or ``wheel_estimate_sigma_s``
+    for an observable estimate by its source, 0 for a fixed or unobservable one."""
+    d = ev.details
+    if d.get("mode") != "estimate" or not d.get("observable"):
+        return 0.0
+    return cfg.wheel_estimate_sigma_s if str(d.get("source", "")).startswith("wheel") else cfg.estimate_sigma_s
+
+
+def _pose_covariances(res: FusionResult, imu: ImuData, sigma_s: float) -> np.ndarray:
+    """(N, 6, 6) keyframe pose marginals, widened by an offset error of ``sigma_s`` (``offset_pose_covariance``)."""
+    covs = np.array([s.pose_cov for s in res.states]).reshape(-1, 6, 6)
+    if sigma_s > 0 and len(res.states):
+        covs = covs + offset_pose_covariance(np.array([s.t_ns for s in res.states]),
+                                             np.array([s.pose for s in res.states]),
+                                             np.array([s.vel for s in res.states]),
+                                             np.array([s.bias.gyroscope() for s in res.states]), imu, sigma_s)
+    return covs
+
+
+def _trajectory(res: FusionResult, covs: np.ndarray, imu: ImuData, seq: Sequence, opts: RunOptions,
+                cfg: GraphConfig) -> Trajectory:
+    """Keyframe poses with covariances ``covs``, or IMU-rate poses (``imu_rate_output``; covariances only exist at
+    keyframes)."""
     lost = [(e.t_s, e.t_end_s) for e in res.events if e.type is EventType.IMU_GAP_CUT]
     if opts.imu_rate_output:
         t_ns, poses = imu_rate_poses(res.states, imu, seq.sensors.imu, cfg)
         return Trajectory(ns_to_s(t_ns), poses, lost=lost)
     stamps = np.array([ns_to_s(s.t_ns) for s in res.states])
-    poses, covs = np.array([s.pose for s in res.states]), np.array([s.pose_cov for s in res.states])
-    return Trajectory(stamps, poses, covariances=covs, lost=lost)
+    return Trajectory(stamps, np.array([s.pose for s in res.states]), covariances=covs, lost=lost)
 
 
 def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
@@ -179,8 +200,9 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     info = {"model": source, "relpose_inflation": inflation, "keyframes": len(res.states), "time_offset_s": offset,
             "measurements_offered": len(meas),
             "measurements_used": res.relposes_fused, "sensors_used": list(used), **extra_fused, **_timing_info(res)}
-    covariances = (stamps, np.array([s.pose_cov for s in res.states]), np.array([s.vel_cov for s in res.states]))
+    pose_covs = _pose_covariances(res, imu, _offset_sigma(offset_event, cfg.time_offset))
+    covariances = (stamps, pose_covs, np.array([s.vel_cov for s in res.states]))
     status = "ok" if res.relposes_fused or any(extra_fused.values()) else "failed"
-    return EstimatorOutput(trajectory=_trajectory(res, imu, seq, opts, cfg), status=status,
+    return EstimatorOutput(trajectory=_trajectory(res, pose_covs, imu, seq, opts, cfg), status=status,
                            events=sorted(events, key=lambda e: (e.t_s is None, e.t_s or 0.0)), measurements=meas,
                            keyframe_covariances=covariances, info=info, config=cfg)

@@ -103,3 +103,16 @@ def shift_imu(imu: ImuData, offset_s: float) -> ImuData:
     """IMU data on the true (camera) time axis: stamps - offset."""
     d = int(round(offset_s * NS_PER_S))
     return ImuData(imu.stamps_ns - d, imu.gyro, imu.accel, [(a - d, b - d) for a, b in imu.gaps])
+
+
+def offset_pose_covariance(t_ns: np.ndarray, poses: np.ndarray, vels: np.ndarray, gyro_bias: np.ndarray,
+                           imu: ImuData, sigma_s: float) -> np.ndarray:
+    """(N, 6, 6) covariance, GTSAM Pose3 tangent [rotation, translation] in the body frame, that an error of
+    ``sigma_s`` (s, one sigma) in the applied offset adds to the keyframe poses ``poses`` (N, 4, 4) at camera times
+    ``t_ns``: the IMU-driven state output at camera time t is the motion at t + error, ``T(t) Exp(xi error)`` with
+    ``xi = [omega_b, R^T v]``, so it adds ``sigma^2 xi xi^T``. ``omega_b`` is the gyro on the camera clock
+    (``imu``) interpolated at t minus ``gyro_bias`` (N, 3), ``v`` the world velocity ``vels`` (N, 3, m s^-1)."""
+    t = np.asarray(t_ns, dtype=np.float64)
+    gyro = np.stack([np.interp(t, imu.stamps_ns.astype(np.float64), imu.gyro[:, i]) for i in range(3)], axis=1)
+    xi = np.concatenate([gyro - gyro_bias, np.einsum("nji,nj->ni", poses[:, :3, :3], vels)], axis=1)
+    return sigma_s**2 * np.einsum("ni,nj->nij", xi, xi)

@@ -148,3 +148,25 @@ def test_graph_and_wheel_trust_no_image_estimate_on_a_robot_unless_the_offset_is
     given = {"graph": {"time_offset.mode": "fixed", "time_offset.value_s": 1.5}, "wheel": {"clock.offset": 1.5}}
     assert _decisions(offset_walk, walk_measurements, "robot", given) == {"graph": (1.5, None),
                                                                            "wheel": (1.5, None)}
+
+
+def test_an_offset_error_widens_the_pose_by_the_twist_it_skips():
+    """Constant body twist xi: T(t + d) = T(t) Exp(xi d) exactly, so an offset error of sigma adds
+    (sigma xi)(sigma xi)^T; the twist is read back from the gyro (minus its bias) and the world velocity."""
+    from hybrid_tio.core.conventions import se3_exp, se3_log
+    from hybrid_tio.core.sequence import ImuData
+    from hybrid_tio.factors.time_offset import offset_pose_covariance
+
+    xi = np.array([0.1, -0.2, 0.5, 1.2, 0.1, -0.05])  # [omega_b rad/s, v_b m/s]
+    bias = np.array([0.002, -0.001, 0.003])
+    t_ns = np.array([1_000_000_000, 2_500_000_000])
+    poses = np.array([se3_exp(xi * t / 1e9) for t in t_ns])
+    vels = poses[:, :3, :3] @ xi[3:]  # world velocity of the constant twist
+    stamps = np.arange(0, 4_000_000_001, 5_000_000)
+    imu = ImuData(stamps, np.tile(xi[:3] + bias, (len(stamps), 1)), np.zeros((len(stamps), 3)))
+    sigma = 0.01
+    cov = offset_pose_covariance(t_ns, poses, vels, np.tile(bias, (2, 1)), imu, sigma)
+    for t, T, c in zip(t_ns, poses, cov):
+        skipped = se3_log(np.linalg.inv(T) @ se3_exp(xi * (t / 1e9 + sigma)))  # the motion over one sigma
+        np.testing.assert_allclose(c, np.outer(skipped, skipped), rtol=1e-9, atol=1e-15)
+    assert not offset_pose_covariance(t_ns, poses, vels, np.tile(bias, (2, 1)), imu, 0.0).any()

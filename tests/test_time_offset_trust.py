@@ -63,3 +63,24 @@ def test_the_oracle_is_imu_free_so_its_rotations_may_carry_the_offset(short_misa
     out = estimate_graph(seq, RunOptions(oracle="0.002,0.005"))
     ev = next(e for e in out.events if e.type == "time_offset")
     assert ev.details["observable"] and ev.details["offset_s"] == pytest.approx(OFFSET_S, abs=0.01)
+
+
+@pytest.mark.slow
+def test_an_estimated_offset_widens_the_output_poses_by_a_rank_one_term_and_a_fixed_one_does_not(
+        short_misaligned_walk):
+    seq = Sequence.open(short_misaligned_walk)
+
+    def pose_covs(**params) -> np.ndarray:
+        out = estimate_graph(Sequence.open(short_misaligned_walk), RunOptions(oracle="0.002,0.005", params=params))
+        return out.keyframe_covariances[1]
+
+    exact = pose_covs(**{"time_offset.estimate_sigma_s": 0.0})
+    widened = pose_covs(**{"time_offset.estimate_sigma_s": 0.01})
+    added = widened - exact
+    assert len(seq.thermal) >= len(added) > 100
+    for a in added[np.isfinite(added).all(axis=(1, 2))]:
+        w = np.linalg.eigvalsh(a)
+        assert w[-1] > 0 and np.all(np.abs(w[:-1]) <= 1e-9 * w[-1])  # sigma^2 xi xi^T: rank one, PSD
+    fixed = {"time_offset.mode": "fixed", "time_offset.value_s": OFFSET_S}
+    np.testing.assert_array_equal(pose_covs(**fixed, **{"time_offset.estimate_sigma_s": 0.01}),
+                                  pose_covs(**fixed, **{"time_offset.estimate_sigma_s": 0.0}))
