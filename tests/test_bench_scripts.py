@@ -65,18 +65,23 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     assert "Test split" not in card and "sensitivity" not in card.lower()  # no input, no section
 
 
+def _bench_module(name: str):
+    """A benchmark script imported as a module (``benchmarks/`` is not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def test_recalibration_families_recover_a_known_miscalibration():
     """Errors drawn from 4 C with C of varied size: scale and coverage fits find s = 4, per_axis a log std
     multiplier of ln 2 on every axis, log_affine alpha = 1 and exp(beta) = 4; after each the fitted set is
     consistent."""
-    import importlib.util
-
     import numpy as np
 
-    spec = importlib.util.spec_from_file_location("recalibration_families",
-                                                  ROOT / "benchmarks" / "recalibration_families.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _bench_module("recalibration_families")
 
     rng = np.random.default_rng(0)
     n = 20000
@@ -98,14 +103,9 @@ def test_time_offset_agreement_edge_is_the_smallest_gap_that_refuses_every_wrong
     """Four paired robot rows: one the wheel thresholds accept alone; one weak, confirmed and right (gap 2 per
     window); one weak, confirmed and a 1.19 s alias (gap 0.5); one the images contradict. The edge is 0.75, the
     first grid step above the alias's gap."""
-    import importlib.util
-
     from hybrid_tio.factors.graph_config import TimeOffsetConfig
 
-    spec = importlib.util.spec_from_file_location("time_offset_thresholds",
-                                                  ROOT / "benchmarks" / "time_offset_thresholds.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = _bench_module("time_offset_thresholds")
 
     def row(turning, per_window, offset, images, error):
         return {"inside": True, "turning": turning, "per_window": per_window, "separation": 400 * per_window,
@@ -117,3 +117,19 @@ def test_time_offset_agreement_edge_is_the_smallest_gap_that_refuses_every_wrong
     assert mod.agreed(rows, cfg, 0.0).tolist() == [False, True, True, False]  # 1.5 vs 1.2 and 1.0 vs 0.9 disagree
     assert mod.choose_agreement(rows, cfg, 0.035) == 0.75
     assert mod.agreed(rows, cfg, 0.75).tolist() == [False, True, False, False]
+
+
+def test_leave_one_out_scores_each_sequence_with_the_others_fit():
+    """Fold A's errors come from C, fold B's from 9 C: A held out is scored at s = 9 (ANEES/6 1/9), B at s = 1
+    (ANEES/6 9), pooled (1/9 + 9) / 2; two folds alike give 1."""
+    import numpy as np
+
+    mod = _bench_module("recalibration_families")
+    rng = np.random.default_rng(1)
+    n = 40000
+    c = np.tile(np.diag([1e-4, 1e-4, 4e-4, 1e-2, 1e-2, 4e-2]), (n, 1, 1))
+    unit = rng.standard_normal((2, n, 6)) * np.sqrt(np.diag(c[0]))
+    apart = mod.held_out([(unit[0], c), (3.0 * unit[1], c)])
+    assert abs(apart["scale"]["anees_over_d"] - (1 / 9 + 9) / 2) < 0.1
+    alike = mod.held_out([(2.0 * unit[0], c), (2.0 * unit[1], c)])
+    assert abs(alike["scale"]["anees_over_d"] - 1.0) < 0.02 and abs(alike["coverage"]["coverage95"] - 0.95) < 0.005
