@@ -133,3 +133,40 @@ def test_leave_one_out_scores_each_sequence_with_the_others_fit():
     assert abs(apart["scale"]["anees_over_d"] - (1 / 9 + 9) / 2) < 0.1
     alike = mod.held_out([(2.0 * unit[0], c), (2.0 * unit[1], c)])
     assert abs(alike["scale"]["anees_over_d"] - 1.0) < 0.02 and abs(alike["coverage"]["coverage95"] - 0.95) < 0.005
+
+
+def test_foot_zupt_errors_recover_a_known_heading_drift(tmp_path, monkeypatch):
+    """A stand-in ZUPT-INS whose stance-to-stance displacements are the truth's turned by a heading that drifts at
+    0.2 deg/s: the benchmark finds that drift, and no per-stride error once the displacements are turned back."""
+    import numpy as np
+
+    from hybrid_tio.core.sequence import Sequence
+    from hybrid_tio.core.trajectory import interpolate_poses, read_tum
+    from hybrid_tio.sim.config import CameraRigConfig, SimConfig
+    from hybrid_tio.sim.simulate import simulate_sequence
+
+    mod = _bench_module("foot_zupt_errors")
+    root = simulate_sequence(SimConfig(duration_s=20.0, seed=5, cameras=CameraRigConfig(width=32, height=24,
+                                                                                         write_rgb=False)),
+                             tmp_path / "walk", progress=False)
+    seq = Sequence.open(root)
+    gt = read_tum(root / "truth" / "foot_groundtruth.tum")
+    stance = np.atleast_2d(np.loadtxt(root / "truth" / "stance.csv", delimiter=",", comments="#"))
+    t_ns = stance.mean(axis=1).astype(np.int64)
+    t_ns = t_ns[(t_ns / 1e9 > gt.stamps_s[0]) & (t_ns / 1e9 < gt.stamps_s[-1])]
+    rate = np.radians(0.2)
+
+    def drifting_frame(imu, sensor, where):
+        q = interpolate_poses(gt, t_ns / 1e9)[:, :3, 3]
+        g = np.diff(q, axis=0)
+        psi = -rate * t_ns[1:] / 1e9  # the frame turns one way, so its displacements seem to turn the other
+        c, s = np.cos(psi), np.sin(psi)
+        d = np.stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1], g[:, 2]], axis=1)
+        p = np.vstack([q[:1], q[:1] + np.cumsum(d, axis=0)])
+        return t_ns, p, np.zeros_like(p)
+
+    monkeypatch.setattr(mod, "stance_positions", drifting_frame)
+    r = mod.stride_errors(seq)
+    assert r["strides"] >= 8
+    assert abs(r["drift_deg_s"] - 0.2) < 1e-9 and r["residual_deg"] < 1e-9
+    assert r["along_m"] < 1e-9 and r["across_m"] < 1e-9 and r["vertical_m"] < 1e-9
