@@ -30,7 +30,9 @@ def test_study_records_ate_nees_and_time_per_combination_and_reuses_runs(tmp_pat
     assert row["status"] == "ok" and row["ate_m"] == evaluate(gt, traj)["ate_rmse_m"] and row["pose_anees_over_6"] > 0
     assert row["wall_s"] > 0 and row["update_ms_p95"] > 0 and not row["reused"]
     assert json.loads((tmp_path / "out" / "sensors.json").read_text()) == res
-    assert "| graph imu,thermal |" in (tmp_path / "out" / "sensors.md").read_text()
+    md = (tmp_path / "out" / "sensors.md").read_text()
+    assert "| graph imu,thermal |" in md and f"The sequences below `{tmp_path / 'data'}`" in md  # a folder: no split
+    assert res["config"]["split"] is None
     code, out, _ = run_cli(["study", "sensors", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out"),
                             "--oracle", "0.005,0.02"], capsys)
     assert code == 0 and "1 sequences, 1 runs (0 failed)" in out

@@ -144,7 +144,9 @@ def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str |
     tasks = study_tasks(data_dir, model, out_dir, cfg)
     named = [(f"{t.name}/{t.row}", t) for t in tasks]
     done = run_tasks(executor or LocalExecutor(1), run_one, named, what="sensor study runs")
-    result: dict = {"config": {"split": cfg.split, "oracle": cfg.oracle, "max_dt_s": cfg.max_dt_s}, "sequences": {}}
+    split = cfg.split if (data_dir / "manifest.yaml").is_file() else None  # a folder of sequences has no split
+    result: dict = {"config": {"data": str(data_dir), "split": split, "oracle": cfg.oracle, "max_dt_s": cfg.max_dt_s},
+                    "sequences": {}}
     for name, task in named:
         result["sequences"].setdefault(task.name, {})[task.row] = done[name]
     atomic.write_text(out_dir / "sensors.json", json.dumps(result, indent=2) + "\n")
@@ -154,7 +156,9 @@ def run_study(data_dir: str | Path, model_dir: str | Path | None, out_dir: str |
 
 def to_markdown(result: dict) -> str:
     """One table per sequence: a row per graph combination or baseline with ATE, fused NEES and time."""
-    lines = ["# Sensor study", "", f"Split `{result['config']['split']}`; graph measurements: "
+    c = result["config"]
+    where = f"Split `{c['split']}` of `{c['data']}`" if c.get("split") else f"The sequences below `{c['data']}`"
+    lines = ["# Sensor study", "", f"{where}; graph measurements: "
              f"{'oracle ' + result['config']['oracle'] if result['config']['oracle'] else 'the network'}. ATE after "
              "se3 alignment; fused NEES: pose ANEES / 6 of the keyframe marginals (1 = consistent; correlated "
              "samples, no chi-square bound); update p95 per keyframe.", ""]
