@@ -55,17 +55,45 @@ def scale_for(e: np.ndarray, c: np.ndarray, criterion: Criterion = "anees") -> f
     raise ValueError(f"unknown calibration criterion {criterion!r}; choose anees or coverage95")
 
 
+Criteria = Criterion | Mapping[str, Criterion]
+"""One criterion for every platform, or one per platform (a platform left out gets ``anees``)."""
+
+
+def criterion_for(criteria: Criteria, platform: str) -> Criterion:
+    """The criterion ``criteria`` gives ``platform``."""
+    return criteria if isinstance(criteria, str) else criteria.get(platform, "anees")
+
+
+def parse_criteria(text: str) -> Criteria:
+    """``anees``, ``coverage95``, or per platform ``handheld=anees,robot=coverage95``; raises ``ValueError``."""
+    known = ("anees", "coverage95")
+    if "=" not in text:
+        if text not in known:
+            raise ValueError(f"unknown calibration criterion {text!r}; choose anees or coverage95")
+        return text  # type: ignore[return-value]
+    out: dict[str, Criterion] = {}
+    for item in text.split(","):
+        platform, _, name = item.partition("=")
+        if platform not in PLATFORMS or name not in known:
+            raise ValueError(f"{item!r}: expected PLATFORM=CRITERION with PLATFORM in {', '.join(PLATFORMS)} and "
+                             f"CRITERION anees or coverage95")
+        out[platform] = name  # type: ignore[assignment]
+    return out
+
+
 def fit_platform_scales(samples: Mapping[str, list[Samples]], sequences: Mapping[str, list[str]],
-                        criterion: Criterion = "anees") -> dict[str, PlatformCalibration]:
-    """s* per platform over all its pairs (``samples[platform]``: one (errors, covs) per sequence)."""
+                        criterion: Criteria = "anees") -> dict[str, PlatformCalibration]:
+    """s* per platform over all its pairs (``samples[platform]``: one (errors, covs) per sequence), by that
+    platform's criterion."""
     out = {}
     for platform, parts in samples.items():
         e = np.concatenate([p[0] for p in parts])
         c = np.concatenate([p[1] for p in parts])
         if len(e) == 0:
             raise ValueError(f"platform {platform!r} has no pairs to fit on")
-        out[platform] = PlatformCalibration(scale=scale_for(e, c, criterion), pairs=len(e),
-                                            sequences=list(sequences[platform]), criterion=criterion)
+        rule = criterion_for(criterion, platform)
+        out[platform] = PlatformCalibration(scale=scale_for(e, c, rule), pairs=len(e),
+                                            sequences=list(sequences[platform]), criterion=rule)
     return out
 
 
@@ -97,9 +125,9 @@ def fit_graph_scale(ates: Mapping[float, Seq[float]]) -> float:
 
 
 def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None,
-              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criterion = "anees") -> BundleConfig:
+              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criteria = "anees") -> BundleConfig:
     """Fit the per-platform calibration of ``model`` on ``data``'s validation split (the pair scale by
-    ``criterion``, then the
+    ``criterion``, one or per platform, then the
     graph inflation from ``graph_scales``; empty: graph_scale 1) and write it into ``out/config.yaml`` (default:
     ``model`` itself; otherwise the folder's files are copied there first), each file atomically.
     A validation split without sequences of every platform in ``PLATFORMS`` is a ``DataError``."""

@@ -20,6 +20,7 @@ from hybrid_tio.learned.calibrate import (
     calibrate,
     fit_graph_scale,
     fit_platform_scales,
+    parse_criteria,
     scale_for,
     unscaled_measurements,
 )
@@ -94,6 +95,21 @@ def test_scale_criteria_have_exact_closed_forms():
         scale_for(e, c, "median")
     fit = fit_platform_scales({"robot": [(e, c)]}, {"robot": ["r"]}, criterion="coverage95")
     assert fit["robot"].scale == pytest.approx(s) and fit["robot"].criterion == "coverage95"
+    # per platform: the robot by coverage, the hand-held (left out of the mapping) by ANEES
+    both = fit_platform_scales({"robot": [(e, c)], "handheld": [(e, c)]}, {"robot": ["r"], "handheld": ["h"]},
+                               criterion={"robot": "coverage95"})
+    assert both["robot"].scale == pytest.approx(s) and both["robot"].criterion == "coverage95"
+    assert both["handheld"].scale == pytest.approx(50.5 / 6, rel=1e-12) and both["handheld"].criterion == "anees"
+
+
+def test_criteria_parse_one_or_per_platform_and_refuse_the_rest(capsys):
+    assert parse_criteria("coverage95") == "coverage95"
+    assert parse_criteria("handheld=anees,robot=coverage95") == {"handheld": "anees", "robot": "coverage95"}
+    for bad in ("median", "robot=median", "boat=anees", "robot"):
+        with pytest.raises(ValueError, match=r"unknown calibration criterion|expected PLATFORM=CRITERION"):
+            parse_criteria(bad)
+    code, _, err = run_cli(["calibrate", "--data", ".", "--criterion", "robot=median"], capsys)
+    assert code == 2 and "robot=median" in err
 
 
 def test_bundle_round_trip_and_checks(bundle, tmp_path):

@@ -13,8 +13,10 @@ import click
               help="Suite folder with manifest.yaml; only its validation split is read.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder to write the calibrated model to (default: rewrite --model's config.yaml in place).")
-@click.option("--criterion", type=click.Choice(["anees", "coverage95"]), default="anees", show_default=True,
-              help="What the pair scale makes exact on the validation pairs: ANEES/6 = 1, or 95 % coverage = 0.95.")
+@click.option("--criterion", default="anees", show_default=True,
+              help="What the pair scale makes exact on the validation pairs: anees (ANEES/6 = 1) or coverage95 "
+                   "(95 % coverage = 0.95), for every platform or per platform, e.g. handheld=anees,robot=coverage95 "
+                   "(a platform left out: anees).")
 def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: str) -> None:
     """Fit the pair scale s* per platform (handheld, robot) on the validation split (``--criterion``), and the
     graph's inflation of the learned factor, and store both in the bundle.
@@ -23,11 +25,15 @@ def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: s
     (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one. Then runs the
     graph on the same sequences for each candidate inflation and keeps the one with the lowest geometric-mean
     ATE (``graph_scale``; graph mode multiplies the recalibrated covariance by it)."""
-    from hybrid_tio.learned.calibrate import calibrate
+    from hybrid_tio.learned.calibrate import calibrate, parse_criteria
     from hybrid_tio.learned.inference import DEFAULT_MODEL
 
+    try:
+        criteria = parse_criteria(criterion)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--criterion") from None
     model = model or DEFAULT_MODEL
-    cfg = calibrate(model, data, out, criterion=criterion)
+    cfg = calibrate(model, data, out, criterion=criteria)
     for name, c in sorted(cfg.calibration.items()):
         click.echo(f"{name}: scale {c.scale:.4f} ({c.criterion}) from {c.pairs} pairs of {', '.join(c.sequences)}; "
                    f"graph_scale {c.graph_scale:g}")
