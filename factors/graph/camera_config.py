@@ -34,8 +34,8 @@ class CameraFactorConfig:
     fused state over-confident: on the five validation sequences of data/suite_v2 (every sensor + rgb, the shipped
     network; ``benchmarks/graph_consistency.py --sequences``), pose ANEES/6 4.93 / 6.32 / 2.09 / 4.26 / 0.69
     (hh_corridor_4, hh_library_5, rb_lab_train_9, rb_corridor_train_8, rb_office_train_6) and geometric-mean ATE
-    0.063 m at 1 px; 0.044 m at 2, 0.043 m at 3, 0.039 m at 5 px (ANEES/6 0.52 / 0.84 / 0.34 / 0.88 / 0.34). The
-    lowest ATE of that grid, chosen by a rule set before the runs; 5 is its edge."""
+    0.063 m at 1 px; 0.044 m at 2, 0.043 m at 3, 0.039 m at 5 px (ANEES/6 0.52 / 0.84 / 0.34 / 0.88 / 0.34), 0.043 m
+    at 8 and 0.046 m at 12 px. The lowest ATE of that grid, chosen by a rule set before the runs."""
     landmark_distance_threshold: float = 20.0
     """Smart-factor landmark distance limit, m."""
     outlier_threshold_frac: float = 8.0 / 752.0
