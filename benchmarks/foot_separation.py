@@ -1,12 +1,20 @@
-"""Body-foot separation at the foot's stance epochs on hand-held sequences (simulator truth): the figures behind
-``FootFactorConfig`` (``height_m``, ``offset_body_xy_m``, ``anchor_sigma_*``, ``r_max_m``).
+"""The foot in the graph against the simulator truth on hand-held sequences: the figures behind
+``FootFactorConfig``. Use train and validation sequences only.
 
     python benchmarks/foot_separation.py data/suite --split train --split validation
 
-Per sequence: stances, the mean height of the body above the stance foot (world z), the mean and std of the
-horizontal offset in the body's horizontal axes (``foot_anchor_centre``), the std of the vertical one, and the
-largest and 99th-percentile 3-D distance from the anchor centre (height and mean offset of all sequences).
-Use train and validation sequences only.
+First table, the body-foot separation at the foot's stance epochs (``height_m``, ``offset_*_m``,
+``anchor_sigma_*``, ``r_max_m``): per sequence, stances, the mean height of the body above the stance foot (world
+z), the mean and std of the horizontal offset in the body's horizontal axes (``foot_anchor_centre``), the std of the
+vertical one, and the largest and 99th-percentile 3-D distance from the anchor centre (height and mean offset of all
+sequences).
+
+Second table, the foot ZUPT-INS between stances (``heading_rate_sigma_rad_s``, ``displacement_sigma_fraction``),
+run as the graph runs it (``foot_source.stance_positions``, the foot IMU moved onto the camera clock by the true
+offset), over strides longer than 0.3 m (truth): the heading of the ZUPT-INS frame (the angle from its
+stance-to-stance displacement to the truth's) as a linear drift, deg/s, with the residual; then each displacement
+rotated by its heading smoothed over 9 strides (moving median), and its error against the truth along and across
+the track and vertically (RMS, cm).
 """
 from __future__ import annotations
 
@@ -15,17 +23,25 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import median_filter
 
 from hybrid_tio.core.manifest import tuning_sequences
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import interpolate_poses, read_tum
+from hybrid_tio.factors.graph.foot_source import stance_positions
+from hybrid_tio.factors.time_offset import shift_imu
+
+
+def foot_clock_offset(seq: Sequence) -> float:
+    """The foot IMU's true clock offset, s (its own, else the body IMU's: the two share a clock)."""
+    truth = seq.truth or {}
+    return float(truth.get("foot_imu", {}).get("time_offset_s", truth.get("time_offset_imu_s", 0.0)))
 
 
 def separations(seq: Sequence) -> tuple[np.ndarray, np.ndarray]:
     """(n, 3) ``p_foot - p_body`` (world, m) at the midpoints of the true stances (camera clock), and the (n, 3, 3)
     body rotations there."""
-    truth = seq.truth or {}
-    offset = float(truth.get("foot_imu", {}).get("time_offset_s", truth.get("time_offset_imu_s", 0.0)))
+    offset = foot_clock_offset(seq)
     stance = np.atleast_2d(np.loadtxt(seq.root / "truth" / "stance.csv", delimiter=",", comments="#"))
     mid_s = stance.mean(axis=1) / 1e9 - offset  # recorded foot-IMU clock -> camera clock
     foot = read_tum(seq.root / "truth" / "foot_groundtruth.tum")
@@ -42,6 +58,36 @@ def body_horizontal(d: np.ndarray, R: np.ndarray) -> np.ndarray:
     axes = R[:, :, :2].copy()
     axes[:, 2, :] = 0.0
     return np.einsum("nik,ni->nk", axes, d * [1.0, 1.0, 0.0]) / np.maximum(np.sum(axes**2, axis=1), 1e-12)
+
+
+MIN_STRIDE_M = 0.3
+"""Strides shorter than this (truth, horizontal) are left out: their direction is noise."""
+SMOOTH_STRIDES = 9
+"""Strides in the moving median of the heading."""
+
+
+def stride_errors(seq: Sequence) -> dict[str, float]:
+    """Heading drift (deg/s) and residual (deg), and the RMS along/across/vertical stride errors (m)."""
+    t_ns, p, _ = stance_positions(shift_imu(seq.foot_imu, foot_clock_offset(seq)), seq.sensors.foot_imu, str(seq.root))
+    gt = read_tum(seq.root / "truth" / "foot_groundtruth.tum")
+    inside = (t_ns / 1e9 >= gt.stamps_s[0]) & (t_ns / 1e9 <= gt.stamps_s[-1])
+    t_s, p = t_ns[inside] / 1e9, p[inside]
+    q = interpolate_poses(gt, t_s)[:, :3, 3]
+    d, g = np.diff(p, axis=0), np.diff(q, axis=0)
+    keep = np.linalg.norm(g[:, :2], axis=1) > MIN_STRIDE_M
+    d, g, t = d[keep], g[keep], t_s[1:][keep]
+    psi = np.unwrap(np.arctan2(d[:, 0] * g[:, 1] - d[:, 1] * g[:, 0], np.einsum("ij,ij->i", d[:, :2], g[:, :2])))
+    A = np.vstack([t, np.ones_like(t)]).T
+    coef = np.linalg.lstsq(A, psi, rcond=None)[0]
+    smooth = median_filter(psi, size=SMOOTH_STRIDES, mode="nearest")
+    c, s = np.cos(smooth), np.sin(smooth)
+    e_xy = np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], axis=1) - g[:, :2]
+    u = g[:, :2] / np.linalg.norm(g[:, :2], axis=1, keepdims=True)
+    along, across = np.einsum("ij,ij->i", e_xy, u), u[:, 0] * e_xy[:, 1] - u[:, 1] * e_xy[:, 0]
+    rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
+    return {"strides": len(t), "length_m": float(np.linalg.norm(g[:, :2], axis=1).mean()),
+            "drift_deg_s": float(np.degrees(coef[0])), "residual_deg": float(np.degrees(np.std(psi - A @ coef))),
+            "along_m": rms(along), "across_m": rms(across), "vertical_m": rms(d[:, 2] - g[:, 2])}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,7 +117,26 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:22s} {len(d):4d} {-d[:, 2].mean():7.3f} {xy[:, 0].mean():7.3f} {xy[:, 1].mean():7.3f} "
               f"{xy[:, 0].std():6.3f} {xy[:, 1].std():6.3f} {d[:, 2].std():6.3f} {r.max():6.3f} "
               f"{np.percentile(r, 99):6.3f}")
+    print_stride_errors([Sequence.open(p) for p in paths])
     return 0
+
+
+def print_stride_errors(seqs: list[Sequence]) -> None:
+    """The second table (module doc), with the pooled RMS errors and the largest drift."""
+    print(f"\n{'sequence':22s} {'strides':>7s} {'len m':>6s} {'drift deg/s':>11s} {'resid deg':>9s} "
+          f"{'along cm':>8s} {'across cm':>9s} {'vert cm':>7s}")
+    rows = []
+    for seq in (s for s in seqs if s.platform == "handheld" and s.foot_imu is not None):
+        r = stride_errors(seq)
+        rows.append(r)
+        print(f"{seq.name:22s} {r['strides']:7d} {r['length_m']:6.2f} {r['drift_deg_s']:+11.3f} "
+              f"{r['residual_deg']:9.2f} {100 * r['along_m']:8.1f} {100 * r['across_m']:9.1f} "
+              f"{100 * r['vertical_m']:7.1f}")
+    if rows:
+        pooled = {k: float(np.sqrt(np.mean([r[k] ** 2 for r in rows]))) for k in ("along_m", "across_m", "vertical_m")}
+        print(f"pooled RMS: along {100 * pooled['along_m']:.1f} cm, across {100 * pooled['across_m']:.1f} cm, "
+              f"vertical {100 * pooled['vertical_m']:.1f} cm over {np.mean([r['length_m'] for r in rows]):.2f} m "
+              f"strides; largest |drift| {max(abs(r['drift_deg_s']) for r in rows):.3f} deg/s")
 
 
 if __name__ == "__main__":

@@ -38,9 +38,10 @@ import numpy as np
 from hybrid_tio.core.conventions import NS_PER_S, so3_log
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.factors.clock import images_confirm
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.image_rotation import image_rotations
-from hybrid_tio.factors.time_offset import estimate_time_offset, shift_imu
+from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, shift_imu
 from hybrid_tio.factors.wheel_rotation import wheel_rotations
 
 CROPS_S: tuple[float | None, ...] = (8.0, 12.0, 20.0, 40.0, None)
@@ -61,10 +62,11 @@ def rotations(seq: Sequence, cfg: TimeOffsetConfig, source: str) -> list:
 
 
 def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images",
-             span_s: tuple[float, float] | None = None) -> list[dict]:
+             span_s: tuple[float, float] | None = None, rots: list | None = None) -> list[dict]:
     """Offset estimates with all trust thresholds off, for every crop and shift of ``seq``; the crops are laid over
-    ``span_s`` (s, default: the source's own windows), so that two sources' rows can be paired."""
-    rots = rotations(seq, cfg, source)
+    ``span_s`` (s, default: the source's own windows), so that two sources' rows can be paired. ``rots``: the
+    source's rotation windows when already computed."""
+    rots = rotations(seq, cfg, source) if rots is None else rots
     if len(rots) < 3:
         return []
     truth = float(seq.truth.get("time_offset_imu_s", 0.0))
@@ -87,7 +89,7 @@ def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images",
                 rows.append({"sequence": seq.name, "platform": seq.platform, "crop_s": float(length),
                              "start_s": float(s), "delta_s": delta, "windows": len(sel), "turning": turning,
                              "separation": est.separation, "per_window": est.separation / max(len(sel), 1),
-                             "inside": est.observable, "error_s": error, "offset_s": est.offset_s})
+                             "inside": est.observable, "error_s": error, "found_s": est.found_s})
     return rows
 
 
@@ -114,27 +116,29 @@ def choose(rows: list[dict], tolerance: float, total: float) -> tuple[int, float
 
 
 def paired_evidence(seq: Sequence, cfg: TimeOffsetConfig) -> list[dict]:
-    """A robot's wheel rows (``evidence``), each with the thermal images' estimate over the same crop and shift
-    (``images_inside``, ``images_offset_s``); none without wheel odometry."""
+    """A robot's wheel rows (``evidence``), each with the thermal images' search over the same crop and shift
+    (``images_inside``, ``images_found_s``); none without wheel odometry."""
     wheel = rotations(seq, cfg, "wheel")
     if len(wheel) < 3:
         return []
     t_end = np.array([m.t1_ns for m in wheel]) / NS_PER_S
-    rows = evidence(seq, cfg, "wheel")
+    rows = evidence(seq, cfg, "wheel", rots=wheel)
     images = evidence(seq, cfg, "images", span_s=(t_end[0], t_end[-1]))
     if len(images) != len(rows):  # too few image windows: no pairs
         return []
     for r, i in zip(rows, images):
-        r["images_inside"], r["images_offset_s"] = i["inside"], i["offset_s"]
+        r["images_inside"], r["images_found_s"] = i["inside"], i["found_s"]
     return rows
 
 
 def agreed(rows: list[dict], cfg: TimeOffsetConfig, per_window: float) -> np.ndarray:
-    """Mask of the wheel estimates the images confirm: inside, the gap per window at least ``per_window`` and
-    ``cfg.min_separation`` in all, and the images' estimate within ``cfg.wheel_agreement_s``."""
-    return np.array([r["inside"] and r["images_inside"] and r["per_window"] >= per_window
-                     and r["separation"] >= cfg.min_separation
-                     and abs(r["offset_s"] - r["images_offset_s"]) <= cfg.wheel_agreement_s for r in rows], dtype=bool)
+    """Mask of the wheel estimates the images confirm (``factors.clock.images_confirm``, with its gap per window
+    set to ``per_window``)."""
+    at = dataclasses.replace(cfg, wheel_agreement_min_separation_per_window=per_window)
+    return np.array([images_confirm(OffsetEstimate(0.0, False, 1.0, r["separation"], r["windows"], r["found_s"],
+                                                   r["inside"]),
+                                    OffsetEstimate(0.0, False, 1.0, 0.0, 0, r["images_found_s"], r["images_inside"]),
+                                    at) for r in rows], dtype=bool)
 
 
 def choose_agreement(rows: list[dict], cfg: TimeOffsetConfig, tolerance: float) -> float:

@@ -18,17 +18,15 @@ on the camera clock already.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from dataclasses import dataclass
 
 from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.events import EventType, RunEvent, event
-from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.baseline_config import ClockConfig
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.image_rotation import image_rotations
-from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, shift_imu
+from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, shift_imu, trusted
 from hybrid_tio.factors.wheel_rotation import wheel_rotations
 
 
@@ -45,24 +43,21 @@ def camera_clock_offset(seq: Sequence, cfg: TimeOffsetConfig) -> tuple[OffsetEst
                                    min_separation_per_window=cfg.wheel_min_separation_per_window)
         if est.observable or cfg.wheel_agreement_s <= 0:
             return est, "wheel"
-        confirmed = images_confirm(seq, rotations, cfg)
-        return (confirmed, "wheel+images") if confirmed is not None else (est, "wheel")
+        images = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg)
+        if images_confirm(est, images, cfg):
+            return trusted(est, cfg, 0, 0.0), "wheel+images"
+        return est, "wheel"
     return estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, cfg,
                                 min_turning=cfg.min_turning_windows), "images"
 
 
-def images_confirm(seq: Sequence, wheel: list[RelativePose], cfg: TimeOffsetConfig) -> OffsetEstimate | None:
-    """The wheel windows' estimate when the thermal images' (no thresholds) agrees with it within
-    ``cfg.wheel_agreement_s`` and its own gap reaches ``wheel_agreement_min_separation_per_window`` per window and
-    ``min_separation`` in all; else None."""
-    open_cfg = dataclasses.replace(cfg, min_separation=0.0)
-    w = estimate_time_offset(wheel, seq.imu, open_cfg, min_separation_per_window=0.0)
-    if not (w.observable and w.separation >= cfg.min_separation
-            and w.separation >= cfg.wheel_agreement_min_separation_per_window * w.used):
-        return None
-    i = estimate_time_offset(image_rotations(seq.thermal, seq.sensors.thermal), seq.imu, open_cfg,
-                             min_separation_per_window=0.0)
-    return w if i.observable and abs(i.offset_s - w.offset_s) <= cfg.wheel_agreement_s else None
+def images_confirm(wheel: OffsetEstimate, images: OffsetEstimate, cfg: TimeOffsetConfig) -> bool:
+    """Whether the thermal images' search (its best offset, trusted or not) confirms the wheel windows' search:
+    both inside the range, within ``cfg.wheel_agreement_s`` of each other, and the wheel gap at least
+    ``wheel_agreement_min_separation_per_window`` per window and ``min_separation`` in all."""
+    return (wheel.inside and images.inside and wheel.separation >= cfg.min_separation
+            and wheel.separation >= cfg.wheel_agreement_min_separation_per_window * wheel.used
+            and abs(images.found_s - wheel.found_s) <= cfg.wheel_agreement_s)
 
 
 def offset_event(seq: Sequence, offset_s: float, mode: str, est: OffsetEstimate | None = None,

@@ -308,6 +308,11 @@ class TimeOffsetConfig:
     """A ``--measurements`` file's rotations do not come from the IMU (e.g. an oracle's), so they may
     carry the offset when the images do not. Off by default: a network's file follows the IMU clock."""
 
+    def error_sigma_s(self, source: str | None) -> float:
+        """The one-sigma error (s) of an observable estimate from ``source`` (``images``, ``measurements``,
+        ``wheel``, ``wheel+images``)."""
+        return self.wheel_estimate_sigma_s if source in ("wheel", "wheel+images") else self.estimate_sigma_s
+
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "search_s", "coarse_step_s", "wheel_window_s", "wheel_sigma_rad") + [

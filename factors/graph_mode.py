@@ -36,7 +36,7 @@ from hybrid_tio.factors.graph.fusion import FusionResult, fuse
 from hybrid_tio.factors.graph.propagation import imu_rate_poses
 from hybrid_tio.factors.graph.sensor_selection import sensors_to_use
 from hybrid_tio.factors.graph.sensor_sources import sensor_sources
-from hybrid_tio.factors.graph_config import GraphConfig, TimeOffsetConfig, graph_config_from_params
+from hybrid_tio.factors.graph_config import GraphConfig, graph_config_from_params
 from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, widen
 from hybrid_tio.factors.oracle import oracle_relative_poses, parse_oracle_sigmas
 from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, offset_pose_covariance, shift_imu
@@ -99,19 +99,22 @@ def _nuc_freezes(seq: Sequence, meas: list[RelativePose],
 
 
 def _time_offset(seq: Sequence, meas: list[RelativePose], independent: tuple[OffsetEstimate, str | None] | None,
-                 cfg: GraphConfig, imu_free: bool) -> tuple[float, RunEvent]:
-    """The camera-IMU offset (s) to apply and its event: fixed, the IMU-free sensors' estimate (``independent``:
+                 cfg: GraphConfig, imu_free: bool) -> tuple[float, RunEvent, float]:
+    """The camera-IMU offset (s) to apply, its event and its one-sigma error (s; 0 for a fixed or unobservable
+    offset, ``TimeOffsetConfig.error_sigma_s`` of its source otherwise): fixed, the IMU-free sensors' estimate
+    (``independent``:
     images, or a robot's wheels, with its source), or from the measurements when that leaves it unobservable and
     the measurements do not read the IMU (``imu_free``: the oracle). The network's rotations follow the IMU clock,
     so they always 'find' an offset near 0: a 12 s walk with +1.2 s gave -0.007 s, marked observable; without
     the images the offset stays unobservable."""
     if cfg.time_offset.mode == "fixed":
-        return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed")
+        return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed"), 0.0
     est, used_source = independent if independent is not None else (None, None)
     if (est is None or not est.observable) and (imu_free or cfg.time_offset.source == "measurements"):
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
     assert est is not None  # source "images" always gives an independent estimate
-    return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source)
+    sigma = cfg.time_offset.error_sigma_s(used_source) if est.observable else 0.0
+    return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source), sigma
 
 
 def _independent_offset(seq: Sequence, cfg: GraphConfig) -> tuple[OffsetEstimate, str | None] | None:
@@ -129,15 +132,6 @@ def _timing_info(res: FusionResult) -> dict[str, float | None]:
         out[f"{name}_median"] = 1e3 * float(np.median(values)) if values else None
         out[f"{name}_p95"] = 1e3 * float(np.percentile(values, 95)) if values else None
     return out
-
-
-def _offset_sigma(ev: RunEvent, cfg: TimeOffsetConfig) -> float:
-    """The one-sigma error (s) of the offset an event applied: ``estimate_sigma_s`` or ``wheel_estimate_sigma_s``
-    for an observable estimate by its source, 0 for a fixed or unobservable one."""
-    d = ev.details
-    if d.get("mode") != "estimate" or not d.get("observable"):
-        return 0.0
-    return cfg.wheel_estimate_sigma_s if str(d.get("source", "")).startswith("wheel") else cfg.estimate_sigma_s
 
 
 def _pose_covariances(res: FusionResult, imu: ImuData, sigma_s: float) -> np.ndarray:
@@ -179,7 +173,7 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
                                        else ([], [], None, 1.0))
     meas, nuc_events = _nuc_freezes(seq, meas, cfg)
     imu_free = opts.oracle is not None or (opts.measurements is not None and cfg.time_offset.measurements_imu_free)
-    offset, offset_event = _time_offset(seq, meas, independent, cfg, imu_free=imu_free)
+    offset, offset_event, offset_sigma = _time_offset(seq, meas, independent, cfg, imu_free=imu_free)
     events += [*nuc_events, offset_event]
     imu = shift_imu(seq.imu, offset)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None
@@ -200,7 +194,7 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     info = {"model": source, "relpose_inflation": inflation, "keyframes": len(res.states), "time_offset_s": offset,
             "measurements_offered": len(meas),
             "measurements_used": res.relposes_fused, "sensors_used": list(used), **extra_fused, **_timing_info(res)}
-    pose_covs = _pose_covariances(res, imu, _offset_sigma(offset_event, cfg.time_offset))
+    pose_covs = _pose_covariances(res, imu, offset_sigma)
     covariances = (stamps, pose_covs, np.array([s.vel_cov for s in res.states]))
     status = "ok" if res.relposes_fused or any(extra_fused.values()) else "failed"
     return EstimatorOutput(trajectory=_trajectory(res, pose_covs, imu, seq, opts, cfg), status=status,

@@ -8,6 +8,7 @@ on a grid and refined by a parabola.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,12 @@ class OffsetEstimate:
     """(median cost - best cost) x windows: the summed chi-square the best offset saves."""
     used: int
     """Number of relative poses used."""
+    found_s: float = 0.0
+    """The search's best offset, s, whether trusted or not (``offset_s`` is 0 when it is not)."""
+    inside: bool = False
+    """The best offset lies inside the search range (one on its edge is no estimate)."""
+    turning: int = 0
+    """Relative poses turning by more than ``TimeOffsetConfig.turning_rad``."""
 
 
 def _gyro_integral(imu: ImuData) -> tuple[np.ndarray, np.ndarray]:
@@ -94,9 +101,18 @@ def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffset
     # windows the shifted IMU still covers, and the true minimum may lie outside.
     inside = abs(offset) < cfg.search_s - cfg.coarse_step_s
     turning = sum(1 for m in meas if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
-    observable = (inside and turning >= min_turning and separation >= cfg.min_separation
-                  and separation >= per_window * len(meas))
-    return OffsetEstimate(offset if observable else 0.0, observable, med / best_cost, separation, len(meas))
+    found = OffsetEstimate(0.0, False, med / best_cost, separation, len(meas), offset, inside, turning)
+    return trusted(found, cfg, min_turning, per_window)
+
+
+def trusted(est: OffsetEstimate, cfg: TimeOffsetConfig, min_turning: int,
+            min_separation_per_window: float) -> OffsetEstimate:
+    """``est`` with its search result judged again, without a new search: observable (and ``offset_s`` its
+    ``found_s``) when inside the range with at least ``min_turning`` turning windows, a gap of
+    ``cfg.min_separation`` in all and ``min_separation_per_window`` per window."""
+    observable = (est.inside and est.turning >= min_turning and est.separation >= cfg.min_separation
+                  and est.separation >= min_separation_per_window * est.used)
+    return dataclasses.replace(est, offset_s=est.found_s if observable else 0.0, observable=observable)
 
 
 def shift_imu(imu: ImuData, offset_s: float) -> ImuData:

@@ -16,6 +16,7 @@ import tempfile
 from collections.abc import Mapping
 from collections.abc import Sequence as Seq
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 from scipy import stats
@@ -52,7 +53,7 @@ def scale_for(e: np.ndarray, c: np.ndarray, criterion: Criterion = "anees") -> f
         return float(consistency(values, 6)["anees_over_d"])
     if criterion == "coverage95":
         return float(np.quantile(values, 0.95) / stats.chi2.ppf(0.95, 6))
-    raise ValueError(f"unknown calibration criterion {criterion!r}; choose anees or coverage95")
+    raise ValueError(f"unknown calibration criterion {criterion!r}; choose {' or '.join(get_args(Criterion))}")
 
 
 Criteria = Criterion | Mapping[str, Criterion]
@@ -66,17 +67,17 @@ def criterion_for(criteria: Criteria, platform: str) -> Criterion:
 
 def parse_criteria(text: str) -> Criteria:
     """``anees``, ``coverage95``, or per platform ``handheld=anees,robot=coverage95``; raises ``ValueError``."""
-    known = ("anees", "coverage95")
+    known = get_args(Criterion)
     if "=" not in text:
         if text not in known:
-            raise ValueError(f"unknown calibration criterion {text!r}; choose anees or coverage95")
+            raise ValueError(f"unknown calibration criterion {text!r}; choose {' or '.join(known)}")
         return text  # type: ignore[return-value]
     out: dict[str, Criterion] = {}
     for item in text.split(","):
         platform, _, name = item.partition("=")
         if platform not in PLATFORMS or name not in known:
             raise ValueError(f"{item!r}: expected PLATFORM=CRITERION with PLATFORM in {', '.join(PLATFORMS)} and "
-                             f"CRITERION anees or coverage95")
+                             f"CRITERION {' or '.join(known)}")
         out[platform] = name  # type: ignore[assignment]
     return out
 

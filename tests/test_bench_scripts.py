@@ -108,8 +108,9 @@ def test_time_offset_agreement_edge_is_the_smallest_gap_that_refuses_every_wrong
     mod = _bench_module("time_offset_thresholds")
 
     def row(turning, per_window, offset, images, error):
-        return {"inside": True, "turning": turning, "per_window": per_window, "separation": 400 * per_window,
-                "offset_s": offset, "images_inside": True, "images_offset_s": images, "error_s": error}
+        return {"inside": True, "turning": turning, "windows": 400, "per_window": per_window,
+                "separation": 400 * per_window, "found_s": offset, "images_inside": True, "images_found_s": images,
+                "error_s": error}
 
     rows = [row(50, 9.0, 1.2, 1.5, 0.001), row(10, 2.0, 1.2, 1.21, 0.002), row(0, 0.5, 2.39, 2.40, 1.19),
             row(0, 2.0, 0.9, 1.0, -0.3)]
@@ -135,7 +136,7 @@ def test_leave_one_out_scores_each_sequence_with_the_others_fit():
     assert abs(alike["scale"]["anees_over_d"] - 1.0) < 0.02 and abs(alike["coverage"]["coverage95"] - 0.95) < 0.005
 
 
-def test_foot_zupt_errors_recover_a_known_heading_drift(tmp_path, monkeypatch):
+def test_foot_stride_errors_recover_a_known_heading_drift(tmp_path, monkeypatch):
     """A stand-in ZUPT-INS whose stance-to-stance displacements are the truth's turned by a heading that drifts at
     0.2 deg/s: the benchmark finds that drift, and no per-stride error once the displacements are turned back."""
     import numpy as np
@@ -145,7 +146,7 @@ def test_foot_zupt_errors_recover_a_known_heading_drift(tmp_path, monkeypatch):
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
-    mod = _bench_module("foot_zupt_errors")
+    mod = _bench_module("foot_separation")
     root = simulate_sequence(SimConfig(duration_s=20.0, seed=5, cameras=CameraRigConfig(width=32, height=24,
                                                                                          write_rgb=False)),
                              tmp_path / "walk", progress=False)

@@ -170,3 +170,16 @@ def test_an_offset_error_widens_the_pose_by_the_twist_it_skips():
         skipped = se3_log(np.linalg.inv(T) @ se3_exp(xi * (t / 1e9 + sigma)))  # the motion over one sigma
         np.testing.assert_allclose(c, np.outer(skipped, skipped), rtol=1e-9, atol=1e-15)
     assert not offset_pose_covariance(t_ns, poses, vels, np.tile(bias, (2, 1)), imu, 0.0).any()
+
+
+def test_a_search_is_judged_again_without_searching_again():
+    from hybrid_tio.factors.graph_config import TimeOffsetConfig
+    from hybrid_tio.factors.time_offset import OffsetEstimate, trusted
+
+    found = OffsetEstimate(0.0, False, 3.0, 500.0, 100, found_s=1.2, inside=True, turning=10)
+    cfg = TimeOffsetConfig()  # min_separation 100
+    assert trusted(found, cfg, 5, 4.0).observable and trusted(found, cfg, 5, 4.0).offset_s == 1.2
+    for refused in (trusted(found, cfg, 5, 6.0), trusted(found, cfg, 11, 4.0),  # 5 per window; 10 turning
+                    trusted(found, TimeOffsetConfig(min_separation=600.0), 5, 4.0),
+                    trusted(OffsetEstimate(0.0, False, 3.0, 500.0, 100, 1.2, False, 10), cfg, 0, 0.0)):  # on the edge
+        assert not refused.observable and refused.offset_s == 0.0 and refused.found_s == 1.2

@@ -32,7 +32,7 @@ class FootFactorConfig:
     displacement_sigma_fraction: float = 0.04
     """Sigma of the ZUPT-INS displacement between stances per axis, fraction of its length, added to the growth of
     the filter's position sigma. Per-stride errors of the ZUPT-INS on the suite's hand-held train and validation
-    walks (``benchmarks/foot_zupt_errors.py data/suite_v2 --split train --split validation``): pooled RMS 5.6 cm
+    walks (``benchmarks/foot_separation.py data/suite_v2 --split train --split validation``): pooled RMS 5.6 cm
     along and 4.0 cm across the track for 1.07 m strides (1.5-10 cm per walk). With the heading state, graph ATE
     with the shipped network on hh_corridor_4 / hh_library_5 (validation) and a 160 s development office walk
     (seed 9811): 0.139 / 0.279 / 0.091 m at 0.02, 0.132 / 0.242 / 0.096 m at 0.04, 0.150 / 0.217 / 0.102 m at 0.06."""
@@ -42,7 +42,7 @@ class FootFactorConfig:
     """Random walk of the ZUPT-INS frame's heading between stances, as a drift rate, rad s^-1: consecutive heading
     states differ by a sigma of this x the time between their stances. The ZUPT-INS cannot see its foot gyro's z
     bias, so its yaw drifts: up to 0.45 deg/s (7.8e-3 rad s^-1) on the hand-held train and validation walks
-    (``benchmarks/foot_zupt_errors.py``). Graph ATE on the walks of ``displacement_sigma_fraction``, at 0.04:
+    (``benchmarks/foot_separation.py``). Graph ATE on the walks of ``displacement_sigma_fraction``, at 0.04:
     0.131 / 0.371 / 0.127 m at 0.003, 0.132 / 0.242 / 0.096 m at 0.01; with the heading fed in from the body as a
     measurement instead (the design before, sigma 0.02 rad, fraction 0.02): 0.112 / 0.427 / 0.138 m."""
     heading_strides: int = 10
