@@ -12,7 +12,18 @@ follows a stance, ``F(j)`` enters the graph with
   height. A chain starts from the least-squares angle between recent foot and body displacements, used only as
   the heading's first guess: fed in as a measurement, the body's own heading came back as evidence and the body
   drifted with the lagging guess (validation walk hh_library_5, oracle measurements: yaw error 8.5 deg after 114 s
-  against a marginal sigma of 0.6 deg). Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
+  against a marginal sigma of 0.6 deg).
+
+Two variants, measured on 2026-12-16 with the shipped network (their code was not committed), were not kept:
+
+- a heading-free stride (its horizontal length and height change only, the body alone giving heading): graph ATE
+  0.280 / 0.307 / 0.494 m against 0.132 / 0.242 / 0.363 m on hh_corridor_4 / hh_library_5 (validation) /
+  hh_library_4 (train), so the foot's heading carries information;
+- a pedestrian walking-direction prior (stride direction against the mean body yaw, sigma 18.1 deg from the truth
+  of the 736 train/validation strides, Huber): ATE +7 / +3 / -3 / -1 / +6 % on hh_library_3 / hh_library_4 /
+  hh_office_1 / hh_office_2 / hh_corridor_3 (train), too weak to help.
+
+Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
 """
 from __future__ import annotations
 
