@@ -69,6 +69,18 @@ class PriorConfig:
     gyro_bias_sigma: float = 0.0035
     """Prior sigma on the gyro bias, rad s^-1 (MTi-1 turn-on bias, 0.2 deg/s); its mean is the
     gyro mean when the start is stationary."""
+    gyro_bias_from_still_start: bool = False
+    """On a stationary start, take the gyro-bias prior sigma as the standard error of the first window's gyro mean
+    (its samples' std / sqrt(n) per axis: about 1.7e-4 rad s^-1 for the simulator's MTi-1 at 200 Hz over 0.5 s)
+    instead of ``gyro_bias_sigma``, the turn-on spread (the mean is the bias guess either way). The turn-on sigma
+    is right only before the bias is measured: with it the yaw marginal grows with a z bias the window has already
+    measured. Off by a rule set before the runs (on, it may not raise hand-held geometric-mean ATE by over 1 %).
+    With the shipped network (``benchmarks/graph_consistency.py --model models/compact --sequences``): on the 16
+    hand-held tuning walks (the 12 train and validation walks of the suite and 4 development walks), fused pose
+    ANEES/6 in [0.5, 2.0] on 14 walks against 11, geometric-mean ATE 0.1323 against 0.1309 m (+1.1 %); on the 3
+    robot validation sequences, ANEES/6 0.63 / 1.26 / 0.43 against 0.38 / 1.35 / 0.32, ATE 0.015 / 0.041 / 0.011
+    against 0.016 / 0.049 / 0.010 m. A platform that sways slowly while "still" is not covered by the standard
+    error."""
     reinit_inflation: float = 3.0
     """Sigma multiplier on the last marginals used as priors when re-initialising after a smoother failure."""
     reinit_rot_sigma_rad: float = 0.05
@@ -83,7 +95,7 @@ class PriorConfig:
 
     def check(self, where: str) -> None:
         """Every window, sigma and inflation must be > 0."""
-        require(self, where, positive(self, *(f.name for f in fields(self))))
+        require(self, where, positive(self, *(f.name for f in fields(self) if f.type not in (bool, "bool"))))
 
 
 @dataclass

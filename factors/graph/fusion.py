@@ -60,7 +60,8 @@ def keyframe_times(meas: list[RelativePose], imu: ImuData, cfg: GraphConfig,
 def initial_state(imu: ImuData, still: np.ndarray, t0_ns: int,
                   cfg: PriorConfig) -> tuple[KeyState, np.ndarray, np.ndarray, np.ndarray, bool]:
     """State and prior covariances at the first keyframe: roll and pitch from the first accelerometer
-    window (yaw 0, position 0), gyro bias from its mean when the window is stationary."""
+    window (yaw 0, position 0), gyro bias from its mean when the window is stationary, with that mean's standard
+    error (sample std / sqrt(n) per axis) as its prior sigma when ``cfg.gyro_bias_from_still_start``."""
     i0 = int(np.searchsorted(imu.stamps_ns, t0_ns))
     i1 = max(int(np.searchsorted(imu.stamps_ns, t0_ns + int(cfg.init_window_s * NS_PER_S), side="right")), i0 + 2)
     acc, gyr, st = imu.accel[i0:i1], imu.gyro[i0:i1], still[i0:i1]
@@ -73,7 +74,10 @@ def initial_state(imu: ImuData, still: np.ndarray, t0_ns: int,
     pose_cov[:3, :3] = R0.T @ W @ R0  # GTSAM's rotation tangent is body-frame
     pose_cov[3:, 3:] = np.eye(3) * cfg.pos_sigma_m**2
     v_sig = cfg.vel_sigma_static_mps if static else cfg.vel_sigma_mps
-    bias_cov = np.diag([cfg.accel_bias_sigma**2] * 3 + [cfg.gyro_bias_sigma**2] * 3)
+    gyro_var = np.full(3, cfg.gyro_bias_sigma**2)
+    if static and cfg.gyro_bias_from_still_start:
+        gyro_var = gyr.var(axis=0, ddof=1) / len(gyr)
+    bias_cov = np.diag(np.r_[np.full(3, cfg.accel_bias_sigma**2), gyro_var])
     state = KeyState(int(t0_ns), make_T(R0, np.zeros(3)), np.zeros(3), bias)
     return state, pose_cov, np.eye(3) * v_sig**2, bias_cov, static
 
