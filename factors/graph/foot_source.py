@@ -14,14 +14,16 @@ follows a stance, ``F(j)`` enters the graph with
   drifted with the lagging guess (validation walk hh_library_5, oracle measurements: yaw error 8.5 deg after 114 s
   against a marginal sigma of 0.6 deg).
 
-Two variants, measured on 2026-12-16 with the shipped network (their code was not committed), were not kept:
+Three variants, measured on 2026-12-16 with the shipped network (their code was not committed), were not kept:
 
 - a heading-free stride (its horizontal length and height change only, the body alone giving heading): graph ATE
   0.280 / 0.307 / 0.494 m against 0.132 / 0.242 / 0.363 m on hh_corridor_4 / hh_library_5 (validation) /
   hh_library_4 (train), so the foot's heading carries information;
 - a pedestrian walking-direction prior (stride direction against the mean body yaw, sigma 18.1 deg from the truth
   of the 736 train/validation strides, Huber): ATE +7 / +3 / -3 / -1 / +6 % on hh_library_3 / hh_library_4 /
-  hh_office_1 / hh_office_2 / hh_corridor_3 (train), too weak to help.
+  hh_office_1 / hh_office_2 / hh_corridor_3 (train), too weak to help;
+- the separation at the stance time (the keyframe's position moved back by its velocity ``V(k)`` times the 0 to
+  67 ms from the stance midpoint): geometric-mean ATE +4 % over the first 8 train walks (-12 % to +27 % per walk).
 
 Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
 """
