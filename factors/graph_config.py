@@ -94,8 +94,9 @@ class PriorConfig:
     this times the gap length)."""
 
     def check(self, where: str) -> None:
-        """Every window, sigma and inflation must be > 0."""
-        require(self, where, positive(self, *(f.name for f in fields(self) if f.type not in (bool, "bool"))))
+        """Every window, sigma and inflation must be > 0 (a switch is not a number)."""
+        require(self, where, positive(self, *(f.name for f in fields(self)
+                                              if not isinstance(getattr(self, f.name), bool))))
 
 
 @dataclass

@@ -102,11 +102,10 @@ def _time_offset(seq: Sequence, meas: list[RelativePose], independent: tuple[Off
                  cfg: GraphConfig, imu_free: bool) -> tuple[float, RunEvent, float]:
     """The camera-IMU offset (s) to apply, its event and its one-sigma error (s; 0 for a fixed or unobservable
     offset, ``TimeOffsetConfig.error_sigma_s`` of its source otherwise): fixed, the IMU-free sensors' estimate
-    (``independent``:
-    images, or a robot's wheels, with its source), or from the measurements when that leaves it unobservable and
-    the measurements do not read the IMU (``imu_free``: the oracle). The network's rotations follow the IMU clock,
-    so they always 'find' an offset near 0: a 12 s walk with +1.2 s gave -0.007 s, marked observable; without
-    the images the offset stays unobservable."""
+    (``independent``: images, or a robot's wheels, with its source), or from the measurements when that leaves it
+    unobservable and the measurements do not read the IMU (``imu_free``: the oracle). The network's rotations
+    follow the IMU clock, so they always 'find' an offset near 0: a 12 s walk with +1.2 s gave -0.007 s, marked
+    observable; without the images the offset stays unobservable."""
     if cfg.time_offset.mode == "fixed":
         return cfg.time_offset.value_s, offset_event(seq, cfg.time_offset.value_s, "fixed"), 0.0
     est, used_source = independent if independent is not None else (None, None)

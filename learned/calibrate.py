@@ -53,7 +53,12 @@ def scale_for(e: np.ndarray, c: np.ndarray, criterion: Criterion = "anees") -> f
         return float(consistency(values, 6)["anees_over_d"])
     if criterion == "coverage95":
         return float(np.quantile(values, 0.95) / stats.chi2.ppf(0.95, 6))
-    raise ValueError(f"unknown calibration criterion {criterion!r}; choose {' or '.join(get_args(Criterion))}")
+    raise unknown_criterion(criterion)
+
+
+def unknown_criterion(text: str) -> ValueError:
+    """The error for a criterion name that is not one of ``Criterion``'s."""
+    return ValueError(f"unknown calibration criterion {text!r}; choose {' or '.join(get_args(Criterion))}")
 
 
 Criteria = Criterion | Mapping[str, Criterion]
@@ -70,7 +75,7 @@ def parse_criteria(text: str) -> Criteria:
     known = get_args(Criterion)
     if "=" not in text:
         if text not in known:
-            raise ValueError(f"unknown calibration criterion {text!r}; choose {' or '.join(known)}")
+            raise unknown_criterion(text)
         return text  # type: ignore[return-value]
     out: dict[str, Criterion] = {}
     for item in text.split(","):
