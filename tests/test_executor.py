@@ -16,15 +16,6 @@ TASKS = [("four", 4.0), ("negative", -1.0), ("nine", 9.0)]
 """math.sqrt of each: the middle one raises ValueError (importable by every worker, unlike a test function)."""
 
 
-@pytest.fixture(scope="module")
-def ray_local():
-    """A local Ray instance of 2 CPUs shared by the module's tests (executors leave it running)."""
-    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    yield ray
-    ray.shutdown()
-
-
 def _check_results(results: dict) -> None:
     assert set(results) == {name for name, _ in TASKS}
     assert results["four"].value == 2.0 and results["nine"].value == 3.0
@@ -56,9 +47,10 @@ def test_make_executor_checks_its_arguments():
 
 
 def test_ray_executor_reports_a_failed_task_by_name_and_keeps_the_others(ray_local):
+    ray_local()
     with RayExecutor() as ex:
         _check_results({r.name: r for r in ex.map(math.sqrt, TASKS)})
-    assert ray_local.is_initialized()  # joined, not started: left running for its owner
+    assert ray_local().is_initialized()  # joined, not started: left running for its owner
 
 
 def _hashes(root: Path) -> dict[str, str]:
@@ -70,6 +62,7 @@ def _hashes(root: Path) -> dict[str, str]:
 def test_suite_on_ray_writes_the_same_files_as_local(ray_local, tmp_path):
     from hybrid_tio.app.cli import cli
 
+    ray_local()
     args = ["simulate", "--suite", "smoke-mini", "--duration-scale", "0.05", "--workers", "2"]
     for kind in ("local", "ray"):
         res = CliRunner().invoke(cli, args + ["--executor", kind, "--out", str(tmp_path / kind)])
@@ -102,6 +95,7 @@ def test_a_failed_suite_sequence_is_named_and_the_others_are_kept(tmp_path, monk
 def test_bench_model_on_ray_gives_the_local_rows(ray_local, tmp_path):
     import torch
 
+    ray_local()
     from hybrid_tio.eval.studies.model_eval import evaluate_model
     from hybrid_tio.learned.bundle import BundleConfig, save_bundle
     from hybrid_tio.learned.dataset import DataConfig

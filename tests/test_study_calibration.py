@@ -254,21 +254,15 @@ def register_fake_modes() -> None:
     runner.MODES.update(end2end=f"{__name__}:fake_end2end", graph=f"{__name__}:fake_graph")
 
 
-def test_study_on_ray_gives_the_local_result(data, tmp_path):
-    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
-
+def test_study_on_ray_gives_the_local_result(data, tmp_path, ray_local):
     from hybrid_tio.app.executor import RayExecutor
 
     cfg = sc.CalibrationStudyConfig(plots=False)
     local = sc.run_study(data, None, tmp_path / "local", cfg)
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False,
-             runtime_env={"worker_process_setup_hook": f"{__name__}.register_fake_modes",
-                          "env_vars": {"PYTHONPATH": str(Path(__file__).resolve().parents[1])}})  # finds tests/
-    try:
-        with RayExecutor() as ex:
-            on_ray = sc.run_study(data, None, tmp_path / "ray", cfg, executor=ex)
-    finally:
-        ray.shutdown()
+    ray_local({"worker_process_setup_hook": f"{__name__}.register_fake_modes",
+               "env_vars": {"PYTHONPATH": str(Path(__file__).resolve().parents[1])}})  # finds tests/
+    with RayExecutor() as ex:
+        on_ray = sc.run_study(data, None, tmp_path / "ray", cfg, executor=ex)
     assert on_ray["measurements"] == local["measurements"] and on_ray["fused"] == local["fused"]
     assert list(on_ray["fused"]) == ["t2", "t1"] and on_ray["notes"] == local["notes"] == []
     for name in ("t1", "t2"):

@@ -97,18 +97,13 @@ def test_ablation_with_the_same_cache_reuses_the_single_rate_model(study):
     assert res["units_trained"] == 0 and set(res["training"]) == {"shared_huber", "all_sf"}
 
 
-def test_study_on_ray_gives_the_local_rows(study, tmp_path):
-    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
-
+def test_study_on_ray_gives_the_local_rows(study, tmp_path, ray_local):
     from hybrid_tio.app.executor import RayExecutor
 
     out, cfg, first, _ = study
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    try:
-        with RayExecutor() as ex:  # the cached models are reused; every evaluation run is a Ray task
-            res = run_study(Path(first["data"]), tmp_path / "ray", cfg, train_cache=out / "train", executor=ex)
-    finally:
-        ray.shutdown()
+    ray_local()
+    with RayExecutor() as ex:  # the cached models are reused; every evaluation run is a Ray task
+        res = run_study(Path(first["data"]), tmp_path / "ray", cfg, train_cache=out / "train", executor=ex)
     assert res["units_trained"] == 0 and res["runs_reused"] == 0 and res["notes"] == first["notes"] == []
     assert res["per_sequence"] == first["per_sequence"] and res["ate_vs_gap_m"] == first["ate_vs_gap_m"]
     assert list(res["per_sequence"]["single"]["mini_hh_smoke"]) == [str(g) for g in GAPS]

@@ -60,21 +60,16 @@ def _without_timing(result: dict) -> dict:
             for name, rows in result["sequences"].items()}
 
 
-def test_study_on_ray_gives_the_local_rows_in_the_local_order(tmp_path):
-    import ray  # the [cluster] extra, part of the test extras: a missing one fails, it does not skip
-
+def test_study_on_ray_gives_the_local_rows_in_the_local_order(tmp_path, ray_local):
     from hybrid_tio.app.executor import RayExecutor
 
     write_moving_sequence(tmp_path / "data" / "a", seconds=2.0, rgb=False)
     write_moving_sequence(tmp_path / "data" / "b", seconds=2.0, seed=1)
     cfg = SensorStudyConfig(oracle="0.005,0.02")
     local = run_study(tmp_path / "data", None, tmp_path / "local", cfg)
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="ERROR", log_to_driver=False)
-    try:
-        with RayExecutor() as ex:
-            on_ray = run_study(tmp_path / "data", None, tmp_path / "ray", cfg, executor=ex)
-    finally:
-        ray.shutdown()
+    ray_local()
+    with RayExecutor() as ex:
+        on_ray = run_study(tmp_path / "data", None, tmp_path / "ray", cfg, executor=ex)
     rows = {"a": ["graph imu,thermal"], "b": ["graph imu,thermal", "graph imu,thermal,rgb", "vio"]}
     assert {name: list(r) for name, r in on_ray["sequences"].items()} == rows
     assert list(on_ray["sequences"]) == list(local["sequences"]) == ["a", "b"]
