@@ -191,7 +191,10 @@ class SmootherConfig:
     relinearize_skip: int = 1
     """ISAM2 relinearise every this many updates."""
     keyframe_stride: int = 1
-    """Oracle source: take every n-th thermal frame as a keyframe (network rate = frame rate / n)."""
+    """Relative poses per keyframe: the oracle draws its poses over every n-th thermal frame; the network's (and a
+    measurements file's) n consecutive poses are composed into one (``core.relpose.compose_runs``: first-order
+    covariance of independent errors) before they enter the graph, so the graph takes 1/n of the steps.
+    ``measurements.csv`` keeps the source's own poses."""
     max_keyframe_gap_s: float = 0.5
     """Where no measurement arrives for longer than this, IMU-only keyframes are inserted, s."""
     imu_only_period_s: float = 0.2

@@ -28,7 +28,7 @@ from hybrid_tio.core.conventions import ns_to_s
 from hybrid_tio.core.errors import DataError, EstimationError
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.events import EventType, RunEvent, event
-from hybrid_tio.core.relpose import RelativePose, read_measurements
+from hybrid_tio.core.relpose import RelativePose, compose_runs, read_measurements
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.clock import camera_clock_offset, offset_event
@@ -181,17 +181,18 @@ def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     camera_keys = extra["rgb"].keyframe_stamps() if "rgb" in extra and "thermal" not in used else None
     fuse_cfg = dataclasses.replace(cfg, relpose=dataclasses.replace(cfg.relpose,
                                                                     cov_scale=cfg.relpose.cov_scale * inflation))
-    res = fuse(imu, seq.sensors.imu, meas, fuse_cfg, wheel=wheel, sources=tuple(extra.values()),
+    fused_meas = meas if opts.oracle is not None else compose_runs(meas, cfg.smoother.keyframe_stride)
+    res = fuse(imu, seq.sensors.imu, fused_meas, fuse_cfg, wheel=wheel, sources=tuple(extra.values()),
                keyframes_ns=camera_keys)
     events += res.events
     extra_fused = {f"{name}_factors": s.fused for name, s in extra.items()}
     if "thermal" in used and not res.relposes_fused:
         rest = "" if any(extra_fused.values()) else ": status failed, the trajectory is IMU dead reckoning"
         events.append(event(EventType.WARNING, None,
-                            message=f"not one relative pose was fused ({len(meas)} offered){rest}"))
+                            message=f"not one relative pose was fused ({len(fused_meas)} offered){rest}"))
     stamps = np.array([ns_to_s(s.t_ns) for s in res.states])
     info = {"model": source, "relpose_inflation": inflation, "keyframes": len(res.states), "time_offset_s": offset,
-            "measurements_offered": len(meas),
+            "measurements_offered": len(fused_meas),
             "measurements_used": res.relposes_fused, "sensors_used": list(used), **extra_fused, **_timing_info(res)}
     pose_covs = _pose_covariances(res, imu, offset_sigma)
     covariances = (stamps, pose_covs, np.array([s.vel_cov for s in res.states]))

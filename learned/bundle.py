@@ -21,8 +21,9 @@ from hybrid_tio.learned.model import build
 from hybrid_tio.learned.normalisation import Normalisation
 from hybrid_tio.learned.presets import ModelConfig
 
-Criterion = Literal["anees", "coverage95"]
-"""What a platform's closed-form scale makes exact on its fit pairs: ANEES/6 = 1, or 95 % coverage = 0.95."""
+Criterion = Literal["anees", "coverage95", "goals"]
+"""What a platform's closed-form scale does on its fit pairs: makes ANEES/6 = 1 (``anees``) or 95 % coverage = 0.95
+(``coverage95``) exactly, or puts both in the middle of their goal intervals (``goals``: ``core.nees.goal_scale``)."""
 
 
 @dataclass
@@ -45,8 +46,8 @@ class PlatformCalibration:
     graph_ate_m: dict[str, list[float]] = field(default_factory=dict)
     """The fit's record: candidate graph_scale -> graph ATE (m) of each of ``sequences``, in that order."""
     criterion: Criterion = "anees"
-    """What ``scale`` makes exact on those pairs (``learned.calibrate.scale_for``): ``anees`` (ANEES/d = 1) or
-    ``coverage95`` (95 % coverage = 0.95)."""
+    """What ``scale`` does on those pairs (``learned.calibrate.scale_for``): ``anees`` (ANEES/d = 1), ``coverage95``
+    (95 % coverage = 0.95) or ``goals`` (both in the middle of their goal intervals)."""
 
 
 @dataclass

@@ -4,7 +4,8 @@ For each platform the scale is closed-form, from the NEES of the network's relat
 platform's validation sequences, against ground truth, in GTSAM's tangent space ([rotation, translation]) and
 before any recalibration. Criterion ``anees``: s* = ANEES/d (d = 6), which makes their ANEES/d exactly 1;
 ``coverage95``: s* = the NEES's 95 % quantile over chi-square_6's, which makes exactly 95 % of them fall inside
-their 95 % region (heavy-tailed errors need the second: at ANEES/d = 1 the coverage falls short). The graph
+their 95 % region (heavy-tailed errors need the second: at ANEES/d = 1 the coverage falls short); ``goals``: the
+scale that puts both in the middle of their goal intervals (``core.nees.goal_scale``). The graph
 inflation (``PlatformCalibration.graph_scale``) is then chosen from ``GRAPH_SCALES`` by running
 ``run --mode graph`` (default sensors) on the same sequences with the recalibrated measurements: the candidate
 with the lowest geometric-mean ATE, the smallest on a tie. The test split is never read.
@@ -26,7 +27,7 @@ from hybrid_tio.core.config_tree import save_yaml
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.estimator import RunOptions
 from hybrid_tio.core.manifest import read_manifest
-from hybrid_tio.core.nees import consistency, nees
+from hybrid_tio.core.nees import consistency, goal_scale, nees
 from hybrid_tio.core.relpose import RelativePose, write_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.eval.calibration import measurement_errors
@@ -53,6 +54,8 @@ def scale_for(e: np.ndarray, c: np.ndarray, criterion: Criterion = "anees") -> f
         return float(consistency(values, 6)["anees_over_d"])
     if criterion == "coverage95":
         return float(np.quantile(values, 0.95) / stats.chi2.ppf(0.95, 6))
+    if criterion == "goals":
+        return goal_scale(values, 6)[0]
     raise unknown_criterion(criterion)
 
 

@@ -192,3 +192,24 @@ def test_yaw_alignment_keeps_roll_and_pitch_errors():
     assert 0.04 < np.linalg.norm(tilt) < 0.06
     with pytest.raises(ValueError):
         cal.first_pose_alignment(T_gt0, T_est0, "bogus")
+
+
+def test_goal_scale_meets_both_goals_or_splits_the_gap_between_them():
+    from hybrid_tio.core.nees import goal_scale
+
+    k95 = stats.chi2.ppf(0.95, 6)
+    light = stats.chi2.ppf((np.arange(1000) + 0.5) / 1000, 6) * 2.0  # chi-square_6 samples, covariances 2x small
+    s, feasible = goal_scale(light, 6)
+    assert feasible and s == pytest.approx(2.0, rel=0.03)
+    # heavy tails: 90 % of errors at NEES 1, 10 % at 300. ANEES/6 = 5.15: s in [4.12, 6.44] keeps it in its goal;
+    # coverage needs s * 12.59 between the 90 % and 98 % quantiles (30.9 interpolated, 300): s in [2.45, 23.8]
+    heavy = np.r_[np.ones(900), np.full(100, 300.0)]
+    s, feasible = goal_scale(heavy, 6)
+    assert feasible and s == pytest.approx(np.sqrt(heavy.mean() / 6 / 1.25 * heavy.mean() / 6 / 0.8), rel=1e-12)
+    # 85 % at NEES 1, 15 % at 300: coverage >= 0.90 needs s >= 300 / 12.59 = 23.8 while ANEES/6 >= 0.8 needs
+    # s <= 45.9 / 6 / 0.8 = 9.56: no s meets both, and s is the geometric midpoint of the gap
+    heavier = np.r_[np.ones(850), np.full(150, 300.0)]
+    s, feasible = goal_scale(heavier, 6)
+    assert not feasible and s == pytest.approx(np.sqrt(300.0 / k95 * heavier.mean() / 6 / 0.8), rel=1e-9)
+    with pytest.raises(ValueError, match="no NEES values"):
+        goal_scale(np.zeros(0), 6)

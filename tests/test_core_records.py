@@ -88,3 +88,51 @@ def test_runner_writes_failed_record_and_reraises(tmp_path, monkeypatch, tiny_se
 def test_runner_rejects_unknown_mode():
     with pytest.raises(ValueError, match="unknown mode"):
         runner.resolve_mode("nope")
+
+
+def test_composing_a_rotation_error_before_a_step_moves_its_end_sideways():
+    """a: yaw noise of variance s, no motion; b: 1 m forward, exact. A yaw error d before the step ends it
+    (0, d, 0) off: the composite has rot-z and trans-y variance s, fully correlated."""
+    from hybrid_tio.core.relpose import compose
+
+    s = 1e-4
+    a = RelativePose(0, 10, np.eye(4), np.diag([0, 0, s, 0, 0, 0.0]))
+    b = RelativePose(10, 25, make_T(np.eye(3), [1.0, 0.0, 0.0]), np.zeros((6, 6)))
+    c = compose(a, b)
+    assert (c.t0_ns, c.t1_ns) == (0, 25)
+    np.testing.assert_allclose(c.T, b.T, atol=0)
+    want = np.zeros((6, 6))
+    want[2, 2] = want[4, 4] = want[2, 4] = want[4, 2] = s
+    np.testing.assert_allclose(c.cov, want, atol=1e-18)
+
+
+def test_composition_uses_the_jacobians_of_gtsam_pose3_compose(rng):
+    import gtsam
+
+    from hybrid_tio.core.relpose import compose
+
+    Ta = make_T(so3_exp([0.1, -0.2, 0.3]), [1.0, 2.0, 3.0])
+    Tb = make_T(so3_exp([0.0, 0.25, -0.1]), [0.5, -1.0, 0.2])
+    Ca, Cb = (L @ L.T for L in rng.normal(size=(2, 6, 6)) * 0.01)
+    c = compose(RelativePose(0, 5, Ta, Ca), RelativePose(5, 9, Tb, Cb))
+    H1, H2 = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
+    T = gtsam.Pose3(Ta).compose(gtsam.Pose3(Tb), H1, H2)
+    np.testing.assert_allclose(c.T, T.matrix(), atol=1e-14)
+    np.testing.assert_allclose(c.cov, H1 @ Ca @ H1.T + H2 @ Cb @ H2.T, rtol=1e-12, atol=1e-18)
+    with pytest.raises(ValueError, match="do not chain: 5-9 ns then 0-5 ns"):
+        compose(RelativePose(5, 9, Tb, Cb), RelativePose(0, 5, Ta, Ca))
+
+
+def test_runs_are_composed_in_groups_and_a_break_ends_a_group():
+    from hybrid_tio.core.relpose import compose_runs
+
+    step = make_T(np.eye(3), [1.0, 0.0, 0.0])
+    spans = [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (6, 7), (7, 8)]  # the chain breaks between 5 and 6
+    meas = [RelativePose(a, b, step, np.eye(6) * 1e-4) for a, b in spans]
+    got = compose_runs(meas, 2)
+    assert [(m.t0_ns, m.t1_ns) for m in got] == [(0, 2), (2, 4), (4, 5), (6, 8)]
+    np.testing.assert_allclose(got[0].T[:3, 3], [2.0, 0.0, 0.0])
+    assert compose_runs(meas, 1) == meas
+    assert [(m.t0_ns, m.t1_ns) for m in compose_runs(meas, 3)] == [(0, 3), (3, 5), (6, 8)]
+    with pytest.raises(ValueError, match="n >= 1"):
+        compose_runs(meas, 0)

@@ -96,6 +96,20 @@ def test_bad_measurement_rows_become_events_and_are_skipped(sim_seq, tmp_path):
     assert rec["measurements_used"] == len(meas) - 2
 
 
+def test_a_keyframe_stride_composes_file_measurements_and_writes_them_as_read(sim_seq, tmp_path):
+    run("graph", sim_seq, tmp_path / "a", RunOptions(oracle=ORACLE, seed=2))
+    csv = tmp_path / "a" / "measurements.csv"
+    meas, _ = read_measurements(csv)
+    params = {"time_offset.measurements_imu_free": True}
+    one = run("graph", sim_seq, tmp_path / "one", RunOptions(measurements=csv, params=params))
+    two = run("graph", sim_seq, tmp_path / "two",
+              RunOptions(measurements=csv, params={**params, "smoother.keyframe_stride": 2}))
+    assert one["measurements_offered"] == len(meas) and two["measurements_offered"] == (len(meas) + 1) // 2
+    assert two["keyframes"] == two["measurements_offered"] + 1 and one["keyframes"] == len(meas) + 1
+    assert (tmp_path / "two" / "measurements.csv").read_text() == (tmp_path / "one" / "measurements.csv").read_text()
+    assert np.percentile(_relative_errors(tmp_path / "two" / "trajectory.tum", Sequence.open(sim_seq)), 95) < 0.02
+
+
 def test_missing_thermal_stretch_gives_imu_only_segment(sim_seq, tmp_path):
     seq_dir = tmp_path / "gap"
     shutil.copytree(sim_seq, seq_dir)

@@ -91,6 +91,11 @@ def test_scale_criteria_have_exact_closed_forms():
     s = scale_for(e, c, "coverage95")
     assert s == pytest.approx(95.05 / 12.591587243743977, rel=1e-9)
     assert np.mean(nees_values / s <= 12.591587243743977) == pytest.approx(0.95)
+    # goals: ANEES/6 in [0.8, 1.25] for s in [6.733, 10.521], coverage in [0.90, 0.98] for s in
+    # [q90 = 90.1, q98 = 98.02] / 12.5916 = [7.156, 7.785]: the geometric midpoint of the overlap
+    g = scale_for(e, c, "goals")
+    assert g == pytest.approx(np.sqrt(90.1 * 98.02) / 12.591587243743977, rel=1e-9)
+    assert 0.8 <= np.mean(nees_values / g) / 6 <= 1.25 and 0.90 <= np.mean(nees_values / g <= 12.5916) <= 0.98
     with pytest.raises(ValueError, match="unknown calibration criterion"):
         scale_for(e, c, "median")
     fit = fit_platform_scales({"robot": [(e, c)]}, {"robot": ["r"]}, criterion="coverage95")

@@ -23,7 +23,7 @@ from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import save_yaml, to_dict
 from hybrid_tio.core.covariance_file import read_covariance_csv
 from hybrid_tio.core.errors import DataError
-from hybrid_tio.core.nees import positive_definite
+from hybrid_tio.core.nees import ANEES_GOAL, COVERAGE95_GOAL, positive_definite
 from hybrid_tio.core.relpose import RelativePose, read_measurements, write_measurements
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
@@ -67,9 +67,9 @@ class CalibrationStudyConfig:
     """World-frame correction of the graph estimate at its first keyframe: yaw (yaw + position), full, none."""
     plots: bool = True
     """Write the reliability diagram, per-axis z histograms and fused NEES plots (PNG)."""
-    anees_goal: tuple[float, float] = (0.8, 1.25)
+    anees_goal: tuple[float, float] = ANEES_GOAL
     """Target interval of ANEES/d on the test split after recalibration (issues [5/5] and [2/5])."""
-    coverage95_goal: tuple[float, float] = (0.90, 0.98)
+    coverage95_goal: tuple[float, float] = COVERAGE95_GOAL
     """Target interval of the 95 % region's coverage on the test split after recalibration (issue [2/5]'s
     interval; issue [5/5] had asked for 0.92-0.98)."""
 

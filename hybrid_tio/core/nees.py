@@ -14,6 +14,26 @@ from scipy import stats
 
 COVERAGE_LEVELS: tuple[float, ...] = (0.68, 0.95, 0.99)
 """Nominal probabilities whose chi-square regions ``coverage`` checks."""
+ANEES_GOAL: tuple[float, float] = (0.8, 1.25)
+"""Interval that ANEES/d of calibrated relative-pose covariances should fall in (issue [2/5])."""
+COVERAGE95_GOAL: tuple[float, float] = (0.90, 0.98)
+"""Interval that the 95 % chi-square region's coverage of calibrated covariances should fall in (issue [2/5])."""
+
+
+def goal_scale(values: np.ndarray, d: int, anees_goal: tuple[float, float] = ANEES_GOAL,
+               coverage95_goal: tuple[float, float] = COVERAGE95_GOAL) -> tuple[float, bool]:
+    """The covariance multiplier s that puts NEES ``values`` (of d-dof errors, at s = 1) in the middle of both
+    goals, and whether any s meets both. ANEES/d falls as 1/s and coverage rises with s, so each goal holds on an
+    interval of s; s is the geometric midpoint of their intersection, or, when they do not meet (errors with heavy
+    tails), of the gap between them, which balances the two misses in log terms."""
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) == 0:
+        raise ValueError("no NEES values to fit a scale on")
+    a = values.mean() / d
+    k95 = float(stats.chi2.ppf(0.95, d))
+    lo = max(a / anees_goal[1], float(np.quantile(values, coverage95_goal[0])) / k95)
+    hi = min(a / anees_goal[0], float(np.quantile(values, coverage95_goal[1])) / k95)
+    return float(np.sqrt(lo * hi)), lo <= hi
 
 
 def positive_definite(covs: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from hybrid_tio.core import atomic
-from hybrid_tio.core.conventions import make_T, so3_exp, so3_log
+from hybrid_tio.core.conventions import adjoint, inv_T, make_T, so3_exp, so3_log
 from hybrid_tio.core.errors import DataError
 
 MEASUREMENTS_HEADER = "t0_ns,t1_ns,rx,ry,rz,tx,ty,tz," + ",".join(f"c{i}{j}" for i in range(6) for j in range(i, 6))
@@ -51,6 +51,34 @@ def is_positive_definite(cov: np.ndarray) -> bool:
     except np.linalg.LinAlgError:
         return False
     return True
+
+
+def compose(a: RelativePose, b: RelativePose) -> RelativePose:
+    """The motion over ``a`` then ``b`` (``a.t1_ns == b.t0_ns``): ``T = T_a T_b``, with the first-order covariance
+    of independent errors, ``Ad(T_b^-1) C_a Ad(T_b^-1)^T + C_b`` (right perturbations ``T Exp(xi)``, GTSAM order:
+    the Jacobians of ``Pose3.compose``)."""
+    if a.t1_ns != b.t0_ns:
+        raise ValueError(f"relative poses do not chain: {a.t0_ns}-{a.t1_ns} ns then {b.t0_ns}-{b.t1_ns} ns")
+    A = adjoint(inv_T(b.T))
+    return RelativePose(a.t0_ns, b.t1_ns, a.T @ b.T, A @ a.cov @ A.T + b.cov)
+
+
+def compose_runs(meas: list[RelativePose], n: int) -> list[RelativePose]:
+    """Every ``n`` consecutive relative poses that chain (each starts where the one before ends) composed into one
+    (``compose``), in order. A run of chained poses is cut into groups of ``n`` from its start; a break in the chain
+    (a dropped or gated pair, a gap) ends a group early, so no motion is lost or counted twice."""
+    if n < 1:
+        raise ValueError(f"compose_runs needs n >= 1, got {n}")
+    out: list[RelativePose] = []
+    count = 0
+    for m in meas:
+        if count and count < n and out[-1].t1_ns == m.t0_ns:
+            out[-1] = compose(out[-1], m)
+            count += 1
+        else:
+            out.append(m)
+            count = 1
+    return out
 
 
 def write_measurements(path: str | Path, meas: list[RelativePose]) -> None:

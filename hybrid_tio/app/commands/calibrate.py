@@ -14,9 +14,10 @@ import click
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder to write the calibrated model to (default: rewrite --model's config.yaml in place).")
 @click.option("--criterion", default="anees", show_default=True,
-              help="What the pair scale makes exact on the validation pairs: anees (ANEES/6 = 1) or coverage95 "
-                   "(95 % coverage = 0.95), for every platform or per platform, e.g. handheld=anees,robot=coverage95 "
-                   "(a platform left out: anees).")
+              help="What the pair scale does on the validation pairs: anees (makes ANEES/6 = 1), coverage95 (makes "
+                   "95 % coverage = 0.95) or goals (puts both in the middle of their goal intervals, [0.8, 1.25] and "
+                   "[0.90, 0.98]), for every platform or per platform, e.g. handheld=goals,robot=coverage95 (a "
+                   "platform left out: anees).")
 def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: str) -> None:
     """Fit the pair scale s* per platform (handheld, robot) on the validation split (``--criterion``), and the
     graph's inflation of the learned factor, and store both in the bundle.
