@@ -187,14 +187,19 @@ class SmootherConfig:
     """ISAM2 factorisation. QR survives the poorly conditioned re-initialisation priors (1 m) where
     Cholesky reports an indeterminate system; Cholesky is ~0.3 ms faster per update."""
     relinearize_threshold: float = 0.01
-    """ISAM2 relinearisation threshold (tangent units)."""
+    """ISAM2 relinearisation threshold (tangent units). GTSAM's default 0.1 was no faster: median step 25.6
+    against 24.3 ms with the shipped model on dev_lib_mis_40 (40 s, seed 9832), where the step is not
+    relinearisation-bound."""
     relinearize_skip: int = 1
-    """ISAM2 relinearise every this many updates."""
+    """ISAM2 relinearise every this many updates. GTSAM's default 10 was no faster: median step 24.0 against
+    24.3 ms on the walk above."""
     keyframe_stride: int = 1
     """Relative poses per keyframe: the oracle draws its poses over every n-th thermal frame; the network's (and a
     measurements file's) n consecutive poses are composed into one (``core.relpose.compose_runs``: first-order
     covariance of independent errors) before they enter the graph, so the graph takes 1/n of the steps.
-    ``measurements.csv`` keeps the source's own poses."""
+    ``measurements.csv`` keeps the source's own poses. With the shipped model, 2 against 1: median step 15.3
+    against 24.3 ms and whole run 21.2 against 32.5 s on dev_lib_mis_40, but ATE 0.119 against 0.081 m, and 0.101
+    against 0.085 / 0.436 against 0.387 m on hh_corridor_3 / hh_office_1 (train); 3 gave 0.142 m on the first."""
     max_keyframe_gap_s: float = 0.5
     """Where no measurement arrives for longer than this, IMU-only keyframes are inserted, s."""
     imu_only_period_s: float = 0.2

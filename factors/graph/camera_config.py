@@ -18,13 +18,16 @@ class CameraFactorConfig:
     camera: Literal["rgb", "thermal"] = "rgb"
     """Which camera's tracks (the sensor key ``rgb`` of ``--sensors`` switches the source on)."""
     keyframe_s: float = 0.2
-    """Shortest spacing of the graph keyframes that get observations, s (the VIO's keyframe spacing)."""
+    """Shortest spacing of the graph keyframes that get observations, s (the VIO's keyframe spacing). 0.4 cut the
+    whole run on dev_lib_mis_40 (40 s, seed 9832, --sensors imu,thermal,foot,rgb, the shipped model) from 66.3 to
+    47.7 s but raised ATE from 0.033 to 0.053 m."""
     stamp_tolerance_s: float = 1.0e-3
     """A graph keyframe gets observations only from a camera frame within this of its stamp, s."""
     max_landmarks: int = 100
     """Smart factors (re)built per camera keyframe, the longest tracks first: bounds the update. On a 40 s benign
     corridor walk (seed 9302) ATE 0.58 / 0.39 / 0.28 m at 20 / 40 / 100 for 56 / 57 / 83 ms CPU per keyframe
-    (most of it the KLT front end)."""
+    (most of it the KLT front end). On dev_lib_mis_40 (above) 50 against 100: whole run 56.7 against 66.3 s, ATE
+    0.036 against 0.033 m."""
     min_tracked: int = 15
     """Fewer features surviving from the previous camera keyframe marks the tracker lost."""
     recover_keyframes: int = 3
