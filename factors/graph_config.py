@@ -176,23 +176,45 @@ class SmootherConfig:
     lag_s: float = 5.0
     """Fixed lag of the IncrementalFixedLagSmoother, s."""
     output_delay_s: float = 4.5
-    """A key's estimate and marginals are output once it is this old (capped at the lag); it stays in
-    the window until ``lag_s``. Older keys' marginals cost more (deeper in the Bayes tree), but 4.5 s keeps
+    """A key's estimate and marginals are output once it is this old (capped at the lag), at the next batch
+    (``marginalize_every_s``); it stays in the window until ``lag_s`` or its bucket's batch. Older keys' marginals
+    cost more (deeper in the Bayes tree), but 4.5 s keeps
     nearly all of the 5 s window's smoothing, as the VIO baseline's output does. Chosen on the validation split
     of data/suite_v2 and a development walk (office, 160 s, seed 9811), graph ATE at 1.0 / 4.5 s:
     hh_corridor_4 0.128 / 0.112 m, hh_library_5 0.440 / 0.427, rb_lab_train_9 0.0184 / 0.0159,
     rb_corridor_train_8 0.0499 / 0.0485, rb_office_train_6 0.0109 / 0.0104, office walk 0.166 / 0.138;
     update p95 at most 18.6 ms at either, s."""
+    marginalize_every_s: float = 3.0
+    """0: every update marginalises the keys that have just become older than ``lag_s``, and reports those older
+    than ``output_delay_s``. > 0: keys leave in batches, those of one ``marginalize_every_s`` bucket of time
+    together, once the whole bucket is older than ``lag_s`` (the window then spans ``lag_s`` to ``lag_s +
+    marginalize_every_s``), and keys are reported only when a new bucket starts, all at once. GTSAM's fixed-lag
+    smoother re-eliminates the Bayes tree from the marginalised keys up to the newest on every marginalisation,
+    and the first marginal after an update pays the tree's shortcut; batches pay both once per bucket
+    (``benchmarks/bench_fixed_lag.py``, a bare Pose3 chain at 15 Hz: 0.8 / 1.9 / 4.1 / 8.2 ms per update at a
+    lag of 1 / 2.5 / 5 / 10 s, 0.7 ms at 5 s in 1 s buckets; the first of 15 old keys' marginals 9.3 ms, the
+    others 0.1-0.3 ms). Chosen with ``relinearize_partial_check`` on the 16 tuning walks (12 train and validation
+    hand-held walks of data/suite_v2 and 4 development walks, the shipped model), against 0 without the check:
+    geometric-mean ATE 0.1266 against 0.1309 m, fused pose ANEES/6 in [0.5, 2] on 13 against 11; robot validation
+    geometric-mean ATE -2.0 %; on dev_lib_mis_40 (``simulate --scenario library --duration 40 --time-offset 1.5
+    --seed 9832``, its network measurements from a file) median step 4.2 against 25.4 ms, p95 30.0 against
+    43.1 ms, s."""
     factorization: Literal["QR", "CHOLESKY"] = "QR"
     """ISAM2 factorisation. QR survives the poorly conditioned re-initialisation priors (1 m) where
     Cholesky reports an indeterminate system; Cholesky is ~0.3 ms faster per update."""
     relinearize_threshold: float = 0.01
-    """ISAM2 relinearisation threshold (tangent units). GTSAM's default 0.1 was no faster: median step 25.6
-    against 24.3 ms with the shipped model on dev_lib_mis_40 (40 s, seed 9832), where the step is not
-    relinearisation-bound."""
+    """ISAM2 relinearisation threshold (tangent units). GTSAM's default 0.1 is faster with batches (dev_lib_mis_40,
+    3 s buckets: p95 step 19.6 against 40.4 ms) but keeps a wrong linearisation point too long: a robot that starts
+    at 0.5 m/s against a velocity prior of 0 +- 0.1 (tests/test_graph_sensors.py) ends with ATE 0.047 against
+    0.0067 m. ``relinearize_partial_check`` takes most of the speed instead."""
+    relinearize_partial_check: bool = True
+    """ISAM2's ``enablePartialRelinearizationCheck``: only the keys of the cliques an update touches are checked
+    for relinearisation, so a drifting old key does not re-eliminate the tree from it to the newest at every step.
+    On dev_lib_mis_40 with 3 s buckets: steps above 20 ms 10.0 against 27.9 %, mean 8.1 against 15.0 ms; the
+    robot case above 0.0067 m either way."""
     relinearize_skip: int = 1
-    """ISAM2 relinearise every this many updates. GTSAM's default 10 was no faster: median step 24.0 against
-    24.3 ms on the walk above."""
+    """ISAM2 relinearise every this many updates. GTSAM's default 10 was no faster without batches (median step
+    24.0 against 24.3 ms on dev_lib_mis_40), and with 2 s batches and threshold 0.1 gave p95 29.1 against 26.0 ms."""
     keyframe_stride: int = 1
     """Relative poses per keyframe: the oracle draws its poses over every n-th thermal frame; the network's (and a
     measurements file's) n consecutive poses are composed into one (``core.relpose.compose_runs``: first-order
@@ -211,6 +233,7 @@ class SmootherConfig:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "lag_s", "max_keyframe_gap_s", "imu_only_period_s") + [
             ("output_delay_s", self.output_delay_s >= 0, "must be >= 0 s"),
+            ("marginalize_every_s", self.marginalize_every_s >= 0, "must be >= 0 s"),
             ("relinearize_threshold", self.relinearize_threshold >= 0, "must be >= 0"),
             ("relinearize_skip", self.relinearize_skip >= 1, "must be >= 1"),
             ("keyframe_stride", self.keyframe_stride >= 1, "must be >= 1"),

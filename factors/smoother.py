@@ -5,8 +5,10 @@ Rules that keep GTSAM's fixed-lag marginalisation out of trouble: every key gets
 new state arrives with its IMU factor, and a factor may reference only keys that are still well
 inside the window (``in_window``). A key's output is its smoothed estimate and marginals once it is
 ``output_delay_s`` old (at most the lag): marginals of older keys, deeper in the Bayes tree, cost
-more. ``update`` never raises: on any GTSAM exception it returns the message, and the caller
-re-initialises from the last good estimate (``start``) and records the event.
+more. With ``marginalize_every_s`` keys leave, and are reported, a bucket of time at once (GTSAM then
+re-eliminates the tree and computes its shortcut once per bucket, not once per key). ``update`` never
+raises: on any GTSAM exception it returns the message, and the caller re-initialises from the last good
+estimate (``start``) and records the event.
 """
 from __future__ import annotations
 
@@ -78,8 +80,43 @@ class KeyframeSmoother:
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(self.cfg.relinearize_threshold)
         p.relinearizeSkip = self.cfg.relinearize_skip
+        p.enablePartialRelinearizationCheck = self.cfg.relinearize_partial_check
         p.setFactorization(self.cfg.factorization)
-        self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, p)
+        self.smoother = gtsam.IncrementalFixedLagSmoother(self._gtsam_lag_s(), p)
+
+    # ---------------------------------------------------------------------------- time buckets
+    def _bucket_ns(self) -> int:
+        return int(round(self.cfg.marginalize_every_s * NS_PER_S))
+
+    def _buckets_kept(self) -> int:
+        """With batches: how many whole buckets before the newest one's stay in the window (>= ``lag_s``)."""
+        return -(-int(round(self.cfg.lag_s * NS_PER_S)) // self._bucket_ns())
+
+    def _gtsam_lag_s(self) -> float:
+        """The lag GTSAM applies to the stamps of ``_stamp_s``: with batches, half a bucket past the last bucket
+        kept, so that float rounding never decides whether a bucket leaves."""
+        if not self._bucket_ns():
+            return self.cfg.lag_s
+        return (self._buckets_kept() + 0.5) * self._bucket_ns() / NS_PER_S
+
+    def _stamp_s(self, t_ns: int) -> float:
+        """The timestamp GTSAM gets for a key at ``t_ns``: its own, or with batches the start of its bucket."""
+        b = self._bucket_ns()
+        return (t_ns if not b else (t_ns // b) * b) / NS_PER_S
+
+    def _new_bucket(self, t_new_ns: int) -> bool:
+        """True when a key at ``t_new_ns`` starts a new bucket (always without batches): only then are keys
+        reported, all at once, so that GTSAM computes the Bayes tree's shortcut for their marginals once."""
+        b = self._bucket_ns()
+        return not b or not self.current or t_new_ns // b != max(s.t_ns for s in self.current.values()) // b
+
+    def _leaves(self, t_key_ns: int, t_new_ns: int) -> bool:
+        """True when GTSAM marginalises a key at ``t_key_ns`` in the update that adds a key at ``t_new_ns``
+        (its rule: stamp < newest stamp - lag; 1 ms to spare for float rounding without batches)."""
+        b = self._bucket_ns()
+        if not b:
+            return (t_new_ns - t_key_ns) / NS_PER_S > self.cfg.lag_s - 1e-3
+        return t_new_ns // b - t_key_ns // b > self._buckets_kept()
 
     # ---------------------------------------------------------------------------- window
     def in_window(self, k: int, t_new_ns: int) -> bool:
@@ -131,20 +168,19 @@ class KeyframeSmoother:
         message on failure.
 
         Keys older than ``output_delay_s`` are reported first (estimate and marginals); keys that GTSAM
-        marginalises in this update (older than newest - lag, with 1 ms to spare for float rounding)
-        leave the window."""
-        t_s = guess.t_ns / NS_PER_S
-        age = {j: (guess.t_ns - s.t_ns) / NS_PER_S for j, s in self.current.items()}
-        due = sorted(j for j, a in age.items()
-                     if a > min(self.cfg.output_delay_s, self.cfg.lag_s - 1e-3) and j not in self.finished)
-        if due:
-            self._report(due)
-        leaving = sorted(j for j, a in age.items() if a > self.cfg.lag_s - 1e-3)
+        marginalises in this update (``_leaves``: older than the lag, or in a bucket that is) leave the window."""
+        if self._new_bucket(guess.t_ns):
+            age = {j: (guess.t_ns - s.t_ns) / NS_PER_S for j, s in self.current.items()}
+            due = sorted(j for j, a in age.items()
+                         if a > min(self.cfg.output_delay_s, self.cfg.lag_s - 1e-3) and j not in self.finished)
+            if due:
+                self._report(due)
+        leaving = sorted(j for j, s in self.current.items() if self._leaves(s.t_ns, guess.t_ns))
         if leaving:
             self._drop(leaving)
         try:
             # every new variable gets key k's time; gtsam.Values itself is not iterable, hence keys()
-            self._isam_update(graph, values, dict.fromkeys(values.keys(), t_s), list(remove))
+            self._isam_update(graph, values, dict.fromkeys(values.keys(), self._stamp_s(guess.t_ns)), list(remove))
             est = KeyState(
                 guess.t_ns,
                 self.smoother.calculateEstimatePose3(X(k)).matrix(),

@@ -168,7 +168,9 @@ def test_fused_nees_consistent_over_oracle_runs():
 
 def test_moving_start_gets_a_wide_tilt_prior_and_converges():
     imu, sensor, gt, _, rng = scenario(6, duration_s=6.0, hold_s=0.0, motion=1.5)
-    res = fuse(imu, sensor, oracle(gt, rng), graph_config_from_params({"smoother.output_delay_s": 1.0}))
+    # keys reported one by one at 1 s of age (no batches, which would report key 0 at the first 3 s bucket)
+    cfg = graph_config_from_params({"smoother.output_delay_s": 1.0, "smoother.marginalize_every_s": 0.0})
+    res = fuse(imu, sensor, oracle(gt, rng), cfg)
     init = next(e for e in res.events if e.type == "init")
     assert init.details["stationary"] is False
     assert np.sqrt(res.states[0].pose_cov[0, 0]) > 0.005  # the wide prior, shrunk by the first second of data
