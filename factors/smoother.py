@@ -179,7 +179,7 @@ class KeyframeSmoother:
         if leaving:
             self._drop(leaving)
         try:
-            # every new variable gets key k's time; gtsam.Values itself is not iterable, hence keys()
+            # every new variable gets key k's stamp (_stamp_s); gtsam.Values itself is not iterable, hence keys()
             self._isam_update(graph, values, dict.fromkeys(values.keys(), self._stamp_s(guess.t_ns)), list(remove))
             est = KeyState(
                 guess.t_ns,
