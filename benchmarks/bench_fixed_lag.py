@@ -10,6 +10,7 @@ Usage: ``python benchmarks/bench_fixed_lag.py [--keys 600]``
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import gtsam
@@ -39,11 +40,13 @@ def _factors(k: int, rng: np.random.Generator) -> gtsam.NonlinearFactorGraph:
 
 def chain(keys: int, lag_s: float | None, bucket_s: float = 0.0) -> tuple[list[float], object]:
     """Per-update times (ms) after the first 200 keys, and the smoother (None lag: plain ISAM2; ``bucket_s``: keys
-    stamped with the start of their bucket, the lag half a bucket longer, as ``factors.smoother`` does)."""
+    stamped with the start of their bucket, the lag half a bucket past the whole buckets that cover ``lag_s``, as
+    ``factors.smoother`` does)."""
     if lag_s is None:
         sm = gtsam.ISAM2(_params())
     else:
-        sm = gtsam.IncrementalFixedLagSmoother(lag_s + 0.5 * bucket_s if bucket_s else lag_s, _params())
+        gtsam_lag = (math.ceil(lag_s / bucket_s - 1e-9) + 0.5) * bucket_s if bucket_s else lag_s
+        sm = gtsam.IncrementalFixedLagSmoother(gtsam_lag, _params())
     g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
     g.add(gtsam.PriorFactorPose3(X(0), gtsam.Pose3(), NOISE))
     v.insert(X(0), gtsam.Pose3())

@@ -74,6 +74,10 @@ class KeyframeSmoother:
         self.current: dict[int, KeyState] = {}
         """Keys in the window, with their estimate from the update that added them."""
         self.marginal_failures = 0
+        self._bucket_ns = int(round(cfg.marginalize_every_s * NS_PER_S))
+        """Length of a marginalisation bucket, ns (0: no batches)."""
+        self._buckets_kept = -(-int(round(cfg.lag_s * NS_PER_S)) // self._bucket_ns) if self._bucket_ns else 0
+        """With batches: how many whole buckets before the newest one's stay in the window (>= ``lag_s``)."""
         self._new_smoother()
 
     def _new_smoother(self) -> None:
@@ -85,38 +89,31 @@ class KeyframeSmoother:
         self.smoother = gtsam.IncrementalFixedLagSmoother(self._gtsam_lag_s(), p)
 
     # ---------------------------------------------------------------------------- time buckets
-    def _bucket_ns(self) -> int:
-        return int(round(self.cfg.marginalize_every_s * NS_PER_S))
-
-    def _buckets_kept(self) -> int:
-        """With batches: how many whole buckets before the newest one's stay in the window (>= ``lag_s``)."""
-        return -(-int(round(self.cfg.lag_s * NS_PER_S)) // self._bucket_ns())
-
     def _gtsam_lag_s(self) -> float:
         """The lag GTSAM applies to the stamps of ``_stamp_s``: with batches, half a bucket past the last bucket
         kept, so that float rounding never decides whether a bucket leaves."""
-        if not self._bucket_ns():
+        if not self._bucket_ns:
             return self.cfg.lag_s
-        return (self._buckets_kept() + 0.5) * self._bucket_ns() / NS_PER_S
+        return (self._buckets_kept + 0.5) * self._bucket_ns / NS_PER_S
 
     def _stamp_s(self, t_ns: int) -> float:
         """The timestamp GTSAM gets for a key at ``t_ns``: its own, or with batches the start of its bucket."""
-        b = self._bucket_ns()
+        b = self._bucket_ns
         return (t_ns if not b else (t_ns // b) * b) / NS_PER_S
 
     def _new_bucket(self, t_new_ns: int) -> bool:
         """True when a key at ``t_new_ns`` starts a new bucket (always without batches): only then are keys
         reported, all at once, so that GTSAM computes the Bayes tree's shortcut for their marginals once."""
-        b = self._bucket_ns()
-        return not b or not self.current or t_new_ns // b != max(s.t_ns for s in self.current.values()) // b
+        b = self._bucket_ns
+        return not b or not self.current or t_new_ns // b != self.latest()[1].t_ns // b
 
     def _leaves(self, t_key_ns: int, t_new_ns: int) -> bool:
         """True when GTSAM marginalises a key at ``t_key_ns`` in the update that adds a key at ``t_new_ns``
         (its rule: stamp < newest stamp - lag; 1 ms to spare for float rounding without batches)."""
-        b = self._bucket_ns()
+        b = self._bucket_ns
         if not b:
             return (t_new_ns - t_key_ns) / NS_PER_S > self.cfg.lag_s - 1e-3
-        return t_new_ns // b - t_key_ns // b > self._buckets_kept()
+        return t_new_ns // b - t_key_ns // b > self._buckets_kept
 
     # ---------------------------------------------------------------------------- window
     def in_window(self, k: int, t_new_ns: int) -> bool:

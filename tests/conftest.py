@@ -13,9 +13,9 @@ from tests.support.sequences import write_tiny_sequence
 
 
 def _share_cores_between_workers() -> None:
-    """Under pytest-xdist every worker gets its share of the cores for torch's and BLAS's thread pools: two
-    workers each spinning two OpenMP threads on two cores slow each other down. Set before any test module
-    imports torch, which reads it then; a thread count the caller already set is kept."""
+    """Under pytest-xdist every worker gets its share of the cores for torch's thread pool: two workers each
+    spinning two OpenMP threads on two cores slow each other down. Set before any test module imports torch,
+    which reads it then; a thread count the caller already set is kept."""
     workers = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
     if workers:
         os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // int(workers))))
