@@ -61,16 +61,17 @@ def mechanise_step(R: np.ndarray, v: np.ndarray, p: np.ndarray, gyro: np.ndarray
                    dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One strapdown step with bias-corrected gyro (rad s^-1) and specific force (m s^-2) over ``dt`` s.
 
-    Rotation by the exact exponential; specific force rotated at the mid-step attitude. Returns
-    (R, v, p, f_world) where f_world is the world specific force used (for the EKF Jacobian).
+    Rotation by the exact exponential (two half steps: ``Exp(w dt) = Exp(w dt / 2)^2``); specific force rotated at
+    the mid-step attitude. Returns (R, v, p, f_world) where f_world is the world specific force used (for the EKF
+    Jacobian).
     """
-    dR = so3_exp(gyro * dt)
-    R_mid = R @ so3_exp(gyro * (0.5 * dt))
+    half = so3_exp(gyro * (0.5 * dt))
+    R_mid = R @ half
     f_w = R_mid @ accel
     a = f_w + GRAVITY_W
     p = p + v * dt + 0.5 * a * dt * dt
     v = v + a * dt
-    return R @ dR, v, p, f_w
+    return R_mid @ half, v, p, f_w
 
 
 def gyro_rotation(imu: ImuData, t0_ns: int, t1_ns: int, gyro_bias: np.ndarray) -> np.ndarray:

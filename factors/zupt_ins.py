@@ -1,9 +1,9 @@
 """ZUPT-aided INS on the foot-mounted IMU (``run --mode zupt``): a 15-state error-state EKF.
 
 Error state ``dx = [dp, dv, dtheta, db_a, db_g]`` (world-frame attitude error, ``R = Exp(dtheta) R_hat``),
-``F = I + Fc dt`` with ``Fc[dp,dv] = I``, ``Fc[dv,dtheta] = -[f_w]x``, ``Fc[dv,db_a] = -R``,
-``Fc[dtheta,db_g] = -R``; predict/update with filterpy's ``predict``/``update``. During detected stance
-the measurement is ``v = 0``: ``H = [0 I 0 0 0]``, ``z = -v_hat``, ``R = zupt_sigma^2 I``.
+``F = I + Fc dt`` (:func:`error_transition`) with ``Fc[dp,dv] = I``, ``Fc[dv,dtheta] = -[f_w]x``,
+``Fc[dv,db_a] = -R``, ``Fc[dtheta,db_g] = -R``; predict/update with filterpy's ``predict``/``update``. During
+detected stance the measurement is ``v = 0``: ``H = [0 I 0 0 0]``, ``z = -v_hat``, ``R = zupt_sigma^2 I``.
 
 Observability: position, velocity, roll, pitch and (with the rotation of gait) the accelerometer
 biases are corrected; **yaw is unobservable** from ZUPTs, so the heading drifts with the vertical
@@ -45,6 +45,7 @@ LONG_STOP_S = 2.0
 GAP_SPEED_SIGMA = 1.5
 """Speed sigma over an IMU gap the chain is cut at, m s^-1 (about walking speed): the velocity restarts at 0
 with this sigma and the position sigma grows by it times the gap."""
+_EYE3 = np.eye(3)
 H_ZUPT = np.hstack([np.zeros((3, 3)), np.eye(3), np.zeros((3, 9))])
 
 
@@ -55,22 +56,20 @@ def initial_covariance(cfg: EkfConfig) -> np.ndarray:
     return np.diag(s**2)
 
 
-def transition(R: np.ndarray, f_w: np.ndarray, dt: float, sensor: ImuSensor,
-               cfg: EkfConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete (F, Q) of the error state over ``dt`` s at attitude ``R`` and world specific force ``f_w``."""
+def error_transition(R: np.ndarray, f_w: np.ndarray, dt: float) -> np.ndarray:
+    """Discrete ``F`` of the error state over ``dt`` s at attitude ``R`` and world specific force ``f_w``."""
     F = np.eye(15)
-    F[P, V] = np.eye(3) * dt
-    F[V, TH] = -skew(f_w) * dt
-    F[V, BA] = -R * dt
-    F[TH, BG] = -R * dt
-    qa = (sensor.accel_noise_density * cfg.accel_noise_scale) ** 2
+    F[P, V] = _EYE3 * dt
+    F[V, TH] = skew(f_w) * -dt
+    F[V, BA] = F[TH, BG] = R * -dt
+    return F
+
+
+def process_noise(dt: float, sensor: ImuSensor, cfg: EkfConfig) -> np.ndarray:
+    """Discrete ``Q`` of the error state over ``dt`` s (white accel and gyro noise; bias random walks)."""
+    qa = (sensor.accel_noise_density * cfg.accel_noise_scale) ** 2  # R qa R^T = qa I
     qg = (sensor.gyro_noise_density * cfg.gyro_noise_scale) ** 2
-    Q = np.zeros((15, 15))
-    Q[V, V] = np.eye(3) * qa * dt  # R qa R^T = qa I
-    Q[TH, TH] = np.eye(3) * qg * dt
-    Q[BA, BA] = np.eye(3) * sensor.accel_random_walk**2 * dt
-    Q[BG, BG] = np.eye(3) * sensor.gyro_random_walk**2 * dt
-    return F, Q
+    return np.diag(np.repeat([0.0, qa, qg, sensor.accel_random_walk**2, sensor.gyro_random_walk**2], 3) * dt)
 
 
 def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit, out_ns: np.ndarray,
@@ -95,6 +94,7 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
            "sigma": np.empty((m, 15))}
     j = 0
     dx0 = np.zeros(15)
+    q_dt, Q = 0.0, np.zeros((15, 15))
     cuts: list[tuple[int, int]] = []
     for k in range(init.index, len(t)):
         dt = (t[k] - t[k - 1]) * 1e-9 if k > init.index else 0.0
@@ -107,8 +107,9 @@ def run_filter(imu: ImuData, sensor: ImuSensor, zv: np.ndarray, init: StaticInit
         elif dt > 0.0:
             R_prev = R
             R, v, p, f_w = mechanise_step(R, v, p, imu.gyro[k - 1] - bg, imu.accel[k - 1] - ba, dt)
-            F, Q = transition(R_prev, f_w, dt, sensor, cfg)
-            _, Pk = predict(dx0, Pk, F, Q)
+            if dt != q_dt:  # the IMU's period is nearly constant: Q is built once per distinct dt
+                q_dt, Q = dt, process_noise(dt, sensor, cfg)
+            _, Pk = predict(dx0, Pk, error_transition(R_prev, f_w, dt), Q)
             if zv[k]:
                 dx, Pk = update(dx0.copy(), Pk, -v, Rz, H_ZUPT)
                 p, v = p + dx[P], v + dx[V]

@@ -41,6 +41,15 @@ HIGHPASS_SIGMA_FRACTION = 12.0 / 128.0
 """Sigma of the ``highpass`` background blur as a fraction of the image width (12 px at 128 px)."""
 
 
+def column_medians(m: np.ndarray) -> np.ndarray:
+    """(H, W) -> (1, W) medians of the columns, equal to ``np.median(m, axis=0, keepdims=True)`` (a sort of the
+    columns is about 4x faster than numpy's median along an axis of a C-ordered image)."""
+    s = np.sort(m, axis=0)
+    h = m.shape[0]
+    mid = s[h // 2] if h % 2 else (s[h // 2 - 1] + s[h // 2]) / m.dtype.type(2)
+    return mid[None, :]
+
+
 def fixed_pattern_suppressed(x: np.ndarray) -> np.ndarray:
     """(..., H, W) float32 counts -> the same with dead/hot pixels, smooth background and column stripes removed."""
     h, w = x.shape[-2:]
@@ -50,7 +59,7 @@ def fixed_pattern_suppressed(x: np.ndarray) -> np.ndarray:
     for i, f in enumerate(flat):
         m = cv2.medianBlur(np.ascontiguousarray(f), 3)
         m = m - cv2.GaussianBlur(m, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
-        cols = np.ascontiguousarray(np.median(m, axis=0, keepdims=True))
+        cols = np.ascontiguousarray(column_medians(m))
         out[i] = m - (cols - cv2.medianBlur(cols, 5))
     return out.reshape(x.shape)
 

@@ -35,6 +35,19 @@ def test_quaternion_round_trip_w_last():
     np.testing.assert_allclose(cv.quat_xyzw_from_R(np.eye(3)), [0, 0, 0, 1])
 
 
+def test_quaternions_to_rotations_batched():
+    """(N, 4) quaternions give the (N, 3, 3) stack of the one-at-a-time rotations, scale ignored."""
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(5, 4)) * rng.uniform(0.5, 2.0, size=(5, 1))
+    R = cv.R_from_quat_xyzw(q)
+    assert R.shape == (5, 3, 3)
+    for qi, Ri in zip(q, R):
+        np.testing.assert_array_equal(Ri, cv.R_from_quat_xyzw(qi))
+        np.testing.assert_allclose(Ri @ Ri.T, np.eye(3), atol=1e-12)
+    with pytest.raises(ValueError):
+        cv.R_from_quat_xyzw(np.vstack([q, np.zeros(4)]))
+
+
 def test_euler_convention_zyx():
     rpy = np.array([0.1, -0.2, 0.3])
     R = cv.R_from_euler(rpy)

@@ -92,6 +92,17 @@ def test_highpass_lets_phase_correlation_see_a_shift_the_static_pattern_hides():
     assert shifts["highpass"] == pytest.approx(5.0, abs=0.5)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("height", [5, 6, 96])
+def test_column_medians_equal_numpys_median_bit_for_bit(height, dtype):
+    """The highpass input the shipped model was trained on must not change with the faster median."""
+    m = np.random.default_rng(height).normal(100.0, 7.0, size=(height, 11)).astype(dtype)
+    m[0, 0] = m[1, 0]  # ties
+    got = normalisation.column_medians(m)
+    assert got.dtype == dtype and got.shape == (1, 11)
+    np.testing.assert_array_equal(got, np.median(m, axis=0, keepdims=True))
+
+
 def test_frame_normalised_refuses_the_global_mode():
     with pytest.raises(ValueError, match="statistics"):
         normalisation.frame_normalised(np.zeros((4, 4), np.uint16), "global")

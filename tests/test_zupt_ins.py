@@ -27,7 +27,7 @@ def test_transition_matches_finite_differences():
     R, v, p = R_from_euler(np.array([0.2, -0.1, 0.7])), np.array([0.3, -0.2, 0.1]), np.zeros(3)
     w, f, dt = np.array([0.5, -1.0, 0.3]), np.array([1.0, 2.0, 9.0]), 0.005
     _, v1, _, f_w = mechanise_step(R, v, p, w, f, dt)
-    F, _ = zi.transition(R, f_w, dt, SENSOR, EkfConfig())
+    F = zi.error_transition(R, f_w, dt)
     eps = 1e-6
     for i in range(3):
         d = np.zeros(3)

@@ -16,6 +16,8 @@ Pinned conventions
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 GRAVITY: float = 9.80665
@@ -56,13 +58,19 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def so3_exp(w: np.ndarray) -> np.ndarray:
-    """Rotation vector (rad) -> rotation matrix (Rodrigues)."""
-    w = np.asarray(w, dtype=np.float64)
-    th = float(np.linalg.norm(w))
-    K = skew(w)
-    if th < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + np.sin(th) / th * K + (1.0 - np.cos(th)) / th**2 * K @ K
+    """Rotation vector (rad) -> rotation matrix (Rodrigues: ``I + a [w]x + b [w]x^2`` with ``[w]x^2 = w w^T -
+    |w|^2 I``). Written on scalars: the strapdown and ZUPT loops call it twice per IMU sample."""
+    x, y, z = np.asarray(w, dtype=np.float64).tolist()
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-16:  # |w| < 1e-8 rad: the series' first terms
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    xy, xz, yz = b * x * y, b * x * z, b * y * z
+    return np.array([[1.0 - b * (y * y + z * z), xy - a * z, xz + a * y],
+                     [xy + a * z, 1.0 - b * (x * x + z * z), yz - a * x],
+                     [xz - a * y, yz + a * x, 1.0 - b * (x * x + y * y)]])
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:
@@ -201,20 +209,17 @@ def quat_xyzw_from_R(R: np.ndarray) -> np.ndarray:
 
 
 def R_from_quat_xyzw(q: np.ndarray) -> np.ndarray:
-    """Quaternion [qx, qy, qz, qw] (normalised here) -> rotation matrix. A zero or non-finite
-    quaternion is refused (ValueError) rather than turned into NaN."""
+    """Quaternion [qx, qy, qz, qw] (normalised here) -> rotation matrix; (..., 4) -> (..., 3, 3). A zero or
+    non-finite quaternion is refused (ValueError) rather than turned into NaN."""
     q = np.asarray(q, dtype=np.float64)
-    norm = np.linalg.norm(q)
-    if q.shape != (4,) or not np.isfinite(norm) or norm < 1e-12:
-        raise ValueError(f"R_from_quat_xyzw: expected a non-zero finite 4-vector, got {q!r}")
-    x, y, z, w = q / norm
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    norm = np.linalg.norm(q, axis=-1, keepdims=True) if q.ndim else q
+    if q.ndim == 0 or q.shape[-1] != 4 or not np.all(np.isfinite(norm)) or np.any(norm < 1e-12):
+        raise ValueError(f"R_from_quat_xyzw: expected non-zero finite 4-vectors, got {q!r}")
+    x, y, z, w = np.moveaxis(q / norm, -1, 0)
+    R = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                  2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                  2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1)
+    return R.reshape(*q.shape[:-1], 3, 3)
 
 
 def euler_from_R(R: np.ndarray) -> np.ndarray:

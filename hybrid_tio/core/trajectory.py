@@ -53,7 +53,7 @@ def read_tum(path: str | Path) -> Trajectory:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "file not found")
-    stamps, poses = [], []
+    rows, linenos = [], []
     for lineno, raw in enumerate(path.read_text(encoding="utf-8-sig").splitlines(), start=1):
         line = raw.strip()
         if not line or line.startswith("#"):
@@ -61,22 +61,35 @@ def read_tum(path: str | Path) -> Trajectory:
         parts = line.replace(",", " ").split()
         if len(parts) != 8:
             raise DataError(path, f"expected 8 columns 't tx ty tz qx qy qz qw', got {len(parts)}", line=lineno)
-        try:
-            vals = np.array([float(p) for p in parts])
-        except ValueError as exc:
-            raise DataError(path, f"not a number: {exc}", line=lineno) from None
-        if not np.all(np.isfinite(vals)):
-            raise DataError(path, "NaN or infinite value", line=lineno)
-        q = vals[4:8]
-        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-            raise DataError(path, f"quaternion norm {np.linalg.norm(q):.4f} is not 1", line=lineno)
-        if stamps and vals[0] <= stamps[-1]:
-            raise DataError(path, f"timestamp {vals[0]} not after {stamps[-1]}", line=lineno)
-        stamps.append(vals[0])
-        poses.append(make_T(R_from_quat_xyzw(q), vals[1:4]))
-    if not stamps:
+        rows.append(parts)
+        linenos.append(lineno)
+    if not rows:
         raise DataError(path, "no poses")
-    return Trajectory(np.array(stamps), np.array(poses))
+    try:
+        vals = np.array(rows, dtype=np.float64)
+    except ValueError:  # name the first row that does not parse
+        for parts, lineno in zip(rows, linenos):
+            try:
+                [float(p) for p in parts]
+            except ValueError as exc:
+                raise DataError(path, f"not a number: {exc}", line=lineno) from None
+        raise
+    bad = ~np.isfinite(vals).all(axis=1)
+    if bad.any():
+        raise DataError(path, "NaN or infinite value", line=linenos[int(np.argmax(bad))])
+    qnorm = np.linalg.norm(vals[:, 4:8], axis=1)
+    bad = np.abs(qnorm - 1.0) > 1e-3
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise DataError(path, f"quaternion norm {qnorm[i]:.4f} is not 1", line=linenos[i])
+    bad = np.diff(vals[:, 0]) <= 0
+    if bad.any():
+        i = int(np.argmax(bad)) + 1
+        raise DataError(path, f"timestamp {vals[i, 0]} not after {vals[i - 1, 0]}", line=linenos[i])
+    poses = np.tile(np.eye(4), (len(vals), 1, 1))
+    poses[:, :3, :3] = R_from_quat_xyzw(vals[:, 4:8])
+    poses[:, :3, 3] = vals[:, 1:4]
+    return Trajectory(vals[:, 0].copy(), poses)
 
 
 def format_tum(traj: Trajectory) -> str:
