@@ -68,7 +68,8 @@ SMOOTH_STRIDES = 9
 
 def stride_errors(seq: Sequence) -> dict[str, float]:
     """Heading drift (deg/s) and residual (deg), and the RMS along/across/vertical stride errors (m)."""
-    t_ns, p, _ = stance_positions(shift_imu(seq.foot_imu, foot_clock_offset(seq)), seq.sensors.foot_imu, str(seq.root))
+    st = stance_positions(shift_imu(seq.foot_imu, foot_clock_offset(seq)), seq.sensors.foot_imu, str(seq.root))
+    t_ns, p = st.t_ns, st.p
     gt = read_tum(seq.root / "truth" / "foot_groundtruth.tum")
     inside = (t_ns / 1e9 >= gt.stamps_s[0]) & (t_ns / 1e9 <= gt.stamps_s[-1])
     t_s, p = t_ns[inside] / 1e9, p[inside]

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -35,11 +36,15 @@ from hybrid_tio.factors.clock import camera_clock_offset, offset_event
 from hybrid_tio.factors.graph.fusion import FusionResult, fuse
 from hybrid_tio.factors.graph.propagation import imu_rate_poses
 from hybrid_tio.factors.graph.sensor_selection import sensors_to_use
-from hybrid_tio.factors.graph.sensor_sources import sensor_sources
+from hybrid_tio.factors.graph.sensor_sources import sensor_sources, start_foot_stances
 from hybrid_tio.factors.graph_config import GraphConfig, graph_config_from_params
-from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, widen
+from hybrid_tio.factors.nuc import Freeze, apply_freezes, detect_freezes, frame_changes, widen
 from hybrid_tio.factors.oracle import oracle_relative_poses, parse_oracle_sigmas
 from hybrid_tio.factors.time_offset import OffsetEstimate, estimate_time_offset, offset_pose_covariance, shift_imu
+
+DECODED_FRAMES_BYTES = 256 * 2**20
+"""Decoded thermal frames kept during a run for graph mode's passes over the stream (offset, NUC, network), bytes:
+all of a 60 s 128x96 walk at 15 Hz (22 MB), the first 27 s of 640x512 frames at 15 Hz."""
 
 
 def measurement_source(seq: Sequence, opts: RunOptions,
@@ -81,13 +86,19 @@ def _t_of(message: str) -> float | None:
     return None
 
 
-def _nuc_freezes(seq: Sequence, meas: list[RelativePose],
-                 cfg: GraphConfig) -> tuple[list[RelativePose], list[RunEvent]]:
-    """Drop or inflate the measurements spanning NUC freezes of the thermal stream; one event per freeze."""
+def _detect_freezes(seq: Sequence, cfg: GraphConfig) -> list[Freeze]:
+    """NUC freezes of the thermal stream (from its pixels alone)."""
     if not cfg.nuc.enabled or len(seq.thermal) <= 2:
-        return meas, []
+        return []
     mad, level = frame_changes(seq.thermal, cfg.nuc.stride)
-    freezes = detect_freezes(seq.thermal.stamps_ns, mad, cfg.nuc, level)
+    return detect_freezes(seq.thermal.stamps_ns, mad, cfg.nuc, level)
+
+
+def _nuc_freezes(meas: list[RelativePose], freezes: list[Freeze],
+                 cfg: GraphConfig) -> tuple[list[RelativePose], list[RunEvent]]:
+    """Drop or inflate the measurements spanning the NUC ``freezes``; one event per freeze."""
+    if not freezes:
+        return meas, []
     wide = widen(freezes, cfg.nuc.margin_s)
     meas, hit = apply_freezes(meas, wide, cfg.nuc)
     events = []
@@ -158,26 +169,39 @@ def _trajectory(res: FusionResult, covs: np.ndarray, imu: ImuData, seq: Sequence
 
 def estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     """The ``graph`` mode: (Sequence, RunOptions) -> EstimatorOutput (see module docstring)."""
+    seq.thermal.keep_decoded(DECODED_FRAMES_BYTES)
+    try:
+        return _estimate_graph(seq, opts)
+    finally:
+        seq.thermal.keep_decoded(0)
+
+
+def _estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     cfg = graph_config_from_params(opts.params)
     if seq.imu is None or len(seq.imu) < 2:
         raise DataError(seq.root / "imu" / "data.csv", "graph mode needs the body IMU: fewer than 2 samples")
     used = sensors_to_use(seq, cfg.sensors)
-    # The offset from the IMU-free sensors comes first, so that the network reads IMU windows of the right time.
-    independent = _independent_offset(seq, cfg)
-    net_seq = seq
-    if independent is not None and independent[0].observable and opts.measurements is None and opts.oracle is None:
-        net_seq = copy.copy(seq)
-        net_seq.imu = shift_imu(seq.imu, independent[0].offset_s)
-    meas, events, source, inflation = (measurement_source(net_seq, opts, cfg) if "thermal" in used
-                                       else ([], [], None, 1.0))
-    meas, nuc_events = _nuc_freezes(seq, meas, cfg)
-    imu_free = opts.oracle is not None or (opts.measurements is not None and cfg.time_offset.measurements_imu_free)
-    offset, offset_event, offset_sigma = _time_offset(seq, meas, independent, cfg, imu_free=imu_free)
-    events += [*nuc_events, offset_event]
-    imu = shift_imu(seq.imu, offset)
+    # The foot ZUPT-INS and the NUC detector need neither the offset nor the network: they run beside it.
+    with ThreadPoolExecutor(max_workers=2, thread_name_prefix="graph-inputs") as pool:
+        foot = start_foot_stances(seq, used, pool)
+        freezes = pool.submit(_detect_freezes, seq, cfg)
+        # The offset from the IMU-free sensors comes first, so that the network reads IMU windows of the right time.
+        independent = _independent_offset(seq, cfg)
+        net_seq = seq
+        if independent is not None and independent[0].observable and opts.measurements is None \
+                and opts.oracle is None:
+            net_seq = copy.copy(seq)
+            net_seq.imu = shift_imu(seq.imu, independent[0].offset_s)
+        meas, events, source, inflation = (measurement_source(net_seq, opts, cfg) if "thermal" in used
+                                           else ([], [], None, 1.0))
+        meas, nuc_events = _nuc_freezes(meas, freezes.result(), cfg)
+        imu_free = opts.oracle is not None or (opts.measurements is not None and cfg.time_offset.measurements_imu_free)
+        offset, offset_event, offset_sigma = _time_offset(seq, meas, independent, cfg, imu_free=imu_free)
+        events += [*nuc_events, offset_event]
+        imu = shift_imu(seq.imu, offset)
+        extra = sensor_sources(seq, used, cfg, imu, foot)
     has_wheel = seq.platform == "robot" and seq.wheel is not None and seq.sensors.wheel is not None
     wheel = (seq.wheel, seq.sensors.wheel) if has_wheel else None
-    extra = sensor_sources(seq, used, cfg, imu)
     camera_keys = extra["rgb"].keyframe_stamps() if "rgb" in extra and "thermal" not in used else None
     fuse_cfg = dataclasses.replace(cfg, relpose=dataclasses.replace(cfg.relpose,
                                                                     cov_scale=cfg.relpose.cov_scale * inflation))

@@ -143,6 +143,7 @@ def test_foot_stride_errors_recover_a_known_heading_drift(tmp_path, monkeypatch)
 
     from hybrid_tio.core.sequence import Sequence
     from hybrid_tio.core.trajectory import interpolate_poses, read_tum
+    from hybrid_tio.factors.graph.foot_source import FootStances
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
@@ -164,7 +165,7 @@ def test_foot_stride_errors_recover_a_known_heading_drift(tmp_path, monkeypatch)
         c, s = np.cos(psi), np.sin(psi)
         d = np.stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1], g[:, 2]], axis=1)
         p = np.vstack([q[:1], q[:1] + np.cumsum(d, axis=0)])
-        return t_ns, p, np.zeros_like(p)
+        return FootStances(t_ns, p, np.zeros_like(p))
 
     monkeypatch.setattr(mod, "stance_positions", drifting_frame)
     r = mod.stride_errors(seq)

@@ -13,7 +13,7 @@ from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.metrics import evaluate_result
 from hybrid_tio.factors.graph.foot_config import FootFactorConfig
-from hybrid_tio.factors.graph.foot_source import FootSource, displacement_covariance, heading
+from hybrid_tio.factors.graph.foot_source import FootSource, displacement_covariance, heading, stance_positions
 from hybrid_tio.sim.config import CameraRigConfig, SimConfig
 from hybrid_tio.sim.simulate import simulate_sequence
 
@@ -40,7 +40,7 @@ def test_a_foot_imu_that_never_stands_still_adds_nothing_and_says_why():
     imu = ImuData(t, rng.normal(0.0, 2.0, (400, 3)), rng.normal([0.0, 0.0, 9.8], 5.0, (400, 3)))
     sensor = ImuSensor(rate_hz=200.0, gyro_noise_density=1e-4, gyro_random_walk=1e-5, accel_noise_density=1e-3,
                        accel_random_walk=1e-4)
-    source = FootSource(imu, sensor, FootFactorConfig(), "foot_imu/data.csv")
+    source = FootSource(lambda: stance_positions(imu, sensor, "foot_imu/data.csv"), FootFactorConfig())
     events = source.add_to(SimpleNamespace(t_ns=int(t[-1])), None, None)
     assert source.fused == 0 and len(events) == 1 and "foot IMU not fused: foot_imu/data.csv" in events[0].message
     assert source.add_to(SimpleNamespace(t_ns=int(t[-1])), None, None) == []  # reported once

@@ -37,6 +37,21 @@ def test_round_trip_and_lazy_access(seq):
     assert len(s.groundtruth) == 6 and s.groundtruth.stamps_s[0] == pytest.approx(1.0)
 
 
+def test_kept_frames_are_decoded_once_read_only_and_within_the_budget(seq):
+    s = Sequence.open(seq)
+    frame_bytes = s.thermal.load(0).nbytes
+    fresh = s.thermal.load(0)
+    assert fresh is not s.thermal.load(0) and fresh.flags.writeable  # nothing kept by default
+    s.thermal.keep_decoded(2 * frame_bytes)
+    first = [s.thermal.load(i) for i in range(3)]
+    assert s.thermal.load(0) is first[0] and s.thermal.load(1) is first[1]
+    assert s.thermal.load(2) is not first[2]  # the budget held two frames
+    assert not first[0].flags.writeable and first[2].flags.writeable
+    np.testing.assert_array_equal(first[0], fresh)
+    s.thermal.keep_decoded(0)
+    assert s.thermal.load(0) is not first[0]
+
+
 def _thermal_file(seq: Path, i: int) -> Path:
     return sorted((seq / "thermal" / "data").glob("*.png"))[i]
 

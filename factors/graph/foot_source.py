@@ -1,9 +1,9 @@
 """The foot IMU in the graph (hand-held): one foot point ``F(j)`` (world, m) per stance of the foot ZUPT-INS.
 
 The foot ZUPT-INS (``factors.zupt_ins`` with the stance detector of ``factors.zv_detectors``, ``ZuptConfig``
-defaults) runs once over the foot IMU, moved onto the camera clock by the body IMU's offset (the two IMUs share a
-clock). At each stance midpoint it gives the foot position in its own frame (yaw 0 at its start). When a keyframe
-follows a stance, ``F(j)`` enters the graph with
+defaults) runs once over the foot IMU; its stances are moved onto the camera clock by the body IMU's offset (the
+two IMUs share a clock). At each stance midpoint it gives the foot position in its own frame (yaw 0 at its start).
+When a keyframe follows a stance, ``F(j)`` enters the graph with
 
 - the separation factors to that keyframe's body pose (``foot_factors``: a Gaussian anchor and the bound), and
 - a displacement factor from the previous foot point (``foot_factors.displacement_factor``): the ZUPT-INS
@@ -30,6 +30,9 @@ Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import ClassVar
 
 import gtsam
 import numpy as np
@@ -43,7 +46,7 @@ from hybrid_tio.factors.baseline_config import ZuptConfig
 from hybrid_tio.factors.foot_factors import anchor_factor, bound_factor, displacement_factor, separation
 from hybrid_tio.factors.graph.foot_config import FootFactorConfig
 from hybrid_tio.factors.graph.step import KeyframeStep
-from hybrid_tio.factors.smoother import X
+from hybrid_tio.factors.smoother import VariableKind, X
 from hybrid_tio.factors.strapdown import static_init
 from hybrid_tio.factors.zupt_ins import run_filter
 from hybrid_tio.factors.zv_detectors import detect, resolve_sigmas, runs
@@ -54,9 +57,24 @@ H = gtsam.symbol_shorthand.H
 """Heading keys of the ZUPT-INS frame (``Rot2``, world from that frame), one per foot point with a displacement."""
 
 
-def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The foot ZUPT-INS at the midpoint of each detected stance after its static start: stamps (ns), positions
-    (n, 3) in its frame (m) and position sigmas (n, 3)."""
+@dataclass(frozen=True)
+class FootStances:
+    """The foot ZUPT-INS at the midpoint of each detected stance after its static start."""
+
+    t_ns: np.ndarray
+    """(n,) stamps on the clock of the foot IMU it ran on, ns."""
+    p: np.ndarray
+    """(n, 3) positions in the ZUPT-INS frame (yaw 0 at its start), m."""
+    sigma: np.ndarray
+    """(n, 3) position sigmas, m."""
+
+    def shifted(self, offset_ns: int) -> FootStances:
+        """The same stances with stamps - ``offset_ns`` (the filter depends on sample spacing only)."""
+        return FootStances(self.t_ns - offset_ns, self.p, self.sigma)
+
+
+def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> FootStances:
+    """Run the foot ZUPT-INS over ``imu`` (``where`` names it in a ``DataError`` when it cannot start)."""
     cfg = ZuptConfig()
     init = static_init(imu, sensor, cfg.init, where)
     sa, sg = resolve_sigmas(cfg.detector, sensor.accel_noise_density, sensor.gyro_noise_density, sensor.rate_hz)
@@ -65,9 +83,9 @@ def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> tuple[np.nd
     keep = starts > init.index
     mids = (imu.stamps_ns[starts[keep]] + imu.stamps_ns[ends[keep] - 1]) // 2
     if len(mids) == 0:
-        return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+        return FootStances(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
     res = run_filter(imu, sensor, zv, init, mids.astype(np.int64), cfg.ekf)
-    return res["t_ns"], res["p"], res["sigma"][:, :3]
+    return FootStances(res["t_ns"], res["p"], res["sigma"][:, :3])
 
 
 def heading(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
@@ -94,14 +112,20 @@ class FootSource:
     ``fused`` counts the foot points added, ``chained`` the displacement factors. A foot IMU the ZUPT-INS cannot
     start on (no still window at its start) adds nothing; the first step reports it as a ``warning`` event."""
 
-    def __init__(self, imu: ImuData, sensor: ImuSensor, cfg: FootFactorConfig, where: str):
+    variables: ClassVar[dict[str, tuple[VariableKind, int]]] = {"f": ("position", 3), "h": ("rotation", 1)}
+    """The symbol characters of ``F`` and ``H`` (``step.FactorSource``)."""
+
+    def __init__(self, stances: Callable[[], FootStances], cfg: FootFactorConfig):
+        """``stances()`` gives the stances on the camera clock (:func:`stance_positions`; it may be the result of
+        a run in another thread), or raises the ``DataError`` of a foot IMU the ZUPT-INS cannot start on."""
         self.cfg = cfg
         self.pending: list[RunEvent] = []
         try:
-            self.t_ns, self.p, self.sigma = stance_positions(imu, sensor, where)
+            st = stances()
         except DataError as exc:
-            self.t_ns, self.p, self.sigma = np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+            st = FootStances(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
             self.pending.append(event(EventType.WARNING, None, message=f"foot IMU not fused: {exc}"))
+        self.t_ns, self.p, self.sigma = st.t_ns, st.p, st.sigma
         self.offset_xy = np.array([cfg.offset_x_m, cfg.offset_y_m])
         self.anchor_sigmas = np.array([cfg.anchor_sigma_xy_m, cfg.anchor_sigma_xy_m, cfg.anchor_sigma_z_m])
         self.next = 0

@@ -1,27 +1,39 @@
 """The factor sources of the optional sensors the graph fuses (``sensor_selection.sensors_to_use``), by name."""
 from __future__ import annotations
 
-from hybrid_tio.core.conventions import NS_PER_S
+from concurrent.futures import Executor, Future
+from functools import partial
+
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.factors.graph.camera_source import CameraSource, camera_source
-from hybrid_tio.factors.graph.foot_source import FootSource
+from hybrid_tio.factors.graph.foot_source import FootSource, FootStances, stance_positions
 from hybrid_tio.factors.graph.wheel_source import WheelSource
 from hybrid_tio.factors.graph_config import GraphConfig
-from hybrid_tio.factors.time_offset import shift_imu
 
 
-def sensor_sources(seq: Sequence, used: tuple[str, ...], cfg: GraphConfig,
-                   imu: ImuData) -> dict[str, WheelSource | CameraSource | FootSource]:
+def sensor_sources(seq: Sequence, used: tuple[str, ...], cfg: GraphConfig, imu: ImuData,
+                   foot: Future[FootStances] | None = None) -> dict[str, WheelSource | CameraSource | FootSource]:
     """Name -> factor source for each used optional sensor (``wheel``: camera clock already; ``rgb``: the
-    ``cfg.camera`` tracks, ``imu`` the body IMU on the camera clock; ``foot``: the foot IMU moved by the body
-    IMU's shift, the two sharing a clock)."""
+    ``cfg.camera`` tracks, ``imu`` the body IMU on the camera clock; ``foot``: the foot ZUPT-INS stances, on the
+    foot IMU's clock in ``foot`` (:func:`start_foot_stances`; run here when None), moved by the body IMU's shift,
+    the two sharing a clock)."""
     sources: dict[str, WheelSource | CameraSource | FootSource] = {}
     if "wheel" in used:
         sources["wheel"] = WheelSource(seq.wheel, seq.sensors.wheel, cfg.wheel)
     if "rgb" in used:
         sources["rgb"] = camera_source(seq, imu, cfg.camera)
     if "foot" in used:
-        offset_s = int(seq.imu.stamps_ns[0] - imu.stamps_ns[0]) / NS_PER_S
-        sources["foot"] = FootSource(shift_imu(seq.foot_imu, offset_s), seq.sensors.foot_imu, cfg.foot,
-                                     str(seq.root / "foot_imu" / "data.csv"))
+        offset_ns = int(seq.imu.stamps_ns[0] - imu.stamps_ns[0])
+        stances = foot.result if foot is not None else partial(_foot_stances, seq)
+        sources["foot"] = FootSource(lambda: stances().shifted(offset_ns), cfg.foot)
     return sources
+
+
+def start_foot_stances(seq: Sequence, used: tuple[str, ...], pool: Executor) -> Future[FootStances] | None:
+    """The foot ZUPT-INS started on ``pool`` when the graph fuses the foot (it needs nothing the rest of graph
+    mode computes, so it can run beside the network), else None."""
+    return pool.submit(_foot_stances, seq) if "foot" in used else None
+
+
+def _foot_stances(seq: Sequence) -> FootStances:
+    return stance_positions(seq.foot_imu, seq.sensors.foot_imu, str(seq.root / "foot_imu" / "data.csv"))

@@ -261,6 +261,17 @@ class ImageStream:
         self.kind = kind
         self.shape = shape
         """Expected (height, width) in px from ``sequence.yaml``; None = not checked."""
+        self._decoded: dict[int, np.ndarray] = {}
+        self._decoded_budget = 0
+        self._decoded_bytes = 0
+
+    def keep_decoded(self, max_bytes: int) -> None:
+        """Keep decoded frames, read-only, up to ``max_bytes`` in all (the first frames loaded), so that several
+        passes over the stream (graph mode: the time offset, the NUC detector, the network) decode each frame
+        once; 0 drops the kept frames. Safe to share between threads: at worst two decode the same frame."""
+        self._decoded_budget = int(max_bytes)
+        if not self._decoded_budget:
+            self._decoded, self._decoded_bytes = {}, 0
 
     def __len__(self) -> int:
         return len(self.stamps_ns)
@@ -275,7 +286,19 @@ class ImageStream:
         return i if self.stamps_ns[i] - t_ns < t_ns - self.stamps_ns[i - 1] else i - 1
 
     def load(self, i: int) -> np.ndarray:
-        """Decode frame ``i``: thermal -> (H, W) uint16 raw counts; rgb -> (H, W, 3) uint8 in RGB order."""
+        """Decode frame ``i``: thermal -> (H, W) uint16 raw counts; rgb -> (H, W, 3) uint8 in RGB order
+        (read-only when kept, :meth:`keep_decoded`)."""
+        kept = self._decoded.get(i)
+        if kept is not None:
+            return kept
+        img = self._decode(i)
+        if self._decoded_bytes + img.nbytes <= self._decoded_budget:
+            img.flags.writeable = False
+            self._decoded[i] = img
+            self._decoded_bytes += img.nbytes
+        return img
+
+    def _decode(self, i: int) -> np.ndarray:
         path = self.files[i]
         csv, where = self.folder / "data.csv", {"line": int(self.lines[i]), "t_ns": int(self.stamps_ns[i])}
         if not path.is_file():
