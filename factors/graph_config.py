@@ -203,10 +203,23 @@ class SmootherConfig:
     """ISAM2 factorisation. QR survives the poorly conditioned re-initialisation priors (1 m) where
     Cholesky reports an indeterminate system; Cholesky is ~0.3 ms faster per update."""
     relinearize_threshold: float = 0.01
-    """ISAM2 relinearisation threshold (tangent units). GTSAM's default 0.1 is faster with batches (dev_lib_mis_40,
-    3 s buckets: p95 step 19.6 against 40.4 ms) but keeps a wrong linearisation point too long: a robot that starts
-    at 0.5 m/s against a velocity prior of 0 +- 0.1 (tests/test_graph_sensors.py) ends with ATE 0.047 against
-    0.0067 m. ``relinearize_partial_check`` takes most of the speed instead."""
+    """ISAM2 relinearisation threshold of rotations (rad: the keyframe attitudes, the foot heading) and of the IMU
+    biases; positions and velocities have their own. GTSAM's default 0.1 for every variable is faster with batches
+    (dev_lib_mis_40, 3 s buckets: p95 step 19.6 against 40.4 ms) but keeps a wrong linearisation point too long: a
+    robot that starts at 0.5 m/s against a velocity prior of 0 +- 0.1 (tests/test_graph_sensors.py) ends with ATE
+    0.047 against 0.0067 m. 0.1 for positions and velocities only keeps that case right."""
+    relinearize_position_threshold_m: float = 0.1
+    """ISAM2 relinearisation threshold of positions: the translation of the keyframe poses and the foot points, m.
+    A learned relative pose or a foot point moves the whole window's positions by centimetres, and at 0.01 nearly
+    every update relinearised most of the window: ``benchmarks/bench_graph.py --timing-runs 3`` (the shipped
+    network) gave a p95 step of 20.3 against 23.9 ms at 0.01, with the oracle 7.6 against 29.2 ms. Chosen by a rule
+    set before the runs: the faster of the two candidates that kept the accuracy, against 0.05 for positions and
+    velocities (p95 step 31.3 against 17.9 ms, one run each on that walk's network measurements from a file). On
+    the 16 tuning walks (12 train and validation hand-held walks of data/suite_v2,
+    4 development walks) geometric-mean ATE 0.1267 against 0.1266 m, fused pose ANEES/6 in [0.5, 2] on 13 either
+    way; the 3 robot validation sequences 0.0199 m either way; the robot case above passes."""
+    relinearize_velocity_threshold_mps: float = 0.1
+    """ISAM2 relinearisation threshold of the keyframe velocities, m s^-1 (chosen with the position's, above)."""
     relinearize_partial_check: bool = True
     """ISAM2's ``enablePartialRelinearizationCheck``: only the keys of the cliques an update touches are checked
     for relinearisation, so a drifting old key does not re-eliminate the tree from it to the newest at every step.
@@ -235,6 +248,9 @@ class SmootherConfig:
             ("output_delay_s", self.output_delay_s >= 0, "must be >= 0 s"),
             ("marginalize_every_s", self.marginalize_every_s >= 0, "must be >= 0 s"),
             ("relinearize_threshold", self.relinearize_threshold >= 0, "must be >= 0"),
+            ("relinearize_position_threshold_m", self.relinearize_position_threshold_m >= 0, "must be >= 0 m"),
+            ("relinearize_velocity_threshold_mps", self.relinearize_velocity_threshold_mps >= 0,
+             "must be >= 0 m s^-1"),
             ("relinearize_skip", self.relinearize_skip >= 1, "must be >= 1"),
             ("keyframe_stride", self.keyframe_stride >= 1, "must be >= 1"),
             ("lag_margin_s", 0 <= self.lag_margin_s < self.lag_s, "must be in [0, lag_s) s")])

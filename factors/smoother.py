@@ -12,8 +12,9 @@ estimate (``start``) and records the event.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import gtsam
 import numpy as np
@@ -64,11 +65,32 @@ def state_values(k: int, state: KeyState) -> gtsam.Values:
     return v
 
 
-class KeyframeSmoother:
-    """Fixed-lag smoother over keyframes indexed 0, 1, 2, ... with timestamps in ns."""
+VariableKind = Literal["pose", "position", "rotation", "velocity", "bias"]
+"""What a variable's tangent holds, for its relinearisation threshold (``SmootherConfig``): a Pose3 ([rotation,
+translation]), a position (m), a rotation (rad), a velocity (m s^-1) or an IMU bias."""
+STATE_VARIABLES: dict[str, tuple[VariableKind, int]] = {"x": ("pose", 6), "v": ("velocity", 3), "b": ("bias", 6)}
+"""The keyframe states' symbol characters, with their kind and tangent dimension."""
 
-    def __init__(self, cfg: SmootherConfig):
+
+def relinearize_thresholds(cfg: SmootherConfig, variables: Mapping[str, tuple[VariableKind, int]]) -> float | dict:
+    """ISAM2's relinearisation threshold: one number when every kind has the same, else per symbol character
+    (ISAM2 then needs an entry for every character in the graph) a vector over the tangent."""
+    rot, pos, vel = (cfg.relinearize_threshold, cfg.relinearize_position_threshold_m,
+                     cfg.relinearize_velocity_threshold_mps)
+    if rot == pos == vel:
+        return rot
+    per_kind = {"pose": lambda n: [rot] * 3 + [pos] * 3, "position": lambda n: [pos] * n,
+                "rotation": lambda n: [rot] * n, "velocity": lambda n: [vel] * n, "bias": lambda n: [rot] * n}
+    return {ch: np.array(per_kind[kind](dim), dtype=np.float64) for ch, (kind, dim) in variables.items()}
+
+
+class KeyframeSmoother:
+    """Fixed-lag smoother over keyframes indexed 0, 1, 2, ... with timestamps in ns. ``variables`` names the
+    symbol characters the factor sources add beyond X, V and B (kind and tangent dimension)."""
+
+    def __init__(self, cfg: SmootherConfig, variables: Mapping[str, tuple[VariableKind, int]] | None = None):
         self.cfg = cfg
+        self._thresholds = relinearize_thresholds(cfg, {**STATE_VARIABLES, **(variables or {})})
         self.finished: dict[int, KeyState] = {}
         """Reported keys with their output estimates and marginals."""
         self.current: dict[int, KeyState] = {}
@@ -82,7 +104,13 @@ class KeyframeSmoother:
 
     def _new_smoother(self) -> None:
         p = gtsam.ISAM2Params()
-        p.setRelinearizeThreshold(self.cfg.relinearize_threshold)
+        if isinstance(self._thresholds, dict):
+            per_char = gtsam.ISAM2ThresholdMap()
+            for ch, vec in self._thresholds.items():
+                per_char.insert((ch, vec))
+            p.setRelinearizeThreshold(per_char)
+        else:
+            p.setRelinearizeThreshold(self._thresholds)
         p.relinearizeSkip = self.cfg.relinearize_skip
         p.enablePartialRelinearizationCheck = self.cfg.relinearize_partial_check
         p.setFactorization(self.cfg.factorization)

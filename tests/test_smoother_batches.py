@@ -9,7 +9,16 @@ import pytest
 
 from hybrid_tio.core.errors import ConfigError
 from hybrid_tio.factors.graph_config import SmootherConfig, graph_config_from_params
-from hybrid_tio.factors.smoother import B, KeyframeSmoother, KeyState, V, X, state_values
+from hybrid_tio.factors.smoother import (
+    STATE_VARIABLES,
+    B,
+    KeyframeSmoother,
+    KeyState,
+    V,
+    X,
+    relinearize_thresholds,
+    state_values,
+)
 
 DT_NS = 100_000_000
 SIGMA_V0, SIGMA_V = 0.2, 0.05
@@ -76,3 +85,42 @@ def test_gtsam_gets_the_relinearisation_check_and_a_lag_half_a_bucket_past_the_b
     plain = KeyframeSmoother(SmootherConfig(lag_s=1.0, marginalize_every_s=0.0, relinearize_partial_check=False))
     assert plain.smoother.params().enablePartialRelinearizationCheck is False
     assert plain.smoother.smootherLag() == 1.0
+
+
+def test_thresholds_are_one_number_when_equal_and_per_character_vectors_otherwise():
+    same = SmootherConfig(relinearize_threshold=0.02, relinearize_position_threshold_m=0.02,
+                          relinearize_velocity_threshold_mps=0.02)
+    assert relinearize_thresholds(same, {"x": ("pose", 6)}) == 0.02
+    cfg = SmootherConfig(relinearize_threshold=0.01, relinearize_position_threshold_m=0.1,
+                         relinearize_velocity_threshold_mps=0.05)
+    got = relinearize_thresholds(cfg, {**STATE_VARIABLES, "f": ("position", 3), "h": ("rotation", 1)})
+    assert sorted(got) == ["b", "f", "h", "v", "x"]
+    np.testing.assert_array_equal(got["x"], [0.01, 0.01, 0.01, 0.1, 0.1, 0.1])  # Pose3: [rotation, translation]
+    np.testing.assert_array_equal(got["v"], [0.05] * 3)
+    np.testing.assert_array_equal(got["b"], [0.01] * 6)
+    np.testing.assert_array_equal(got["f"], [0.1] * 3)
+    np.testing.assert_array_equal(got["h"], [0.01])
+
+
+@pytest.mark.parametrize("position_threshold_m,relinearised", [(0.01, True), (1.0, False)])
+def test_a_position_step_relinearises_only_past_the_position_threshold(position_threshold_m, relinearised):
+    """Key 1 is added at the origin with a factor that puts it 0.05 m along x: the solve moves it 0.05 m from its
+    linearisation point, and the next update relinearises it (moves that point) only when the position threshold is
+    below that."""
+    cfg = SmootherConfig(lag_s=5.0, marginalize_every_s=0.0, relinearize_partial_check=False,
+                         relinearize_threshold=0.01, relinearize_position_threshold_m=position_threshold_m,
+                         relinearize_velocity_threshold_mps=1.0)
+    sm = KeyframeSmoother(cfg)
+    zero = gtsam.imuBias.ConstantBias()
+    still = KeyState(0, np.eye(4), np.zeros(3), zero)
+    assert sm.start(0, still, np.eye(6) * 1e-8, np.eye(3) * 1e-8, np.eye(6) * 1e-8) is None
+    for k, step in ((1, gtsam.Pose3(gtsam.Rot3(), [0.05, 0.0, 0.0])), (2, gtsam.Pose3())):
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), step, gtsam.noiseModel.Isotropic.Sigma(6, 1e-4)))
+        g.add(gtsam.BetweenFactorVector(V(k - 1), V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)))
+        g.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), zero, gtsam.noiseModel.Isotropic.Sigma(6, 1e-4)))
+        guess = KeyState(k * DT_NS, np.eye(4), np.zeros(3), zero)
+        assert sm.update(k, guess, g, state_values(k, guess)) is None
+    x1 = sm.smoother.getISAM2().getLinearizationPoint().atPose3(X(1)).translation()
+    np.testing.assert_allclose(x1, [0.05 if relinearised else 0.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(sm.current[2].pose[:3, 3], [0.05, 0.0, 0.0], atol=1e-6)

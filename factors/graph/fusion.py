@@ -91,7 +91,8 @@ class _Fusion:
 
     def __init__(self, imu: ImuData, sensor: ImuSensor, kf: np.ndarray, sources: list[FactorSource], cfg: GraphConfig):
         self.kf, self.sources, self.cfg = kf, sources, cfg
-        self.sm = KeyframeSmoother(cfg.smoother)
+        variables = {ch: kind for s in sources for ch, kind in getattr(s, "variables", {}).items()}
+        self.sm = KeyframeSmoother(cfg.smoother, variables)
         self.propagator = ImuPropagator(imu, sensor, cfg)
         self.result = FusionResult([])
         self.window_start_ns = int(kf[0])
