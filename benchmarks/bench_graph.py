@@ -6,7 +6,10 @@ Figures:
     bound that needs no network) and ``network`` (the shipped ``models/compact``, as a user runs it):
     time per keyframe step (preintegration + factor construction + smoother update + marginals),
     median and 95th percentile, wall and process CPU (target <= 5 ms median); the whole run's wall
-    and CPU time and real-time factors (target >= 4x; the network's inference is included); the
+    and CPU time and real-time factors (target >= 4x; the network's inference is included), each the median of
+    ``--timing-runs`` runs (graph mode runs the foot ZUPT-INS and the NUC detector in threads beside the network, so
+    the process CPU time can exceed the wall time); the modules a run needs are imported before the runs, and that
+    start-up time is given apart (``startup_import_s``); the
     time-offset estimate against ``truth.time_offset_imu_s`` (and which evidence gave it: the images'
     shifts, or the relative poses); NUC detections against ``truth.nuc_freezes``. The 1-minute load
     average is recorded because wall times on a shared machine depend on it;
@@ -18,11 +21,13 @@ Figures:
 The graph reads pixels: NUC detection, the time offset from image shifts, and the network's input,
 so frame size changes the figures.
 
-Usage: ``python benchmarks/bench_graph.py [--duration 60] [--runs 10] [--sensors imu,thermal,foot] [--out FILE]``
+Usage: ``python benchmarks/bench_graph.py [--duration 60] [--timing-runs 3] [--runs 10] [--sensors imu,thermal,foot]
+[--out FILE]``
 """
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import tempfile
@@ -74,14 +79,37 @@ def timed_run(seq: Sequence, out: Path, opts: RunOptions) -> dict:
             "nuc_detected": freezes, "nuc_truth": truth, "nuc_precision": p, "nuc_recall": r}
 
 
-def timing(work: Path, duration_s: float, sensors: str | None = None) -> dict:
+RUN_MODULES = ("torch", "hybrid_tio.learned.inference", "hybrid_tio.factors.graph_mode")
+"""Imported before the timed runs (a process's start-up, ``startup_import_s``), so that no run's wall time holds
+it: an online estimator imports once and then processes its stream."""
+MEDIAN_KEYS = ("step_ms_median", "step_ms_p95", "step_cpu_ms_median", "step_cpu_ms_p95", "run_wall_s", "run_cpu_s",
+               "real_time_factor", "real_time_factor_cpu", "load_average_1min")
+"""Figures of a timed run that ``repeated_runs`` gives as medians over the repeats."""
+
+
+def repeated_runs(seq: Sequence, out: Path, opts: RunOptions, repeats: int) -> dict:
+    """``timed_run`` ``repeats`` times, the runs alternating with nothing else: the first run's record with
+    ``MEDIAN_KEYS`` replaced by their medians, and every run's wall time (a shared machine's wall times vary)."""
+    runs = [timed_run(seq, out / f"run{i}", opts) for i in range(repeats)]
+    rec = dict(runs[0])
+    rec.update({k: float(np.median([r[k] for r in runs])) for k in MEDIAN_KEYS})
+    rec["repeats"], rec["run_wall_s_each"] = repeats, [r["run_wall_s"] for r in runs]
+    return rec
+
+
+def timing(work: Path, duration_s: float, sensors: str | None = None, repeats: int = 1) -> dict:
     """The timing sequence run with the oracle source and with the shipped network, fusing ``sensors``
-    (``run --sensors``; None: every sensor the sequence has)."""
+    (``run --sensors``; None: every sensor the sequence has), each ``repeats`` times (medians)."""
     seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME))
     params = {} if sensors is None else {"sensors": sensors}
+    tic = time.perf_counter()
+    for module in RUN_MODULES:
+        importlib.import_module(module)
     return {"duration_s": seq.duration_s, "frame_px": list(MODEL_FRAME), "sensors": sensors,
-            "oracle": timed_run(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0, params=params)),
-            "network": timed_run(seq, work / "long_network", RunOptions(params=params))}
+            "startup_import_s": time.perf_counter() - tic,
+            "oracle": repeated_runs(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0, params=params),
+                                    repeats),
+            "network": repeated_runs(seq, work / "long_network", RunOptions(params=params), repeats)}
 
 
 def consistency(work: Path, runs: int, duration_s: float) -> dict:
@@ -112,12 +140,14 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=10, help="independent sequences for the NEES figure")
     ap.add_argument("--nees-duration", type=float, default=15.0, help="length of each NEES sequence, s")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
+    ap.add_argument("--timing-runs", type=int, default=3,
+                    help="runs of each source on the timing sequence (medians are reported)")
     ap.add_argument("--sensors", default=None,
                     help="timing runs fuse these (run --sensors); default: every sensor the sequence has")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         work = Path(tmp)
-        result = {"timing": timing(work, args.duration, args.sensors),
+        result = {"timing": timing(work, args.duration, args.sensors, args.timing_runs),
                   "nees": consistency(work, args.runs, args.nees_duration)}
     text = json.dumps(result, indent=2)
     print(text)
