@@ -133,10 +133,9 @@ def test_graph_with_the_camera_source_matches_or_beats_the_graph_without_it(circ
     _, with_camera = _run(circle, src)
     _, without = _run(circle, None)
     assert src.fused > 0
-    # "matches" to 1e-3 of the ATE: the camera's factors change which cliques the partial relinearisation check
-    # looks at and when a position passes its 0.1 m relinearisation threshold, which moves an 8.6 cm ATE by
-    # tens of micrometres (+0.065 % at the 0.1 m threshold; within 1e-4 at 0.01 m)
-    assert with_camera <= without * (1 + 1e-3)
+    # "matches" to 1e-4 of the ATE: the camera's factors change which cliques the partial relinearisation check
+    # looks at (and cap the position and velocity thresholds at 0.01), which moves an 8.6 cm ATE by micrometres
+    assert with_camera <= without * (1 + 1e-4)
 
 
 def test_without_relative_poses_the_camera_frames_are_the_keyframes(circle):
@@ -148,3 +147,20 @@ def test_without_relative_poses_the_camera_frames_are_the_keyframes(circle):
     res = fuse(circle.imu, circle.sensors.imu, [], GraphConfig(), sources=(src,), keyframes_ns=stamps)
     assert src.fused > 0
     assert {s.t_ns for s in res.states} >= set(stamps.tolist())
+
+
+def test_a_camera_caps_the_smoothers_position_and_velocity_thresholds(circle):
+    """Smart factors re-triangulate at the linearisation point: with a camera source the 0.1 m / 0.1 m s^-1
+    defaults drop to the camera's 0.01, and a looser cap than the smoother's own leaves it alone."""
+    from hybrid_tio.factors.graph.fusion import smoother_config
+    from hybrid_tio.factors.graph_config import SmootherConfig
+
+    base = SmootherConfig()
+    assert (base.relinearize_position_threshold_m, base.relinearize_velocity_threshold_mps) == (0.1, 0.1)
+    cam = CameraSource(circle.rgb, circle.sensors.rgb, circle.imu, CameraFactorConfig())
+    got = smoother_config(base, [cam])
+    assert (got.relinearize_position_threshold_m, got.relinearize_velocity_threshold_mps) == (0.01, 0.01)
+    assert got.relinearize_threshold == base.relinearize_threshold and smoother_config(base, []) == base
+    loose = CameraSource(circle.rgb, circle.sensors.rgb, circle.imu,
+                         CameraFactorConfig(relinearize_position_threshold_m=0.5))
+    assert smoother_config(base, [loose]).relinearize_position_threshold_m == 0.1

@@ -28,6 +28,14 @@ class CameraFactorConfig:
     corridor walk (seed 9302) ATE 0.58 / 0.39 / 0.28 m at 20 / 40 / 100 for 56 / 57 / 83 ms CPU per keyframe
     (most of it the KLT front end). On dev_lib_mis_40 (above) 50 against 100: whole run 56.7 against 66.3 s, ATE
     0.036 against 0.033 m."""
+    relinearize_position_threshold_m: float = 0.01
+    """While this camera's factors are fused, the smoother relinearises positions at this threshold or below, m
+    (``SmootherConfig.relinearize_position_threshold_m`` is 0.1 without a camera). Smart factors re-triangulate
+    their landmarks at the poses' linearisation point: on dev_lib_mis_40 (above, ``--sensors
+    imu,thermal,foot,rgb``) ATE 0.0391 m with positions and velocities at 0.1, 0.0345 m with positions at 0.01,
+    0.0317 m with both at 0.01, for whole runs of 46.9 / 52.5 / 48.9 s."""
+    relinearize_velocity_threshold_mps: float = 0.01
+    """The same for velocities, m s^-1."""
     min_tracked: int = 15
     """Fewer features surviving from the previous camera keyframe marks the tracker lost."""
     recover_keyframes: int = 3
@@ -55,5 +63,8 @@ class CameraFactorConfig:
         require(self, where, positive(self, "keyframe_s", "max_landmarks", "pixel_sigma", "landmark_distance_threshold",
                                       "outlier_threshold_frac", "recover_keyframes") + [
             ("stamp_tolerance_s", self.stamp_tolerance_s >= 0, "must be >= 0 s"),
+            ("relinearize_position_threshold_m", self.relinearize_position_threshold_m >= 0, "must be >= 0 m"),
+            ("relinearize_velocity_threshold_mps", self.relinearize_velocity_threshold_mps >= 0,
+             "must be >= 0 m s^-1"),
             ("min_tracked", self.min_tracked >= 0, "must be >= 0"),
             ("min_track_keyframes", self.min_track_keyframes >= 2, "must be >= 2 keyframes")])

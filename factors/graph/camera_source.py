@@ -57,6 +57,12 @@ class CameraSource:
         self._span = (0, 0)
         self._kf_pending = False
 
+    @property
+    def relinearize_caps(self) -> dict[str, float]:
+        """Upper bounds on the smoother's position and velocity relinearisation thresholds (``step.FactorSource``)."""
+        return {"relinearize_position_threshold_m": self.cfg.relinearize_position_threshold_m,
+                "relinearize_velocity_threshold_mps": self.cfg.relinearize_velocity_threshold_mps}
+
     def keyframe_stamps(self) -> np.ndarray:
         """Camera frame stamps ``keyframe_s`` apart (ns): the graph's keyframes when no relative poses set them."""
         out: list[int] = []

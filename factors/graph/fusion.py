@@ -6,6 +6,7 @@ get IMU-only keyframes.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ from hybrid_tio.factors.graph.propagation import ImuPropagator
 from hybrid_tio.factors.graph.recovery import cut_priors, recover, restart
 from hybrid_tio.factors.graph.sources import RelPoseSource, StandstillSource
 from hybrid_tio.factors.graph.step import FactorSource, KeyframeStep, ReplacingFactorSource
-from hybrid_tio.factors.graph_config import GraphConfig, PriorConfig
+from hybrid_tio.factors.graph_config import GraphConfig, PriorConfig, SmootherConfig
 from hybrid_tio.factors.smoother import B, KeyframeSmoother, KeyState, V, X, state_values
 from hybrid_tio.factors.standstill import imu_still_mask, runs_of, still_intervals
 
@@ -86,13 +87,22 @@ def _span_s(imu: ImuData) -> float:
     return (int(imu.stamps_ns[-1]) - int(imu.stamps_ns[0])) / NS_PER_S if len(imu) else 0.0
 
 
+def smoother_config(cfg: SmootherConfig, sources: list[FactorSource]) -> SmootherConfig:
+    """``cfg`` with each threshold a source caps (``relinearize_caps``) at most that cap."""
+    capped = {}
+    for s in sources:
+        for name, cap in getattr(s, "relinearize_caps", {}).items():
+            capped[name] = min(capped.get(name, getattr(cfg, name)), cap)
+    return dataclasses.replace(cfg, **capped)
+
+
 class _Fusion:
     """State of one fusion run: the window, the IMU propagator, the factor sources and the result."""
 
     def __init__(self, imu: ImuData, sensor: ImuSensor, kf: np.ndarray, sources: list[FactorSource], cfg: GraphConfig):
         self.kf, self.sources, self.cfg = kf, sources, cfg
         variables = {ch: kind for s in sources for ch, kind in getattr(s, "variables", {}).items()}
-        self.sm = KeyframeSmoother(cfg.smoother, variables)
+        self.sm = KeyframeSmoother(smoother_config(cfg.smoother, sources), variables)
         self.propagator = ImuPropagator(imu, sensor, cfg)
         self.result = FusionResult([])
         self.window_start_ns = int(kf[0])

@@ -40,7 +40,8 @@ class KeyframeStep:
 class FactorSource(Protocol):
     """A measurement type: adds its factors for one keyframe step and says what it did. A source that adds variables
     of its own declares their symbol characters in a ``variables`` attribute, ``{char: (kind, dim)}``
-    (``smoother.VariableKind``): the smoother's relinearisation thresholds need every character."""
+    (``smoother.VariableKind``): the smoother's relinearisation thresholds need every character. A source whose
+    factors need a tighter linearisation declares ``relinearize_caps``, ``{SmootherConfig field: upper bound}``."""
 
     def add_to(self, step: KeyframeStep, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> list[RunEvent]:
         """Add this source's factors touching key ``step.k`` to ``graph`` (and any new variables to
