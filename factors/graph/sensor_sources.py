@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from concurrent.futures import Executor, Future
-from functools import partial
 
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.factors.graph.camera_source import CameraSource, camera_source
@@ -12,20 +11,21 @@ from hybrid_tio.factors.graph_config import GraphConfig
 
 
 def sensor_sources(seq: Sequence, used: tuple[str, ...], cfg: GraphConfig, imu: ImuData,
-                   foot: Future[FootStances] | None = None) -> dict[str, WheelSource | CameraSource | FootSource]:
+                   foot: Future[FootStances] | None) -> dict[str, WheelSource | CameraSource | FootSource]:
     """Name -> factor source for each used optional sensor (``wheel``: camera clock already; ``rgb``: the
-    ``cfg.camera`` tracks, ``imu`` the body IMU on the camera clock; ``foot``: the foot ZUPT-INS stances, on the
-    foot IMU's clock in ``foot`` (:func:`start_foot_stances`; run here when None), moved by the body IMU's shift,
-    the two sharing a clock)."""
+    ``cfg.camera`` tracks, ``imu`` the body IMU on the camera clock; ``foot``: the foot ZUPT-INS stances on the
+    foot IMU's clock, ``foot`` from :func:`start_foot_stances` (None when the foot is not used), moved by the body
+    IMU's shift, the two sharing a clock)."""
     sources: dict[str, WheelSource | CameraSource | FootSource] = {}
     if "wheel" in used:
         sources["wheel"] = WheelSource(seq.wheel, seq.sensors.wheel, cfg.wheel)
     if "rgb" in used:
         sources["rgb"] = camera_source(seq, imu, cfg.camera)
     if "foot" in used:
+        if foot is None:
+            raise ValueError("sensor_sources: the foot is used but its ZUPT-INS was not started (start_foot_stances)")
         offset_ns = int(seq.imu.stamps_ns[0] - imu.stamps_ns[0])
-        stances = foot.result if foot is not None else partial(_foot_stances, seq)
-        sources["foot"] = FootSource(lambda: stances().shifted(offset_ns), cfg.foot)
+        sources["foot"] = FootSource(lambda: foot.result().shifted(offset_ns), cfg.foot)
     return sources
 
 
