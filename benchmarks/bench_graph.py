@@ -88,7 +88,7 @@ MEDIAN_KEYS = ("step_ms_median", "step_ms_p95", "step_cpu_ms_median", "step_cpu_
 
 
 def repeated_runs(seq: Sequence, out: Path, opts: RunOptions, repeats: int) -> dict:
-    """``timed_run`` ``repeats`` times, the runs alternating with nothing else: the first run's record with
+    """``timed_run`` ``repeats`` times, one after the other: the first run's record with
     ``MEDIAN_KEYS`` replaced by their medians, and every run's wall time (a shared machine's wall times vary)."""
     runs = [timed_run(seq, out / f"run{i}", opts) for i in range(repeats)]
     rec = dict(runs[0])

@@ -79,9 +79,9 @@ def relinearize_thresholds(cfg: SmootherConfig, variables: Mapping[str, tuple[Va
                      cfg.relinearize_velocity_threshold_mps)
     if rot == pos == vel:
         return rot
-    per_kind = {"pose": lambda n: [rot] * 3 + [pos] * 3, "position": lambda n: [pos] * n,
-                "rotation": lambda n: [rot] * n, "velocity": lambda n: [vel] * n, "bias": lambda n: [rot] * n}
-    return {ch: np.array(per_kind[kind](dim), dtype=np.float64) for ch, (kind, dim) in variables.items()}
+    per_kind = {"position": pos, "rotation": rot, "velocity": vel, "bias": rot}
+    return {ch: np.array([rot] * 3 + [pos] * 3 if kind == "pose" else [per_kind[kind]] * dim, dtype=np.float64)
+            for ch, (kind, dim) in variables.items()}
 
 
 class KeyframeSmoother:

@@ -35,8 +35,9 @@ def test_quaternion_round_trip_w_last():
     np.testing.assert_allclose(cv.quat_xyzw_from_R(np.eye(3)), [0, 0, 0, 1])
 
 
-def test_quaternions_to_rotations_batched():
-    """(N, 4) quaternions give the (N, 3, 3) stack of the one-at-a-time rotations, scale ignored."""
+def test_quaternions_to_rotations_and_poses_batched():
+    """(N, 4) quaternions give the (N, 3, 3) stack of the one-at-a-time rotations, scale ignored; make_T stacks the
+    same way."""
     rng = np.random.default_rng(1)
     q = rng.normal(size=(5, 4)) * rng.uniform(0.5, 2.0, size=(5, 1))
     R = cv.R_from_quat_xyzw(q)
@@ -46,6 +47,11 @@ def test_quaternions_to_rotations_batched():
         np.testing.assert_allclose(Ri @ Ri.T, np.eye(3), atol=1e-12)
     with pytest.raises(ValueError):
         cv.R_from_quat_xyzw(np.vstack([q, np.zeros(4)]))
+    t = rng.normal(size=(5, 3))
+    T = cv.make_T(R, t)
+    assert T.shape == (5, 4, 4)
+    for Ti, Ri, ti in zip(T, R, t):
+        np.testing.assert_array_equal(Ti, cv.make_T(Ri, ti))
 
 
 def test_euler_convention_zyx():

@@ -108,10 +108,12 @@ def _so3_left_jacobian(w: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------- SE(3)
 def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Rotation (3x3) and translation (3,) -> homogeneous 4x4."""
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = t
+    """Rotation (..., 3, 3) and translation (..., 3) -> homogeneous (..., 4, 4)."""
+    R = np.asarray(R, dtype=np.float64)
+    T = np.zeros((*R.shape[:-2], 4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    T[..., 3, 3] = 1.0
     return T
 
 
@@ -212,8 +214,9 @@ def R_from_quat_xyzw(q: np.ndarray) -> np.ndarray:
     """Quaternion [qx, qy, qz, qw] (normalised here) -> rotation matrix; (..., 4) -> (..., 3, 3). A zero or
     non-finite quaternion is refused (ValueError) rather than turned into NaN."""
     q = np.asarray(q, dtype=np.float64)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True) if q.ndim else q
-    if q.ndim == 0 or q.shape[-1] != 4 or not np.all(np.isfinite(norm)) or np.any(norm < 1e-12):
+    four = q.ndim > 0 and q.shape[-1] == 4
+    norm = np.linalg.norm(q, axis=-1, keepdims=True) if four else None
+    if not four or not np.all(np.isfinite(norm)) or np.any(norm < 1e-12):
         raise ValueError(f"R_from_quat_xyzw: expected non-zero finite 4-vectors, got {q!r}")
     x, y, z, w = np.moveaxis(q / norm, -1, 0)
     R = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),

@@ -86,10 +86,7 @@ def read_tum(path: str | Path) -> Trajectory:
     if bad.any():
         i = int(np.argmax(bad)) + 1
         raise DataError(path, f"timestamp {vals[i, 0]} not after {vals[i - 1, 0]}", line=linenos[i])
-    poses = np.tile(np.eye(4), (len(vals), 1, 1))
-    poses[:, :3, :3] = R_from_quat_xyzw(vals[:, 4:8])
-    poses[:, :3, 3] = vals[:, 1:4]
-    return Trajectory(vals[:, 0].copy(), poses)
+    return Trajectory(vals[:, 0].copy(), make_T(R_from_quat_xyzw(vals[:, 4:8]), vals[:, 1:4]))
 
 
 def format_tum(traj: Trajectory) -> str:

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 import yaml
 
-from hybrid_tio.core.conventions import R_from_quat_xyzw, inv_T
+from hybrid_tio.core.conventions import R_from_quat_xyzw, inv_T, make_T
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.sequence import Finding, Sequence, read_image_csv, read_numeric_csv
 from hybrid_tio.core.trajectory import Trajectory, read_tum
@@ -83,9 +83,7 @@ def read_euroc_groundtruth(path: Path) -> Trajectory:
     bad = np.flatnonzero(np.abs(n - 1.0) > 1e-3)
     if len(bad):
         raise DataError(path, f"quaternion norm {n[bad[0]]:.4f} is not 1", line=int(ln[bad[0]]), t_ns=int(st[bad[0]]))
-    poses = np.tile(np.eye(4), (len(q), 1, 1))
-    poses[:, :3, :3], poses[:, :3, 3] = R_from_quat_xyzw(q), val[:, 0:3]
-    return Trajectory(st / 1e9, poses)
+    return Trajectory(st / 1e9, make_T(R_from_quat_xyzw(q), val[:, 0:3]))
 
 
 def read_groundtruth(path: Path) -> Trajectory:
