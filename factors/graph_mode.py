@@ -181,9 +181,10 @@ def _estimate_graph(seq: Sequence, opts: RunOptions) -> EstimatorOutput:
     if seq.imu is None or len(seq.imu) < 2:
         raise DataError(seq.root / "imu" / "data.csv", "graph mode needs the body IMU: fewer than 2 samples")
     used = sensors_to_use(seq, cfg.sensors)
-    # The foot ZUPT-INS and the NUC detector need neither the offset nor the network: they run beside it.
+    # The foot ZUPT-INS (in a child process for a long foot IMU) and the NUC detector need neither the offset nor
+    # the network: they run beside it.
     with ThreadPoolExecutor(max_workers=2, thread_name_prefix="graph-inputs") as pool:
-        foot = start_foot_stances(seq, used, pool)
+        foot = start_foot_stances(seq, used, pool, cfg.foot)
         freezes = pool.submit(_detect_freezes, seq, cfg)
         # The offset from the IMU-free sensors comes first, so that the network reads IMU windows of the right time.
         independent = _independent_offset(seq, cfg)

@@ -53,10 +53,17 @@ class FootFactorConfig:
     guess, with a stride at least that long (its heading is then observable)."""
     min_stride_m: float = 0.3
     """Horizontal foot displacement for a stride to count towards the heading guess, m."""
+    process_min_samples: int = 6000
+    """A foot IMU with at least this many samples runs its ZUPT-INS in a child Python process beside the network
+    (``core.child_process``), a shorter one in a thread. The filter's loop holds the GIL (3.3 s for the 60 s,
+    12,000-sample timing walk of ``benchmarks/bench_graph.py``), so in a thread it shares one core with the offset
+    search and the network's Python; the child takes the other core, after a start of about 2.4 s of CPU there
+    (importing filterpy and scipy). 0: always a child."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "height_m", "anchor_sigma_xy_m", "anchor_sigma_z_m", "r_max_m",
                                       "bound_sigma_m", "displacement_floor_m", "heading_rate_sigma_rad_s",
                                       "heading_strides", "min_strides", "min_stride_m") + [
-            ("displacement_sigma_fraction", self.displacement_sigma_fraction >= 0, "must be >= 0")])
+            ("displacement_sigma_fraction", self.displacement_sigma_fraction >= 0, "must be >= 0"),
+            ("process_min_samples", self.process_min_samples >= 0, "must be >= 0")])

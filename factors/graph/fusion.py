@@ -101,6 +101,9 @@ class _Fusion:
 
     def __init__(self, imu: ImuData, sensor: ImuSensor, kf: np.ndarray, sources: list[FactorSource], cfg: GraphConfig):
         self.kf, self.sources, self.cfg = kf, sources, cfg
+        self.replacing = [s for s in sources if isinstance(s, ReplacingFactorSource)]
+        """The sources that remove factors (found once: a runtime Protocol check in every step took 0.14 s of the
+        timing walk's 5.2 s fusion under cProfile)."""
         variables = {ch: kind for s in sources for ch, kind in getattr(s, "variables", {}).items()}
         self.sm = KeyframeSmoother(smoother_config(cfg.smoother, sources), variables)
         self.propagator = ImuPropagator(imu, sensor, cfg)
@@ -135,13 +138,13 @@ class _Fusion:
             values = state_values(k, step.guess)
             for source in self.sources:
                 self.result.events += source.add_to(step, graph, values)
-            replacing = [s for s in self.sources if isinstance(s, ReplacingFactorSource)]
-            err = self.sm.update(k, step.guess, graph, values, [i for s in replacing for i in s.factors_to_remove()])
+            err = self.sm.update(k, step.guess, graph, values,
+                                 [i for s in self.replacing for i in s.factors_to_remove()])
             if err:
                 self.result.events.append(recover(self.sm, k_prev, k, step.guess, err, self.cfg.prior))
                 self.window_start_ns = t
             else:
-                for s in replacing:
+                for s in self.replacing:
                     s.placed(self.sm.new_factor_indices())
         self.result.update_s.append(time.perf_counter() - tic)
         self.result.update_cpu_s.append(time.process_time() - cpu)

@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from concurrent.futures import Executor, Future
 
+from hybrid_tio.core import child_process
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.factors.graph.camera_source import CameraSource, camera_source
+from hybrid_tio.factors.graph.foot_config import FootFactorConfig
 from hybrid_tio.factors.graph.foot_source import FootSource, FootStances, stance_positions
 from hybrid_tio.factors.graph.wheel_source import WheelSource
 from hybrid_tio.factors.graph_config import GraphConfig
@@ -29,11 +31,14 @@ def sensor_sources(seq: Sequence, used: tuple[str, ...], cfg: GraphConfig, imu: 
     return sources
 
 
-def start_foot_stances(seq: Sequence, used: tuple[str, ...], pool: Executor) -> Future[FootStances] | None:
-    """The foot ZUPT-INS started on ``pool`` when the graph fuses the foot (it needs nothing the rest of graph
-    mode computes, so it can run beside the network), else None."""
-    return pool.submit(_foot_stances, seq) if "foot" in used else None
-
-
-def _foot_stances(seq: Sequence) -> FootStances:
-    return stance_positions(seq.foot_imu, seq.sensors.foot_imu, str(seq.root / "foot_imu" / "data.csv"))
+def start_foot_stances(seq: Sequence, used: tuple[str, ...], pool: Executor,
+                       cfg: FootFactorConfig) -> Future[FootStances] | None:
+    """The foot ZUPT-INS started when the graph fuses the foot (it needs nothing the rest of graph mode computes,
+    so it runs beside the network), else None: in a child process for a foot IMU of at least
+    ``cfg.process_min_samples`` samples, else on a thread of ``pool`` (which also waits on the child)."""
+    if "foot" not in used:
+        return None
+    args = (seq.foot_imu, seq.sensors.foot_imu, str(seq.root / "foot_imu" / "data.csv"))
+    if len(seq.foot_imu) >= cfg.process_min_samples:
+        return child_process.submit(pool, stance_positions, *args)
+    return pool.submit(stance_positions, *args)

@@ -18,6 +18,7 @@ class DataError(HybridTioError, ValueError):
 
     def __init__(self, path: str | Path, message: str, *, line: int | None = None, t_ns: int | None = None):
         self.path = Path(path)
+        self.message = message
         self.line = line
         self.t_ns = t_ns
         where = str(path)
@@ -26,6 +27,14 @@ class DataError(HybridTioError, ValueError):
         if t_ns is not None:
             where += f" (t={t_ns} ns)"
         super().__init__(f"{where}: {message}")
+
+    def __reduce__(self) -> tuple:
+        """Pickles with its fields (``Exception`` would re-create it from the formatted message alone)."""
+        return _data_error, (type(self), self.path, self.message, self.line, self.t_ns)
+
+
+def _data_error(cls: type[DataError], path: Path, message: str, line: int | None, t_ns: int | None) -> DataError:
+    return cls(path, message, line=line, t_ns=t_ns)
 
 
 class ConfigError(HybridTioError, ValueError):
