@@ -58,11 +58,19 @@ def simulate(folder: Path, duration_s: float, seed: int, offset_s: float, frame:
     return simulate_sequence(cfg, folder, progress=False)
 
 
+def cpu_seconds() -> float:
+    """CPU time of this process and of its finished child processes (graph mode runs a long foot IMU's ZUPT-INS in
+    one), s."""
+    t = os.times()
+    return time.process_time() + t.children_user + t.children_system
+
+
 def timed_run(seq: Sequence, out: Path, opts: RunOptions) -> dict:
-    """One graph run on ``seq``: step and whole-run timings, time offset and NUC figures."""
-    tic, cpu = time.perf_counter(), time.process_time()
+    """One graph run on ``seq``: step and whole-run timings (CPU: with the run's child processes), time offset and NUC
+    figures."""
+    tic, cpu = time.perf_counter(), cpu_seconds()
     rec = run("graph", seq.root, out, opts)
-    wall, cpu = time.perf_counter() - tic, time.process_time() - cpu
+    wall, cpu = time.perf_counter() - tic, cpu_seconds() - cpu
     freezes = [(e["t_s"], e["t_end_s"]) for e in rec["events"] if e["type"] == "nuc_freeze"]
     truth = [tuple(iv) for iv in seq.truth.get("nuc_freezes", [])]
     offset_event = next(e for e in rec["events"] if e["type"] == "time_offset")
