@@ -33,21 +33,33 @@ class Freeze:
     """Median raw level of the first new frame minus that of the last live frame, counts."""
 
 
+FRAME_CHUNK = 256
+"""Frames whose sub-sampled pixels :func:`frame_changes` holds at once (80 KB each for 640x512 at stride 4)."""
+
+
 def frame_changes(stream: ImageStream, stride: int) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, on every ``stride``-th pixel: mean absolute change from the previous frame (counts,
-    NaN for the first) and the median raw level (counts). Both (N,)."""
+    NaN for the first) and the median raw level (counts). Both (N,). Computed ``FRAME_CHUNK`` frames at a time;
+    a frame whose shape differs from the one before is a ``DataError`` naming it."""
     n = len(stream)
     mad, level = np.full(n, np.nan), np.empty(n)
-    prev = None
-    for i in range(n):
-        cur = stream.load(i)[::stride, ::stride].astype(np.float32)
-        if prev is not None:
-            if cur.shape != prev.shape:
-                raise DataError(stream.folder / "data.csv", f"frame {i} has shape {cur.shape}, previous {prev.shape}",
+    prev: np.ndarray | None = None
+    for a in range(0, n, FRAME_CHUNK):
+        frames = []
+        for i in range(a, min(n, a + FRAME_CHUNK)):
+            cur = stream.load(i)[::stride, ::stride]
+            before = frames[-1] if frames else prev
+            if before is not None and cur.shape != before.shape:
+                raise DataError(stream.folder / "data.csv", f"frame {i} has shape {cur.shape}, previous {before.shape}",
                                 t_ns=int(stream.stamps_ns[i]))
-            mad[i] = float(np.mean(np.abs(cur - prev)))
-        level[i] = float(np.median(cur))
-        prev = cur
+            frames.append(cur)
+        block = np.stack(frames).astype(np.float32)
+        flat = block.reshape(len(block), -1)
+        level[a:a + len(block)] = np.median(flat, axis=1)
+        steps = np.abs(np.diff(block if prev is None else np.concatenate([prev[None], block]), axis=0))
+        if len(steps):
+            mad[max(a, 1):a + len(block)] = steps.reshape(len(steps), -1).mean(axis=1)
+        prev = block[-1]
     return mad, level
 
 

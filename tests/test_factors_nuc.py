@@ -1,13 +1,18 @@
 """NUC freeze detection on a synthetic thermal stream with known freezes; effect on learned factors."""
 from __future__ import annotations
 
+import itertools
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sensors import CameraSensor, ImuSensor, Radiometry, Sensors
-from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.sequence import ImageStream, Sequence
 from hybrid_tio.core.writer import SequenceWriter
+from hybrid_tio.factors import nuc
 from hybrid_tio.factors.graph_config import NucConfig
 from hybrid_tio.factors.nuc import apply_freezes, detect_freezes, frame_changes, precision_recall, widen
 
@@ -81,3 +86,33 @@ def test_factors_spanning_a_freeze_are_dropped_or_inflated():
     kept, hit = apply_freezes(meas, iv, NucConfig(action="inflate", inflate=100.0))
     assert len(kept) == 10 and [m.cov[0, 0] for m in kept][2:5] == [100.0, 100.0, 100.0]
     assert widen([type("F", (), {"t_start_ns": 1000, "t_end_ns": 2000})()], 1e-6) == [(0, 3000)]
+
+
+class _ArrayStream(ImageStream):
+    """Frames from memory (a test stand-in for a decoded stream)."""
+
+    def __init__(self, frames: list[np.ndarray]):
+        stamps = np.arange(len(frames), dtype=np.int64) * 10**8
+        super().__init__(Path("mem/thermal"), stamps, [], np.zeros(0), "thermal")
+        self.frames = frames
+
+    def load(self, i: int) -> np.ndarray:
+        return self.frames[i]
+
+
+def test_frame_changes_in_chunks_are_the_per_frame_values_exactly(monkeypatch):
+    rng = np.random.default_rng(3)
+    frames = [rng.integers(16000, 17000, (12, 16)).astype(np.uint16) for _ in range(11)]
+    mad_ref = [np.nan] + [float(np.mean(np.abs(b[::2, ::2].astype(np.float32) - a[::2, ::2].astype(np.float32))))
+                          for a, b in itertools.pairwise(frames)]
+    level_ref = [float(np.median(f[::2, ::2].astype(np.float32))) for f in frames]
+    for chunk in (1, 3, 11, 256):
+        monkeypatch.setattr(nuc, "FRAME_CHUNK", chunk)
+        mad, level = frame_changes(_ArrayStream(frames), 2)
+        np.testing.assert_array_equal(mad, mad_ref)
+        np.testing.assert_array_equal(level, level_ref)
+    frames[7] = frames[7][:, :8]
+    monkeypatch.setattr(nuc, "FRAME_CHUNK", 7)  # the odd frame opens a chunk: compared with the last one before
+    with pytest.raises(DataError, match=r"mem/thermal/data.csv \(t=700000000 ns\): frame 7 has shape \(6, 4\), "
+                                        r"previous \(6, 8\)"):
+        frame_changes(_ArrayStream(frames), 2)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hybrid_tio.core.errors import DataError
-from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.sequence import ImuData, Sequence
 from tests.support.cli import run_cli
 from tests.support.sequences import write_tiny_sequence
 
@@ -248,3 +248,17 @@ def test_a_long_imu_hole_is_an_input_event(tmp_path):
                lambda L: [x for x in L if x.startswith("#") or not 2e9 < int(x.split(",")[0]) < 4e9])
     assert [e.to_dict() for e in Sequence.open(seq).input_events()] == [
         {"type": "imu_gap", "t_s": 2.0, "t_end_s": 4.0, "stream": "imu", "duration_s": 2.0}]
+
+
+def test_resample_of_a_window_equals_interpolating_the_whole_stream_exactly():
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.integers(4_000_000, 6_000_000, 500)).astype(np.int64)
+    imu = ImuData(t, rng.normal(size=(500, 3)), rng.normal(size=(500, 3)))
+    ts = t.astype(np.float64)
+    for start in (-3, 0, 100, 497, 510):  # before the stream, inside it, past its end (clamped)
+        idx = np.clip(np.arange(start, start + 12), 0, 499)
+        q = np.r_[t[idx] + rng.integers(-2_000_000, 2_000_000, 12), t[idx]]  # between samples and on them
+        g, a = imu.resample(q)
+        np.testing.assert_array_equal(g, np.stack([np.interp(q, ts, imu.gyro[:, k]) for k in range(3)], axis=1))
+        np.testing.assert_array_equal(a, np.stack([np.interp(q, ts, imu.accel[:, k]) for k in range(3)], axis=1))
+    assert imu.resample(np.zeros(0, np.int64))[0].shape == (0, 3)

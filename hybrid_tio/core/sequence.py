@@ -232,11 +232,17 @@ class ImuData:
         return ImuData(self.stamps_ns[i0:i1], self.gyro[i0:i1], self.accel[i0:i1])
 
     def resample(self, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Linear interpolation of gyro and accel at ``t_ns`` (clamped at the ends)."""
-        ts = self.stamps_ns.astype(np.float64)
+        """Linear interpolation of gyro and accel at ``t_ns`` (clamped at the ends). Only the samples around
+        ``t_ns``' span enter ``np.interp``, which then brackets each stamp by the same two samples as over the whole
+        stream: the values are the same, and a short window of a long stream costs no copy of it."""
         tq = np.asarray(t_ns, dtype=np.float64)
-        g = np.stack([np.interp(tq, ts, self.gyro[:, k]) for k in range(3)], axis=1)
-        a = np.stack([np.interp(tq, ts, self.accel[:, k]) for k in range(3)], axis=1)
+        lo, hi = 0, len(self.stamps_ns)
+        if tq.size:
+            lo = max(int(np.searchsorted(self.stamps_ns, int(np.floor(tq.min())), side="right")) - 2, 0)
+            hi = min(int(np.searchsorted(self.stamps_ns, int(np.ceil(tq.max())), side="left")) + 2, hi)
+        ts = self.stamps_ns[lo:hi].astype(np.float64)
+        g = np.stack([np.interp(tq, ts, self.gyro[lo:hi, k]) for k in range(3)], axis=1)
+        a = np.stack([np.interp(tq, ts, self.accel[lo:hi, k]) for k in range(3)], axis=1)
         return g, a
 
 
