@@ -200,7 +200,11 @@ class KeyframeSmoother:
                          if a > min(self.cfg.output_delay_s, self.cfg.lag_s - 1e-3) and j not in self.finished)
             if due:
                 self._report(due)
-        leaving = sorted(j for j, s in self.current.items() if self._leaves(s.t_ns, guess.t_ns))
+        leaving = []  # the window holds its keys oldest first, and a key leaves no later than any older one
+        for j, s in self.current.items():
+            if not self._leaves(s.t_ns, guess.t_ns):
+                break
+            leaving.append(j)
         if leaving:
             self._drop(leaving)
         try:
