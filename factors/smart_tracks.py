@@ -40,6 +40,9 @@ class SmartFactorSettings:
     """Keyframe observations before a track's factor enters the graph."""
     linearization: Linearization = "HESSIAN"
     """Linearisation mode of the factors."""
+    refresh_keyframes: int = 1
+    """A growing track's factor is rebuilt once it has this many observations more than the factor holds (1: at
+    every keyframe); a track that ends gets its last observations in one final rebuild."""
 
 
 def smart_params(s: SmartFactorSettings, width: int) -> gtsam.SmartProjectionParams:
@@ -62,6 +65,8 @@ class Track:
     """Index of its smart factor in the smoother's graph."""
     frozen: bool = False
     """No more observations: its first keyframe is about to leave the window."""
+    built: int = 0
+    """Observations in its factor (0: none yet)."""
 
 
 class SmartTracks:
@@ -96,7 +101,9 @@ class SmartTracks:
                 in_window: Callable[[int], bool]) -> list[int]:
         """Record keyframe ``k``'s features (track ids, pixels) and add the (re)built factors to ``graph``;
         ``in_window(j)``: keyframe ``j`` may still be referenced. Returns the smoother slots to remove
-        (the replaced factors). Tracks not seen at ``k`` end; they keep their last factor."""
+        (the replaced factors). Tracks not seen at ``k`` end with a final rebuild when their factor lacks
+        observations (``refresh_keyframes`` > 1) and its keys are still in the window; they keep that factor."""
+        s = self.settings
         grown = []
         for tid, pt in zip(ids.tolist(), pts):
             tr = self.tracks.setdefault(tid, Track())
@@ -106,15 +113,22 @@ class SmartTracks:
                 tr.frozen = True
                 continue
             tr.obs.append((k, np.asarray(pt, np.float64)))
-            if len(tr.obs) >= self.settings.min_track_keyframes:
+            n = len(tr.obs)
+            if n >= s.min_track_keyframes and (not tr.built or n - tr.built >= s.refresh_keyframes):
                 grown.append(tid)
+        alive = set(ids.tolist())
+        ended = [tid for tid, tr in self.tracks.items() if tid not in alive and not tr.frozen
+                 and len(tr.obs) >= s.min_track_keyframes and tr.built < len(tr.obs) and in_window(tr.obs[0][0])
+                 ] if s.refresh_keyframes > 1 else []
+        grown = ended + grown
         if self.max_factors is not None:
             grown = sorted(grown, key=lambda t: (-len(self.tracks[t].obs), t))[: self.max_factors]
         remove = [self.tracks[t].slot for t in grown if self.tracks[t].slot is not None]
         for tid in grown:
-            graph.add(self.factor(self.tracks[tid]))
+            tr = self.tracks[tid]
+            graph.add(self.factor(tr))
+            tr.built = len(tr.obs)
         self._placed = grown
-        alive = set(ids.tolist())
         self.tracks = {tid: tr for tid, tr in self.tracks.items() if tid in alive}
         return remove
 

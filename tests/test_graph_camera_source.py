@@ -52,6 +52,29 @@ def test_smart_tracks_cap_the_factors_longest_first_and_replace_them_by_their_sl
         st.placed([30, 31])  # one factor was added, not two
 
 
+def test_a_refresh_of_two_rebuilds_every_other_keyframe_and_once_more_when_a_track_ends():
+    import gtsam
+
+    st = SmartTracks(CAM, SmartFactorSettings(1.0, 20.0, 0.01, min_track_keyframes=2, refresh_keyframes=2), X)
+    built = []
+    for k, ids in enumerate([[1, 2], [1, 2], [1, 2], [1, 2], [1], [1]]):  # track 2 ends after keyframe 3
+        g = gtsam.NonlinearFactorGraph()
+        remove = st.observe(g, k, np.array(ids), _pts(len(ids)), lambda j: True)
+        built.append(([len(g.at(i).keys()) for i in range(g.size())], len(remove)))
+        st.placed(list(range(100 * k, 100 * k + g.size())))
+    # observations 2 and 4 rebuild (replacing the factor of 2 at 4); track 2's 4 observations are all in its factor
+    # when it ends, track 1 gets its 6th observation at keyframe 5
+    assert built == [([], 0), ([2, 2], 0), ([], 0), ([4, 4], 2), ([], 0), ([6], 1)]
+    st = SmartTracks(CAM, SmartFactorSettings(1.0, 20.0, 0.01, min_track_keyframes=2, refresh_keyframes=2), X)
+    sizes = []
+    for k, ids in enumerate([[1], [1], [1], [3]]):  # track 1 ends after keyframe 2, one observation not in its factor
+        g = gtsam.NonlinearFactorGraph()
+        st.observe(g, k, np.array(ids), _pts(len(ids)), lambda j: True)
+        sizes.append([len(g.at(i).keys()) for i in range(g.size())])
+        st.placed(list(range(100 * k, 100 * k + g.size())))
+    assert sizes == [[], [2], [], [3]]  # the final rebuild at keyframe 3 holds keyframes 0, 1 and 2
+
+
 def test_smart_factor_linearisation_modes_share_error_and_information_but_not_the_factor_form():
     """Two cameras 1 m apart see a point 4 m ahead: every mode has the same reprojection error and the same
     information on the poses (the point's Schur complement, rank 1: 2 views x 2 rows - 3 point dof); HESSIAN

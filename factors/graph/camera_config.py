@@ -53,6 +53,15 @@ class CameraFactorConfig:
     """Smart-factor dynamic outlier rejection threshold, fraction of the image width."""
     min_track_keyframes: int = 3
     """Keyframe observations before a track's smart factor enters the graph."""
+    refresh_keyframes: int = 3
+    """A growing track's factor is rebuilt after this many new observations, and once more when the track ends
+    (``SmartFactorSettings``; 1: at every camera keyframe). Chosen by a rule set before the runs
+    (``--sensors imu,thermal,foot,rgb``, the shipped model; the largest value within +5 % of 1's geometric-mean ATE
+    with no walk 15 % worse) on validation hh_corridor_4 and hh_library_5 and development dev_lib_mis_40 and
+    dev_smoke_40: ATE 0.0675 / 0.1949 / 0.0317 / 0.1308 m at 1, 0.0730 / 0.1916 / 0.0344 / 0.1308 m at 2,
+    0.0698 / 0.1787 / 0.0325 / 0.1308 m at 3 (smoke: the tracker is lost throughout). Whole runs at 1 and 3:
+    74.3 / 152.4 / 45.8 / 32.4 s and 87.3 / 93.5 / 31.6 / 32.7 s; smart factors built on hh_corridor_4 30,415 and
+    17,120."""
     linearization: Linearization = "JACOBIAN_SVD"
     """Smart-factor linearisation. Not the VIO's HESSIAN: in this graph (network-rate keys, relative-pose and foot
     factors) HESSIAN factors made the smoother's linear system indeterminate, 9 window restarts on the validation
@@ -61,7 +70,7 @@ class CameraFactorConfig:
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
         require(self, where, positive(self, "keyframe_s", "max_landmarks", "pixel_sigma", "landmark_distance_threshold",
-                                      "outlier_threshold_frac", "recover_keyframes") + [
+                                      "outlier_threshold_frac", "recover_keyframes", "refresh_keyframes") + [
             ("stamp_tolerance_s", self.stamp_tolerance_s >= 0, "must be >= 0 s"),
             ("relinearize_position_threshold_m", self.relinearize_position_threshold_m >= 0, "must be >= 0 m"),
             ("relinearize_velocity_threshold_mps", self.relinearize_velocity_threshold_mps >= 0,

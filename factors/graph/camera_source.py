@@ -40,7 +40,7 @@ class CameraSource:
         self.frontend = frontend or FrontendConfig()
         self.tracker = KltTracker(cam.K, self.frontend)
         settings = SmartFactorSettings(cfg.pixel_sigma, cfg.landmark_distance_threshold, cfg.outlier_threshold_frac,
-                                       cfg.min_track_keyframes, cfg.linearization)
+                                       cfg.min_track_keyframes, cfg.linearization, cfg.refresh_keyframes)
         self.smart = SmartTracks(cam, settings, X, cfg.max_landmarks)
         self.events: list[RunEvent] = []
         self.monitor = LossMonitor(cfg.recover_keyframes, self.events)
