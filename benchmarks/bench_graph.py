@@ -7,9 +7,9 @@ Figures:
     time per keyframe step (preintegration + factor construction + smoother update + marginals),
     median and 95th percentile, wall and process CPU (target <= 5 ms median); the whole run's wall
     and CPU time and real-time factors (target >= 4x; the network's inference is included), each the median of
-    ``--timing-runs`` runs (graph mode runs the foot ZUPT-INS and the NUC detector in threads beside the network, so
-    the process CPU time can exceed the wall time); the modules a run needs are imported before the runs, and that
-    start-up time is given apart (``startup_import_s``); the
+    ``--timing-runs`` runs (graph mode runs the foot ZUPT-INS in a child process and the NUC detector in a thread
+    beside the network, so the CPU time, which includes the child's, can exceed the wall time); the modules a run
+    needs are imported before the runs, and that start-up time is given apart (``startup_import_s``); the
     time-offset estimate against ``truth.time_offset_imu_s`` (and which evidence gave it: the images'
     shifts, or the relative poses); NUC detections against ``truth.nuc_freezes``. The 1-minute load
     average is recorded because wall times on a shared machine depend on it;
@@ -51,10 +51,11 @@ MODEL_FRAME = (128, 96)
 """Width and height (px) of the shipped model's input: the timing sequence is simulated at this size."""
 
 
-def simulate(folder: Path, duration_s: float, seed: int, offset_s: float, frame: tuple[int, int] = (32, 24)) -> Path:
-    """A hand-held corridor sequence with thermal frames of ``frame`` (width, height) px."""
+def simulate(folder: Path, duration_s: float, seed: int, offset_s: float, frame: tuple[int, int] = (32, 24),
+             rgb: bool = False) -> Path:
+    """A hand-held corridor sequence with thermal (and with ``rgb``, RGB) frames of ``frame`` (width, height) px."""
     cfg = SimConfig(duration_s=duration_s, time_offset_imu_s=offset_s, seed=seed,
-                    cameras=CameraRigConfig(width=frame[0], height=frame[1], write_rgb=False))
+                    cameras=CameraRigConfig(width=frame[0], height=frame[1], write_rgb=rgb))
     return simulate_sequence(cfg, folder, progress=False)
 
 
@@ -107,8 +108,10 @@ def repeated_runs(seq: Sequence, out: Path, opts: RunOptions, repeats: int) -> d
 
 def timing(work: Path, duration_s: float, sensors: str | None = None, repeats: int = 1) -> dict:
     """The timing sequence run with the oracle source and with the shipped network, fusing ``sensors``
-    (``run --sensors``; None: every sensor the sequence has), each ``repeats`` times (medians)."""
-    seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME))
+    (``run --sensors``; None: every sensor the sequence has; with ``rgb`` the sequence has RGB frames too), each
+    ``repeats`` times (medians)."""
+    rgb = sensors is not None and "rgb" in sensors.split(",")
+    seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME, rgb=rgb))
     params = {} if sensors is None else {"sensors": sensors}
     tic = time.perf_counter()
     for module in RUN_MODULES:
@@ -151,7 +154,8 @@ def main() -> None:
     ap.add_argument("--timing-runs", type=int, default=3,
                     help="runs of each source on the timing sequence (medians are reported)")
     ap.add_argument("--sensors", default=None,
-                    help="timing runs fuse these (run --sensors); default: every sensor the sequence has")
+                    help="timing runs fuse these (run --sensors; with rgb the timing walk has RGB frames); default: "
+                         "every sensor the sequence has")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         work = Path(tmp)
