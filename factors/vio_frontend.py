@@ -59,6 +59,10 @@ class KltTracker:
     def __init__(self, K: np.ndarray, cfg: FrontendConfig):
         self.K = np.asarray(K, np.float64)
         self.cfg = cfg
+        self.frame_ransac = True
+        """Reject outliers frame to frame by the essential-matrix RANSAC (the keyframe RANSAC always runs). Its
+        user may switch it off while its tracks are not used: on frames of noise (thick smoke) it took 23 ms a
+        frame, against 2.3 ms in light."""
         self.next_id = 0
         self.prev: np.ndarray | None = None
         self.ids, self.pts = np.zeros(0, np.int64), np.zeros((0, 2), np.float32)
@@ -143,7 +147,7 @@ class KltTracker:
             inside = (nxt[:, 0] >= 0) & (nxt[:, 0] < w - 1) & (nxt[:, 1] >= 0) & (nxt[:, 1] < h - 1)
             good = ok & ok_b & inside & (np.linalg.norm(back - self.pts, axis=1) < FB_MAX_PX)
             idx = np.flatnonzero(good)
-            inl = self._ransac(self.pts[idx], nxt[idx])
+            inl = self._ransac(self.pts[idx], nxt[idx]) if self.frame_ransac else np.ones(len(idx), bool)
             keep = idx[inl]
             rejected = len(self.pts) - len(keep)
             self.ids, self.pts = self.ids[keep], nxt[keep].astype(np.float32)

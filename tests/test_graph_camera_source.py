@@ -149,6 +149,7 @@ def test_camera_source_adds_bounded_factors_only_while_tracking_is_healthy(circl
     assert at[0][1] == 0 and at[0][2] > 0  # losing track removes the live factors...
     assert after and all(h[1] == 0 and h[2] == 0 for h in after)  # ...and no factor enters while lost
     assert src.fused == sum(h[1] for h in src.history) and src.removed == sum(h[2] for h in src.history)
+    assert not src.tracker.frame_ransac  # lost until the end: the frame-to-frame RANSAC is off
 
 
 def test_graph_with_the_camera_source_matches_or_beats_the_graph_without_it(circle):

@@ -71,6 +71,20 @@ def test_klt_follows_a_known_shift():
     assert to_gray(np.repeat(img[:, :, None], 3, 2), cfg).dtype == np.uint8
 
 
+def test_the_frame_to_frame_ransac_can_be_switched_off_and_then_keeps_every_checked_track(monkeypatch):
+    img = texture()
+    calls = []
+    for frame_ransac in (True, False):
+        tr = KltTracker(K, FrontendConfig())
+        tr.frame_ransac = frame_ransac
+        monkeypatch.setattr(tr, "_ransac", lambda p0, p1: calls.append(len(p0)) or np.zeros(len(p0), bool))
+        f0 = tr.track(img)
+        f1 = tr.track(np.roll(img, (1, 2), axis=(0, 1)))
+        # the stand-in RANSAC rejects everything: on, no track survives; off, it is never asked
+        assert f1.tracked == 0 if frame_ransac else f1.tracked > 0.7 * len(f0.ids)
+    assert len(calls) == 1
+
+
 @pytest.fixture(scope="module")
 def walk(tmp_path_factory):
     return simulate(tmp_path_factory.mktemp("vio") / "walk", seed=11)

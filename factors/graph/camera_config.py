@@ -40,6 +40,11 @@ class CameraFactorConfig:
     """Fewer features surviving from the previous camera keyframe marks the tracker lost."""
     recover_keyframes: int = 3
     """Consecutive healthy camera keyframes needed before the factors return."""
+    frame_ransac_while_lost: bool = False
+    """Run the front end's frame-to-frame essential-matrix RANSAC after a camera keyframe with too few tracks too.
+    Off: it is skipped until the next good keyframe (no factor is added meanwhile, and the keyframe 2-point RANSAC,
+    which judges recovery, still runs). On frames of noise (thick smoke, dev_smoke_40) that RANSAC took 13.6 of
+    44.6 s under cProfile."""
     pixel_sigma: float = 5.0
     """Smart-factor pixel noise, px. The tracks of successive keyframes share their KLT errors, and 1 px made the
     fused state over-confident: on the five validation sequences of data/suite_v2 (every sensor + rgb, the shipped

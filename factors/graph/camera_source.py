@@ -9,7 +9,9 @@ Health: the VIO's rule (``LossMonitor``): a camera keyframe with fewer than ``mi
 from the previous one is lost; while lost, no factor is added and the factors of live tracks are removed (those
 of frozen tracks, about to be marginalised, stay); ``recover_keyframes`` healthy keyframes bring them back.
 Bound: at most ``max_landmarks`` factors are (re)built per camera keyframe. A restarted window (a cut or a
-recovery) drops every track, whose factors went with the old window.
+recovery) drops every track, whose factors went with the old window. After a camera keyframe with too few
+tracks the front end skips its frame-to-frame RANSAC until the next good one (``frame_ransac_while_lost``); the
+keyframe RANSAC still judges recovery, and the keyframes that bring the factors back had it on.
 """
 from __future__ import annotations
 
@@ -106,8 +108,9 @@ class CameraSource:
         self._last_kf_ns = step.t_ns
         ft = self.tracker.keyframe(R_c0_c1)
         self._kf_pending = True
-        healthy = self.monitor.step(step.t_ns, first or ft.tracked >= self.cfg.min_tracked, "few_features",
-                                    tracked=int(ft.tracked), camera=self.cfg.camera)
+        good = first or ft.tracked >= self.cfg.min_tracked
+        healthy = self.monitor.step(step.t_ns, good, "few_features", tracked=int(ft.tracked), camera=self.cfg.camera)
+        self.tracker.frame_ransac = good or self.cfg.frame_ransac_while_lost
         if not healthy:
             self._remove = self.smart.live_slots()
             self.smart.reset()
