@@ -68,6 +68,11 @@ class FootStances:
     sigma: np.ndarray
     """(n, 3) position sigmas, m."""
 
+    @classmethod
+    def none(cls) -> FootStances:
+        """No stances (a walk without a stance after the static start, or a ZUPT-INS that could not start)."""
+        return cls(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+
     def shifted(self, offset_ns: int) -> FootStances:
         """The same stances with stamps - ``offset_ns`` (the filter depends on sample spacing only)."""
         return FootStances(self.t_ns - offset_ns, self.p, self.sigma)
@@ -83,7 +88,7 @@ def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> FootStances
     keep = starts > init.index
     mids = (imu.stamps_ns[starts[keep]] + imu.stamps_ns[ends[keep] - 1]) // 2
     if len(mids) == 0:
-        return FootStances(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+        return FootStances.none()
     res = run_filter(imu, sensor, zv, init, mids.astype(np.int64), cfg.ekf)
     return FootStances(res["t_ns"], res["p"], res["sigma"][:, :3])
 
@@ -123,7 +128,7 @@ class FootSource:
         try:
             st = stances()
         except DataError as exc:
-            st = FootStances(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
+            st = FootStances.none()
             self.pending.append(event(EventType.WARNING, None, message=f"foot IMU not fused: {exc}"))
         self.t_ns, self.p, self.sigma = st.t_ns, st.p, st.sigma
         self.offset_xy = np.array([cfg.offset_x_m, cfg.offset_y_m])
