@@ -176,6 +176,27 @@ def test_config_round_trips_through_yaml(tmp_path):
     assert config_hash(back) == config_hash(cfg) and back.cameras.rgb_every == 2
 
 
+def test_paper_plus_suite_is_paper_plus_hand_held_training_walks():
+    paper, plus = plan_suite("paper"), plan_suite("paper-plus")
+    assert plus[:len(paper)] == paper  # the paper suite unchanged: seeds, durations, splits, offsets
+    extra = plus[len(paper):]
+    assert len(extra) == 12 and {e.split for e in extra} == {"train"}
+    assert {e.config.platform for e in extra} == {"handheld"}
+    assert len({e.name for e in plus}) == len(plus) and len({e.config.seed for e in plus}) == len(plus)
+    assert sum(e.config.time_offset_imu_s > 0 for e in extra) == 3
+    assert all(1.0 <= e.config.time_offset_imu_s <= 2.0 for e in extra if e.config.time_offset_imu_s > 0)
+    assert [e.config.condition for e in extra].count("smoke") == 1
+    assert {e.config.scenario for e in extra} == {e.config.scenario for e in paper
+                                                  if e.split == "train" and e.config.platform == "handheld"}
+
+
+def test_cli_suite_choices_are_the_planned_suites():
+    from hybrid_tio.sim.suite import SUITES
+
+    suite_option = next(p for p in simulate_cmd.params if p.name == "suite")
+    assert tuple(suite_option.type.choices) == SUITES
+
+
 def test_cli_scenarios_match_the_scene_module_and_suite_rejects_sequence_options(tmp_path):
     from hybrid_tio.sim.scene import SCENARIOS as SCENE_SCENARIOS
 

@@ -8,6 +8,9 @@
   * robot: 30 sequences in 3 buildings (CPS lab, department corridors, office block); test =
     CPS Lab 1-4 (benign, benign, poor, dark; VICON-like ground truth) and Corridors 1-3; 3 of the 23
     training sequences are held out for validation.
+``paper-plus``: ``paper`` unchanged (the same seeds, splits and durations), plus 12 more hand-held training walks
+  (two per training building's scenario, the firefighter pair one benign and one in smoke, three misaligned), so that
+  a model can be trained on more hand-held data against the same validation and test sequences.
 ``smoke-mini``: 2 hand-held + 2 robot sequences of a few seconds for CI and tests.
 
 ``plan_suite(name, ...)`` returns the entries without simulating anything; ``run_suite`` simulates them
@@ -32,7 +35,7 @@ from hybrid_tio.sim.simulate import simulate_sequence
 if TYPE_CHECKING:
     from hybrid_tio.app.executor import Executor
 
-SUITES = ("paper", "smoke-mini")
+SUITES = ("paper", "paper-plus", "smoke-mini")
 """Suite names accepted by ``plan_suite``."""
 SPLITS = ("train", "validation", "test")
 """Split names, in manifest order."""
@@ -92,6 +95,34 @@ _ROBOT_TRAIN = [("cps_lab", "lab", ("benign", "poor", "dark"), 9), ("corridors",
                 ("office_block", "office", ("benign", "poor"), 6)]
 
 
+# extra hand-held training walks of ``paper-plus``: (scenario, building, condition, misaligned), two per scenario
+_HANDHELD_EXTRA = [
+    ("library", "library", "benign", True), ("library", "library", "benign", False),
+    ("office", "office", "benign", False), ("office", "office", "benign", True),
+    ("corridor", "office", "benign", False), ("corridor", "office", "benign", False),
+    ("apartment", "apartment", "benign", False), ("apartment", "apartment", "benign", True),
+    ("storage", "storage", "benign", False), ("storage", "storage", "benign", False),
+    ("firefighter", "firefighter", "benign", False), ("firefighter", "firefighter", "smoke", False),
+]
+EXTRA_SEED = SUITE_SEED + 1000
+"""Base seed of ``paper-plus``'s extra walks (and of their durations and offsets), apart from every ``paper`` seed."""
+
+
+def _extra_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> list[SuiteEntry]:
+    rng = np.random.default_rng(EXTRA_SEED)
+    entries, count = [], {}
+    for idx, (scenario, building, condition, misaligned) in enumerate(_HANDHELD_EXTRA):
+        count[scenario] = count.get(scenario, 0) + 1
+        name = f"hh_{scenario}_extra_{count[scenario]}"
+        duration = float(np.round(rng.uniform(60.0, 120.0), 1))
+        offset = float(np.round(rng.uniform(1.0, 2.0), 2)) if misaligned else 0.0
+        cfg = SimConfig(scenario=scenario, platform="handheld", condition=condition,
+                        duration_s=duration * duration_scale, seed=EXTRA_SEED + idx, name=name,
+                        time_offset_imu_s=offset, cameras=rigs["handheld"])
+        entries.append(SuiteEntry(name, "train", building, None, cfg))
+    return entries
+
+
 def _paper_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> list[SuiteEntry]:
     rng = np.random.default_rng(SUITE_SEED)
     rows = [(n, s, b, sc, c, m, mir, "handheld") for n, s, b, sc, c, m, mir in _HANDHELD]
@@ -133,7 +164,10 @@ def plan_suite(name: str, rig: CameraRigConfig | dict[str, CameraRigConfig] | No
     if duration_scale <= 0:
         raise ValueError("duration_scale must be positive")
     rigs = rig if isinstance(rig, dict) else {"handheld": rig or CameraRigConfig(), "robot": rig or CameraRigConfig()}
-    return _paper_entries(rigs, duration_scale) if name == "paper" else _mini_entries(rigs, duration_scale)
+    if name == "smoke-mini":
+        return _mini_entries(rigs, duration_scale)
+    extra = _extra_entries(rigs, duration_scale) if name == "paper-plus" else []
+    return _paper_entries(rigs, duration_scale) + extra
 
 
 def manifest(suite: str, entries: list[SuiteEntry]) -> dict:

@@ -47,7 +47,7 @@ def _size(ctx: click.Context, param: click.Parameter, value: str | None) -> tupl
 @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None,
               help="YAML SimConfig to start from (any parameter, with units as documented in "
                    "hybrid_tio/sim/config.py).")
-@click.option("--suite", type=click.Choice(["paper", "smoke-mini"]), default=None,
+@click.option("--suite", type=click.Choice(["paper", "paper-plus", "smoke-mini"]), default=None,
               help="Simulate a suite with train/validation/test splits into OUT.")
 @click.option("--duration-scale", type=click.FloatRange(min=0.001), default=1.0, show_default=True,
               help="Suite only: multiply every sequence's duration (s) by this (e.g. 0.05 for a quick suite).")
