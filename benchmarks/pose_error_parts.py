@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.eval.metrics import align, ate, rmse
 from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.learned.bundle import load_bundle
@@ -85,7 +86,7 @@ def summed_rmse(e: np.ndarray, n: int) -> np.ndarray:
 def report(name: str, parts: dict[str, np.ndarray]) -> None:
     y = parts["labels"]
     truth = chained(y)
-    path = float(np.linalg.norm(np.diff(truth[:, :3, 3], axis=0), axis=1).sum())
+    path = Trajectory(np.arange(len(truth), dtype=np.float64), truth).path_length()
     print(f"{name}: {len(y)} pairs, path {path:.1f} m, median gate [t, r] "
           f"{[round(float(g), 2) for g in np.median(parts['gate'], 0)]}")
     for part in ("full", "imu_prior", "gated_prior", "deep", "full_t+prior_r"):

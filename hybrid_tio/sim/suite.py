@@ -109,22 +109,15 @@ EXTRA_SEED = SUITE_SEED + 1000
 
 
 def _extra_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> list[SuiteEntry]:
-    rng = np.random.default_rng(EXTRA_SEED)
-    entries, count = [], {}
-    for idx, (scenario, building, condition, misaligned) in enumerate(_HANDHELD_EXTRA):
+    rows, count = [], {}
+    for scenario, building, condition, misaligned in _HANDHELD_EXTRA:
         count[scenario] = count.get(scenario, 0) + 1
-        name = f"hh_{scenario}_extra_{count[scenario]}"
-        duration = float(np.round(rng.uniform(60.0, 120.0), 1))
-        offset = float(np.round(rng.uniform(1.0, 2.0), 2)) if misaligned else 0.0
-        cfg = SimConfig(scenario=scenario, platform="handheld", condition=condition,
-                        duration_s=duration * duration_scale, seed=EXTRA_SEED + idx, name=name,
-                        time_offset_imu_s=offset, cameras=rigs["handheld"])
-        entries.append(SuiteEntry(name, "train", building, None, cfg))
-    return entries
+        rows.append((f"hh_{scenario}_extra_{count[scenario]}", "train", building, scenario, condition, misaligned,
+                     None, "handheld"))
+    return _entries(rows, EXTRA_SEED, rigs, duration_scale)
 
 
 def _paper_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> list[SuiteEntry]:
-    rng = np.random.default_rng(SUITE_SEED)
     rows = [(n, s, b, sc, c, m, mir, "handheld") for n, s, b, sc, c, m, mir in _HANDHELD]
     rows += [(n, "test", b, sc, c, False, mir, "robot") for n, b, sc, c, mir in _ROBOT_TEST]
     for building, scenario, conditions, count in _ROBOT_TRAIN:
@@ -132,12 +125,21 @@ def _paper_entries(rigs: dict[str, CameraRigConfig], duration_scale: float) -> l
             split = "validation" if i == count - 1 else "train"
             condition = conditions[i % len(conditions)]
             rows.append((f"rb_{scenario}_train_{i + 1}", split, building, scenario, condition, False, None, "robot"))
+    return _entries(rows, SUITE_SEED, rigs, duration_scale)
+
+
+def _entries(rows: list[tuple], base_seed: int, rigs: dict[str, CameraRigConfig],
+             duration_scale: float) -> list[SuiteEntry]:
+    """Entries of ``rows`` (name, split, building, scenario, condition, misaligned, mirrors, platform): row i gets
+    seed ``base_seed + i``; durations (60-120 s) and offsets of misaligned rows (1-2 s) are drawn in row order from
+    a generator seeded with ``base_seed``."""
+    rng = np.random.default_rng(base_seed)
     entries = []
     for idx, (name, split, building, scenario, condition, misaligned, mirrors, platform) in enumerate(rows):
         duration = float(np.round(rng.uniform(60.0, 120.0), 1))
         offset = float(np.round(rng.uniform(1.0, 2.0), 2)) if misaligned else 0.0
         cfg = SimConfig(scenario=scenario, platform=platform, condition=condition, duration_s=duration * duration_scale,
-                        seed=SUITE_SEED + idx, name=name, time_offset_imu_s=offset, cameras=rigs[platform])
+                        seed=base_seed + idx, name=name, time_offset_imu_s=offset, cameras=rigs[platform])
         entries.append(SuiteEntry(name, split, building, mirrors, cfg))
     return entries
 
