@@ -88,7 +88,8 @@ class DeepTIO(nn.Module):
             self.fusion.out_dim, cfg.regressor_hidden, cfg.regressor_layers, cfg.head_dims, cfg.dropout
         )
         self.imu_skip = nn.Linear(cfg.imu_samples * 7, 6) if (cfg.imu_skip and v.imu) else None
-        self.skip_gate = nn.Linear(self.fusion.out_dim, 6) if self.imu_skip is not None else None
+        gated = 6 if cfg.imu_skip_gate_rotation else 3
+        self.skip_gate = nn.Linear(self.fusion.out_dim, gated) if self.imu_skip is not None else None
         if self.imu_skip is not None:
             nn.init.zeros_(self.imu_skip.weight)
             nn.init.zeros_(self.imu_skip.bias)
@@ -117,6 +118,8 @@ class DeepTIO(nn.Module):
         t, r, p, state = self.regressor(fused.unflatten(0, (N, S)), state)
         if self.imu_skip is not None:
             gate = torch.sigmoid(self.skip_gate(fused).float()).unflatten(0, (N, S))
+            if gate.shape[-1] == 3:  # rotation ungated: the regressor learns a residual on the prior's rotation
+                gate = torch.cat([gate, torch.ones_like(gate)], -1)
             skip = gate * self.imu_skip(imu.flatten(2)).float()
             t, r = t.float() + skip[..., :3], r.float() + skip[..., 3:]
         L, log_diag = cholesky_from_params(p.float(), self.cfg.log_sigma_min, self.cfg.log_sigma_max)

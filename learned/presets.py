@@ -69,6 +69,11 @@ class ModelConfig:
     off where the IMU window is wrong (clock offset, dropout: an ungated trained skip with IMU corruption reached
     4-4.6 deg against 1.2-1.4 without it; a gated trained one drifted and closed its gate).
     Off in ``paper``; the VINet teacher never has it (its visual features are what hallucination imitates)."""
+    imu_skip_gate_rotation: bool = True
+    """With ``imu_skip``: gate the prior's rotation too. False: rotation = the ungated prior + the regressor's
+    residual (only translation is gated). With the gate, the shipped model scaled the prior's rotation by
+    0.82-0.90 on foot and 0.54-0.71 on wheels on clean validation windows, and its rotation per pair was 5-9x
+    worse than the prior's alone (``benchmarks/pose_error_parts.py``, the five validation sequences)."""
 
 
 @dataclass(frozen=True)

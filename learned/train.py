@@ -142,6 +142,11 @@ class TrainConfig:
     so a misaligned sequence trains on the IMU of its image pairs (``imu_augment`` still shifts some cuts; the
     offsets applied are in ``imu_clock.json``); recorded: the IMU as recorded (the models trained before this
     field)."""
+    image_dependence_every: int = 0
+    """Every this many odometry and finetune epochs, add the validation image dependence (per-pair RMSE with the
+    thermal frames shuffled in time / real, ``image_dependence``) to ``metrics.csv`` (0 = only at packaging). Per-pair
+    losses can be met without the images: a run on the paper-plus suite reached the shipped run's validation
+    errors with a ratio of 0.999."""
     package_from: Literal["finetune", "odometry"] = "finetune"
     """Stage whose weights ``model/`` packages: ``finetune`` (the paper's schedule), or ``odometry`` where the
     validation rows of ``metrics.csv`` show the fine-tuning worsened the pose errors (``--resume`` re-packages a
@@ -404,7 +409,7 @@ class Run:
         models: dict[str, nn.Module],
         params: list[nn.Parameter],
         step_loss: Callable[[Batch, int], torch.Tensor],
-        validate: Callable[[], dict[str, float]],
+        validate: Callable[[int], dict[str, float]],
         ds: PairDataset,
         before_epoch: Callable[[int], None] | None = None,
         corrupt_imu: bool = False,
@@ -455,7 +460,7 @@ class Run:
             pairs_per_s = n_steps * sc.batch_cuts * self.cfg.data.cut_length / (time.perf_counter() - t_steps)
             lr = opt.param_groups[0]["lr"]
             sched.step()
-            metrics = validate()
+            metrics = validate(epoch)
             if self.d.main:
                 self._append_metrics(
                     {
@@ -547,13 +552,19 @@ class Run:
                 branch.encoder.load_state_dict(states[path])
         return model.to(self.device)
 
-    def _odo_validate(self, model: nn.Module, teacher: bool) -> Callable[[], dict[str, float]]:
-        def run() -> dict[str, float]:
+    def _odo_validate(self, model: nn.Module, teacher: bool) -> Callable[[int], dict[str, float]]:
+        every = 0 if teacher else self.cfg.image_dependence_every
+
+        def run(epoch: int) -> dict[str, float]:
             e, cov = pose_errors(
                 model, self.dataset("val", teacher), self.norm, teacher, self.device, self.cfg.max_val_cuts
             )
+            out = {f"val_{k}": v for k, v in calibration_metrics(e, cov).items()}
+            if every and (epoch + 1) % every == 0:
+                dep = image_dependence(model, self.val_seqs, self.cfg, self.norm, self.device, self.cfg.max_val_cuts)
+                out.update(val_shuffled_thermal_t_ratio=dep["t_ratio"], val_shuffled_thermal_r_ratio=dep["r_ratio"])
             model.train()
-            return {f"val_{k}": v for k, v in calibration_metrics(e, cov).items()}
+            return out
 
         return run
 
@@ -660,7 +671,7 @@ class Run:
         def loss(b: Batch, epoch: int) -> torch.Tensor:
             return hallucination_loss(*features(b), kind)
 
-        def validate() -> dict[str, float]:
+        def validate(epoch: int) -> dict[str, float]:
             ds = self.dataset("val", True)
             cuts = spread(ds.all_cuts(), self.cfg.max_val_cuts)
             with torch.no_grad():

@@ -131,6 +131,29 @@ def test_imu_skip_adds_a_gated_linear_map_of_the_imu_window_and_starts_at_zero()
     assert not hasattr(build(dataclasses.replace(base, imu_skip=True), teacher=True), "imu_skip")
 
 
+def test_imu_skip_without_a_rotation_gate_adds_the_whole_prior_rotation():
+    """Contract: ``imu_skip_gate_rotation=False`` gates only translation (a 3-output gate); the prior's rotation
+    is added whole, whatever the gate's bias."""
+    base = dataclasses.replace(tiny_model_config(), imu_skip=True)
+    torch.manual_seed(0)
+    gated, ungated = build(base).eval(), build(dataclasses.replace(base, imu_skip_gate_rotation=False)).eval()
+    assert ungated.skip_gate.out_features == 3 and gated.skip_gate.out_features == 6
+    g = torch.Generator().manual_seed(4)
+    th, imu = torch.randn(2, 3, 2, 48, 64, generator=g), torch.randn(2, 3, 5, 7, generator=g)
+    W = torch.randn(6, 35, generator=g)
+    with torch.no_grad():
+        shared = {k: v for k, v in gated.state_dict().items() if not k.startswith("skip_gate")}
+        ungated.load_state_dict(shared, strict=False)
+        zero = ungated(th, imu)
+        ungated.imu_skip.weight.copy_(W)
+        ungated.imu_skip.bias.fill_(-0.25)
+        ungated.skip_gate.bias.copy_(torch.tensor([30.0, 0.0, -30.0]))  # translation gates 1, 1/2, 0
+        out = ungated(th, imu)
+    lin = imu.flatten(2) @ W.T - 0.25
+    torch.testing.assert_close(out["t"] - zero["t"], lin[..., :3] * torch.tensor([1.0, 0.5, 0.0]), rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(out["r"] - zero["r"], lin[..., 3:], rtol=1e-5, atol=1e-5)
+
+
 def test_wrong_input_size_is_a_clear_error():
     m = DeepTIO(tiny_model_config())
     with pytest.raises(ValueError, match="input is 32x48 px but the model was built for 64x48 px"):

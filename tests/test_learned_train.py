@@ -18,7 +18,7 @@ from hybrid_tio.learned.flow_pretrain import FlowPretrainConfig
 from hybrid_tio.learned.imu_prior import fit_imu_skip
 from hybrid_tio.learned.losses import hallucination_loss
 from hybrid_tio.learned.model import build
-from hybrid_tio.learned.train import Run, StageConfig, TrainConfig, train
+from hybrid_tio.learned.train import Run, StageConfig, TrainConfig, image_dependence, train
 from tests.support.models import tiny_model_config
 from tests.support.sequences import write_suite
 
@@ -146,6 +146,26 @@ def test_seed_changes_the_result(suite, staged, tmp_path):
     train("odometry", cfg, suite, tmp_path / "b", progress=False)
     a, b = _w(tmp_path / "a" / "odometry.safetensors"), _w(tmp_path / "b" / "odometry.safetensors")
     assert not torch.equal(a["regressor.trans.0.weight"], b["regressor.trans.0.weight"])
+
+
+def test_image_dependence_is_logged_every_n_epochs_from_the_epochs_weights(suite, staged, tmp_path):
+    """``image_dependence_every=2``: the second odometry epoch's row carries the validation image dependence of the
+    weights that epoch ended with (here the stage's output), the first's does not."""
+    run_dir = _seeded(staged, tmp_path / "run")
+    cfg = tiny_train_config(epochs=2)
+    cfg.image_dependence_every = 2
+    train("odometry", cfg, suite, run_dir, progress=False)
+    lines = (run_dir / "metrics.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    rows = [dict(zip(head, ln.split(","))) for ln in lines[1:]]
+    assert [r["epoch"] for r in rows] == ["0", "1"]
+    assert rows[0]["val_shuffled_thermal_t_ratio"] == "" and rows[1]["val_shuffled_thermal_t_ratio"] != ""
+    run = Run(cfg, suite, run_dir, resume=True, progress=False)
+    model = build(cfg.model)
+    checkpoint.load_weights(run_dir / "odometry.safetensors", model, cfg.model)
+    dep = image_dependence(model, run.val_seqs, cfg, run.norm, torch.device("cpu"), cfg.max_val_cuts)
+    assert float(rows[1]["val_shuffled_thermal_t_ratio"]) == pytest.approx(dep["t_ratio"], rel=1e-5)
+    assert float(rows[1]["val_shuffled_thermal_r_ratio"]) == pytest.approx(dep["r_ratio"], rel=1e-5)
 
 
 def test_all_packages_a_calibrated_model(suite, tmp_path):
