@@ -50,7 +50,7 @@ def model_parts(seq: Sequence, folder: Path) -> dict[str, np.ndarray]:
     seen: dict[str, list[np.ndarray]] = {"prior": [], "gate": []}
     hooks = [model.imu_skip.register_forward_hook(lambda m, i, o: seen["prior"].append(o.reshape(-1, 6).numpy())),
              model.skip_gate.register_forward_hook(
-                 lambda m, i, o: seen["gate"].append(torch.sigmoid(o).reshape(-1, 6).numpy()))]
+                 lambda m, i, o: seen["gate"].append(torch.sigmoid(o).reshape(-1, o.shape[-1]).numpy()))]
     labels, full, state = [], [], None
     with torch.no_grad():
         for j in range(0, len(chain) - 1, CHUNK_PAIRS):
@@ -63,6 +63,8 @@ def model_parts(seq: Sequence, folder: Path) -> dict[str, np.ndarray]:
         h.remove()
     y, full_out = np.concatenate(labels).astype(np.float64), np.concatenate(full).astype(np.float64)
     prior, gate = np.concatenate(seen["prior"]), np.concatenate(seen["gate"])
+    if gate.shape[1] == 3:  # imu_skip_gate_rotation false: the prior's rotation is added whole
+        gate = np.concatenate([gate, np.ones_like(gate)], 1)
     mixed = full_out.copy()
     mixed[:, 3:] = prior[:, 3:]
     return {"labels": y, "full": full_out, "imu_prior": prior, "gated_prior": gate * prior,

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from tests.support.sequences import write_tiny_sequence
@@ -174,8 +175,10 @@ def test_foot_stride_errors_recover_a_known_heading_drift(tmp_path, monkeypatch)
     assert r["along_m"] < 1e-9 and r["across_m"] < 1e-9 and r["vertical_m"] < 1e-9
 
 
-def test_pose_error_parts_separates_a_rigged_model_exactly(tmp_path):
-    """Heads rigged to output Y; the IMU skip to output C with its gate open: the parts are Y + C, C and Y."""
+@pytest.mark.parametrize("gate_rotation", [True, False])
+def test_pose_error_parts_separates_a_rigged_model_exactly(gate_rotation, tmp_path):
+    """Heads rigged to output Y; the IMU skip to output C. Gated rotation, gate open: the parts are Y + C, C and Y.
+    Ungated rotation with the translation gate closed: the gated prior is C's rotation only, the output Y + it."""
     from dataclasses import replace
 
     import numpy as np
@@ -192,7 +195,7 @@ def test_pose_error_parts_separates_a_rigged_model_exactly(tmp_path):
     parts_mod = _bench_module("pose_error_parts")
     y = np.array([0.05, -0.01, 0.2, 0.01, -0.12, 0.02])
     c = np.array([0.01, 0.02, -0.03, 0.004, 0.005, -0.006])
-    cfg = replace(tiny_model_config(), imu_skip=True)
+    cfg = replace(tiny_model_config(), imu_skip=True, imu_skip_gate_rotation=gate_rotation)
     torch.manual_seed(0)
     model = build(cfg)
     with torch.no_grad():
@@ -201,16 +204,18 @@ def test_pose_error_parts_separates_a_rigged_model_exactly(tmp_path):
             head[-1].bias.copy_(torch.as_tensor(bias))
         model.imu_skip.weight.zero_()
         model.imu_skip.bias.copy_(torch.as_tensor(c))
-        model.skip_gate.bias.fill_(40.0)  # sigmoid(40) = 1 in float32
+        model.skip_gate.bias.fill_(40.0 if gate_rotation else -40.0)  # sigmoid(+-40) = 1, 0 in float32
     norm = Normalisation(16000.0, 400.0, [128.0] * 3, [40.0] * 3, [0.0] * 6 + [0.013], [0.5] * 6 + [0.01])
     save_bundle(tmp_path / "model", BundleConfig(model=cfg, data=DataConfig(target_fps=5.0)), model, norm)
     seq = Sequence.open(write_moving_sequence(tmp_path / "seq", seconds=3.0))
     parts = parts_mod.model_parts(seq, tmp_path / "model")
     assert parts["full"].shape == (14, 6)  # 15 frames at stride 3
-    np.testing.assert_allclose(parts["full"], np.tile(y + c, (14, 1)), atol=1e-6)
+    gated = c if gate_rotation else np.r_[0.0, 0.0, 0.0, c[3:]]
+    np.testing.assert_allclose(parts["full"], np.tile(y + gated, (14, 1)), atol=1e-6)
     np.testing.assert_allclose(parts["imu_prior"], np.tile(c, (14, 1)), atol=1e-7)
+    np.testing.assert_allclose(parts["gated_prior"], np.tile(gated, (14, 1)), atol=1e-7)
     np.testing.assert_allclose(parts["deep"], np.tile(y, (14, 1)), atol=1e-6)
-    np.testing.assert_allclose(parts["full_t+prior_r"], np.tile(np.r_[(y + c)[:3], c[3:]], (14, 1)), atol=1e-6)
+    np.testing.assert_allclose(parts["full_t+prior_r"], np.tile(np.r_[(y + gated)[:3], c[3:]], (14, 1)), atol=1e-6)
     step = np.r_[0.1, 0.0, 0.0, 0.0, 0.0, 0.0]
     np.testing.assert_allclose(parts_mod.chained(np.tile(step, (3, 1)))[-1][:3, 3], [0.3, 0.0, 0.0])
     e = np.array([[1.0], [-1.0], [2.0], [2.0]])
