@@ -46,7 +46,8 @@ def header(model: Path, run: Path | None) -> list[str]:
         f"`{norm.thermal_mode}`; {cfg.model.imu_samples} IMU samples per pair + dt |",
         f"| pairs | target {cfg.data.target_fps:g} pairs/s (stride = round(camera rate / target)) |",
         f"| parameters | {info['params']:,}; {info['gflop_per_frame']:.3f} GFLOP per pair; imu_skip "
-        f"{cfg.model.imu_skip} |",
+        f"{cfg.model.imu_skip}" + (f" (rotation gated: {cfg.model.imu_skip_gate_rotation})" if cfg.model.imu_skip
+                                   else "") + " |",
         f"| code | training run at git revision {revision} (one per invocation of the run) |",
         "",
     ]
@@ -73,6 +74,16 @@ def training(run: Path) -> list[str]:
                    f"| {last.get('pairs_per_s') or '-'} |")
     out += ["", f"Training wall time, all stages: {total / 60:.1f} min (epochs with their validation passes; "
             "loading the suite and the final packaging come on top).", ""]
+    checked = [r for r in rows if r.get("val_shuffled_thermal_t_ratio")]
+    if checked:
+        out += ["Validation image dependence during training (`image_dependence_every`: per-pair RMSE with the "
+                "thermal frames shuffled in time / real; 1 = the images are ignored):", "",
+                "| stage | epoch | val t RMSE (m) | val r RMSE (deg) | t ratio | r ratio |",
+                "|---|---:|---:|---:|---:|---:|"]
+        out += [f"| {r['stage']} | {int(r['epoch']) + 1} | {r['val_t_rmse_m']} | {r['val_r_rmse_deg']} "
+                f"| {float(r['val_shuffled_thermal_t_ratio']):.3f} | {float(r['val_shuffled_thermal_r_ratio']):.3f} |"
+                for r in checked]
+        out.append("")
     return out
 
 

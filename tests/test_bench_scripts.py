@@ -47,8 +47,10 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     run.mkdir()
     (run / "git_revision.txt").write_text("abc1234\n")
     (run / "metrics.csv").write_text("stage,epoch,lr,train_loss,zero_flow_loss,wall_s,val_t_rmse_m,val_r_rmse_deg,"
-                                     "pairs_per_s\nflow,0,0.001,2.0,2.1,30,,,\nflow,1,0.001,1.5,2.1,50,,,\n"
-                                     "odometry,0,0.001,0.01,,20,0.03,1.5,100\nodometry,1,0.001,0.005,,22,0.02,1.2,110\n")
+                                     "pairs_per_s,val_shuffled_thermal_t_ratio,val_shuffled_thermal_r_ratio\n"
+                                     "flow,0,0.001,2.0,2.1,30,,,,,\nflow,1,0.001,1.5,2.1,50,,,,,\n"
+                                     "odometry,0,0.001,0.01,,20,0.03,1.5,100,,\n"
+                                     "odometry,1,0.001,0.005,,22,0.02,1.2,110,1.25,1.0625\n")
     seq = {"name": "rb", "frames": 10, "path_length_m": 20.0, "ate_rmse_m": 0.5, "ate_shuffled_m": 1.5,
            "rpe_trans_m": 0.1, "rpe_rot_deg": 2.0, "anees_over_d": 1.1, "coverage95": 0.9}
     (tmp_path / "val.json").write_text(json.dumps({"split": "val", "sequences": [seq], "image_dependence": 3.0,
@@ -63,6 +65,8 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     assert "Training wall time, all stages: 1.5 min" in card
     assert "| robot | 0.2500 | anees | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
     assert "| rb | 10 | 20.0 | 0.500 | 2.5 % | 1.500 |" in card and "image dependence" in card
+    assert "| odometry | 2 | 0.02 | 1.2 | 1.250 | 1.062 |" in card  # the one epoch with a check, 1-based
+    assert "imu_skip False |" in card
     assert "Test split" not in card and "sensitivity" not in card.lower()  # no input, no section
 
 
