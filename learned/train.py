@@ -41,7 +41,6 @@ from hybrid_tio.core import atomic
 from hybrid_tio.core.config_tree import load_yaml, save_yaml, to_dict
 from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.manifest import read_manifest
-from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.baseline_config import ClockConfig
 from hybrid_tio.factors.clock import on_camera_clock
@@ -61,8 +60,8 @@ from hybrid_tio.learned.imu_prior import fit_imu_skip
 from hybrid_tio.learned.losses import PoseLossConfig, gaussian_nll, hallucination_loss, pose_loss
 from hybrid_tio.learned.model import DeepTIO, build
 from hybrid_tio.learned.normalisation import Normalisation
-from hybrid_tio.learned.perturb import perturbed
 from hybrid_tio.learned.presets import ModelConfig, preset, variant
+from hybrid_tio.learned.validation import as_tensor, calibration_metrics, image_dependence, pose_errors, spread
 
 STAGES: tuple[str, ...] = ("flow", "teacher", "hallucination", "odometry", "finetune")
 """Stage order of ``--stage all``."""
@@ -217,10 +216,6 @@ def git_revision() -> str:
         return "unknown"
 
 
-def _tensor(x: np.ndarray | None, device: torch.device) -> torch.Tensor | None:
-    return None if x is None else torch.from_numpy(x).to(device)
-
-
 def _make_optimizer(params: list[nn.Parameter], sc: StageConfig):
     kinds = {"adam": torch.optim.Adam, "rmsprop": torch.optim.RMSprop, "sgd": torch.optim.SGD}
     opt = kinds[sc.optimizer](params, lr=sc.lr)
@@ -240,74 +235,6 @@ def odometry_loss(out: dict, y: torch.Tensor, use_nll: bool, cfg: TrainConfig) -
         return pose_loss(out["t"], out["r"], y, cfg.loss)
     e = torch.cat([out["t"], out["r"]], dim=-1) - y
     return gaussian_nll(e, out["L"], out["log_diag"], cfg.uncertainty.beta)
-
-
-def spread(cuts: list, limit: int) -> list:
-    """At most ``limit`` (0 = all) of ``cuts``, evenly spaced."""
-    if not limit or len(cuts) <= limit:
-        return cuts
-    return [cuts[i] for i in np.linspace(0, len(cuts) - 1, limit).astype(int)]
-
-
-def pose_errors(
-    model: nn.Module,
-    ds: PairDataset,
-    norm: Normalisation,
-    teacher: bool,
-    device: torch.device,
-    limit: int = 0,
-    batch: int = 8,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Errors e (M, 6) and covariances (M, 6, 6) in label space over the deterministic cuts of ``ds``
-    (at most ``limit`` of them, evenly spaced; 0 = all)."""
-    model.eval()
-    es, covs = [], []
-    cuts = spread(ds.all_cuts(), limit)
-    with torch.no_grad():
-        for i in range(0, len(cuts), batch):
-            b = ds.batch(cuts[i : i + batch], norm)
-            if teacher:
-                out, y = model(_tensor(b.rgb, device), _tensor(b.imu, device)), b.y_rgb
-            else:
-                out, y = model(_tensor(b.thermal, device), _tensor(b.imu, device)), b.y
-            e = torch.cat([out["t"], out["r"]], -1).cpu().numpy() - y
-            L = out["L"].cpu().double().numpy()
-            es.append(e.reshape(-1, 6))
-            covs.append((L @ np.swapaxes(L, -1, -2)).reshape(-1, 6, 6))
-    return np.concatenate(es).astype(np.float64), np.concatenate(covs)
-
-
-def image_dependence(
-    model: nn.Module, seqs: list[Sequence], cfg: TrainConfig, norm: Normalisation, device: torch.device, limit: int = 0
-) -> dict[str, float]:
-    """Per-pair label-space RMSE of DeepTIO on ``seqs`` with the real thermal frames and with them shuffled
-    in time (``hybrid_tio.learned.perturb``), and their ratios (shuffled / real; 1 = the images are ignored):
-    ``{t_rmse_m, r_rmse_deg, shuffled_t_rmse_m, shuffled_r_rmse_deg, t_ratio, r_ratio}``."""
-    m = cfg.model
-    real = calibration_metrics(
-        *pose_errors(model, PairDataset(seqs, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit)
-    )
-    views = [perturbed(s, "thermal_shuffled", 1, cfg.seed) for s in seqs]
-    shuf = calibration_metrics(
-        *pose_errors(model, PairDataset(views, m.width, m.height, m.imu_samples, cfg.data), norm, False, device, limit)
-    )
-    return {
-        "t_rmse_m": real["t_rmse_m"],
-        "r_rmse_deg": real["r_rmse_deg"],
-        "shuffled_t_rmse_m": shuf["t_rmse_m"],
-        "shuffled_r_rmse_deg": shuf["r_rmse_deg"],
-        "t_ratio": shuf["t_rmse_m"] / real["t_rmse_m"],
-        "r_ratio": shuf["r_rmse_deg"] / real["r_rmse_deg"],
-    }
-
-
-def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float | None]:
-    """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof, ``core.nees``)."""
-    return {
-        "t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
-        "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
-        **consistency(nees(e, cov), 6),
-    }
 
 
 # ------------------------------------------------------------------------------------ the run
@@ -561,7 +488,8 @@ class Run:
             )
             out = {f"val_{k}": v for k, v in calibration_metrics(e, cov).items()}
             if every and (epoch + 1) % every == 0:
-                dep = image_dependence(model, self.val_seqs, self.cfg, self.norm, self.device, self.cfg.max_val_cuts)
+                dep = image_dependence(model, self.val_seqs, self.cfg.model, self.cfg.data, self.cfg.seed, self.norm,
+                                       self.device, self.cfg.max_val_cuts)
                 out.update(val_shuffled_thermal_t_ratio=dep["t_ratio"], val_shuffled_thermal_r_ratio=dep["r_ratio"])
             model.train()
             return out
@@ -631,8 +559,8 @@ class Run:
 
         def loss(b: Batch, epoch: int) -> torch.Tensor:
             return odometry_loss(
-                ddp(_tensor(b.rgb, self.device), _tensor(b.imu, self.device)),
-                _tensor(b.y_rgb, self.device),
+                ddp(as_tensor(b.rgb, self.device), as_tensor(b.imu, self.device)),
+                as_tensor(b.y_rgb, self.device),
                 epoch >= warm,
                 cfg,
             )
@@ -662,10 +590,10 @@ class Run:
         kind = self.cfg.hallucination_loss
 
         def features(b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-            th = _tensor(b.thermal, self.device)
+            th = as_tensor(b.thermal, self.device)
             pair6 = th.flatten(0, 1).repeat_interleave(3, dim=1)
             with torch.no_grad():
-                a_v = teacher.visual_features(_tensor(b.rgb, self.device)).flatten(0, 1)
+                a_v = teacher.visual_features(as_tensor(b.rgb, self.device)).flatten(0, 1)
             return ddp(pair6)[1], a_v
 
         def loss(b: Batch, epoch: int) -> torch.Tensor:
@@ -718,9 +646,9 @@ class Run:
                 _freeze(model.regressor, epoch % 2 == 1)
 
         def loss(b: Batch, epoch: int) -> torch.Tensor:
-            out = ddp(_tensor(b.thermal, self.device), _tensor(b.imu, self.device))
+            out = ddp(as_tensor(b.thermal, self.device), as_tensor(b.imu, self.device))
             return odometry_loss(
-                out, _tensor(b.y, self.device), always_nll or epoch >= cfg.uncertainty.nll_warmup_epochs, cfg
+                out, as_tensor(b.y, self.device), always_nll or epoch >= cfg.uncertainty.nll_warmup_epochs, cfg
             )
 
         model.train()
@@ -766,7 +694,8 @@ class Run:
                 self.norm,
                 teacher,
             )
-        dep = image_dependence(model, self.val_seqs, self.cfg, self.norm, self.device, self.cfg.max_val_cuts)
+        dep = image_dependence(model, self.val_seqs, self.cfg.model, self.cfg.data, self.cfg.seed, self.norm,
+                                       self.device, self.cfg.max_val_cuts)
         return {
             **{f"val_{k}": v for k, v in before.items()},
             "cov_scale": scale,

@@ -18,7 +18,8 @@ from hybrid_tio.learned.flow_pretrain import FlowPretrainConfig
 from hybrid_tio.learned.imu_prior import fit_imu_skip
 from hybrid_tio.learned.losses import hallucination_loss
 from hybrid_tio.learned.model import build
-from hybrid_tio.learned.train import Run, StageConfig, TrainConfig, image_dependence, train
+from hybrid_tio.learned.train import Run, StageConfig, TrainConfig, train
+from hybrid_tio.learned.validation import image_dependence
 from tests.support.models import tiny_model_config
 from tests.support.sequences import write_suite
 
@@ -163,7 +164,8 @@ def test_image_dependence_is_logged_every_n_epochs_from_the_epochs_weights(suite
     run = Run(cfg, suite, run_dir, resume=True, progress=False)
     model = build(cfg.model)
     checkpoint.load_weights(run_dir / "odometry.safetensors", model, cfg.model)
-    dep = image_dependence(model, run.val_seqs, cfg, run.norm, torch.device("cpu"), cfg.max_val_cuts)
+    dep = image_dependence(model, run.val_seqs, cfg.model, cfg.data, cfg.seed, run.norm, torch.device("cpu"),
+                           cfg.max_val_cuts)
     assert float(rows[1]["val_shuffled_thermal_t_ratio"]) == pytest.approx(dep["t_ratio"], rel=1e-5)
     assert float(rows[1]["val_shuffled_thermal_r_ratio"]) == pytest.approx(dep["r_ratio"], rel=1e-5)
 
