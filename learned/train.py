@@ -141,6 +141,12 @@ class TrainConfig:
     so a misaligned sequence trains on the IMU of its image pairs (``imu_augment`` still shifts some cuts; the
     offsets applied are in ``imu_clock.json``); recorded: the IMU as recorded (the models trained before this
     field)."""
+    train_thermal_encoder: bool = True
+    """Train Ψ_T's FlowNetS encoder in the odometry and finetune stages. False: it keeps the weights it starts
+    from (``flow.safetensors``, or random without the flow stage). A linear probe of pooled features on the
+    validation pairs of data/suite_v2 (rotation RMSE per 15 Hz pair; mean predictor 1.92 deg): the
+    flow-pretrained encoder 1.36-1.40 deg, the shipped model's trained Ψ_T 1.92-1.94 deg (no motion left), its
+    frozen Ψ_H 1.49-1.54 deg (``runs/s25/probe.py`` of the 2026-12-17 session)."""
     image_dependence_every: int = 0
     """Every this many odometry and finetune epochs, add the validation image dependence (per-pair RMSE with the
     thermal frames shuffled in time / real, ``image_dependence``) to ``metrics.csv`` (0 = only at packaging). Per-pair
@@ -628,6 +634,8 @@ class Run:
         if init_from:
             self._load_stage(init_from, model)
         _freeze(model.halluc, True)  # Ψ_H is never trained after its own stage
+        if model.thermal is not None and not self.cfg.train_thermal_encoder:
+            _freeze(model.thermal.encoder, True)
         if model.imu_skip is not None:
             if stage == "odometry":  # the prior is fitted once, then carried by the weights into finetune
                 fit = fit_imu_skip(model.imu_skip, self.dataset("train", False), self.norm)

@@ -149,6 +149,22 @@ def test_seed_changes_the_result(suite, staged, tmp_path):
     assert not torch.equal(a["regressor.trans.0.weight"], b["regressor.trans.0.weight"])
 
 
+def test_a_frozen_thermal_encoder_keeps_its_starting_weights_through_odometry_and_finetune(suite, staged, tmp_path):
+    """``train_thermal_encoder=False``: Ψ_T's encoder leaves odometry and finetune as it entered (the
+    hallucination stage's copy of it); the rest of Ψ_T's branch has no weights, the regressor still trains."""
+    run_dir = _seeded(staged, tmp_path / "run")
+    cfg = tiny_train_config(epochs=1)
+    cfg.train_thermal_encoder = False
+    train("odometry", cfg, suite, run_dir, progress=False)
+    train("finetune", cfg, suite, run_dir, progress=False)
+    h, o, f = (_w(run_dir / f"{stage}.safetensors") for stage in ("hallucination", "odometry", "finetune"))
+    tk = [k for k in h if k.startswith("thermal.")]
+    assert tk and all(k.startswith("thermal.encoder.") for k in tk)
+    for k in tk:
+        assert torch.equal(h[k], o[k]) and torch.equal(h[k], f[k]), k
+    assert not torch.equal(h["regressor.trans.0.weight"], o["regressor.trans.0.weight"])
+
+
 def test_image_dependence_is_logged_every_n_epochs_from_the_epochs_weights(suite, staged, tmp_path):
     """``image_dependence_every=2``: the second odometry epoch's row carries the validation image dependence of the
     weights that epoch ended with (here the stage's output), the first's does not."""
