@@ -145,8 +145,8 @@ class TrainConfig:
     """Train Ψ_T's FlowNetS encoder in the odometry and finetune stages. False: it keeps the weights it starts
     from (``flow.safetensors``, or random without the flow stage). A linear probe of pooled features on the
     validation pairs of data/suite_v2 (rotation RMSE per 15 Hz pair; mean predictor 1.92 deg): the
-    flow-pretrained encoder 1.36-1.40 deg, the shipped model's trained Ψ_T 1.92-1.94 deg (no motion left), its
-    frozen Ψ_H 1.49-1.54 deg (``runs/s25/probe.py`` of the 2026-12-17 session)."""
+    flow-pretrained encoder 1.39-1.44 deg, the shipped model's trained Ψ_T 1.92-1.94 deg (no motion left), its
+    frozen Ψ_H 1.49-1.54 deg (``benchmarks/encoder_probe.py``, ridge 0.01-1)."""
     image_dependence_every: int = 0
     """Every this many odometry and finetune epochs, add the validation image dependence (per-pair RMSE with the
     thermal frames shuffled in time / real, ``image_dependence``) to ``metrics.csv`` (0 = only at packaging). Per-pair

@@ -224,3 +224,21 @@ def test_pose_error_parts_separates_a_rigged_model_exactly(gate_rotation, tmp_pa
     np.testing.assert_allclose(parts_mod.chained(np.tile(step, (3, 1)))[-1][:3, 3], [0.3, 0.0, 0.0])
     e = np.array([[1.0], [-1.0], [2.0], [2.0]])
     np.testing.assert_allclose(parts_mod.summed_rmse(e, 2), [np.sqrt((0.0 + 16.0) / 2)])
+
+
+def test_encoder_probe_recovers_a_linear_code_and_finds_nothing_in_noise():
+    """Features that encode the labels linearly probe to ~0 error; features of pure noise to the mean predictor's."""
+    import numpy as np
+
+    probe_mod = _bench_module("encoder_probe")
+    rng = np.random.default_rng(0)
+    y = rng.normal(size=(400, 6)) * np.r_[0.02, 0.01, 0.03, 0.01, 0.02, 0.005]
+    A = rng.normal(size=(6, 12))
+    coded = y @ A + 0.1
+    t, r = probe_mod.probe(coded[:300], y[:300], coded[300:], y[300:], ridge=1e-9)
+    assert t < 1e-6 and r < 1e-4
+    noise = rng.normal(size=(400, 12))
+    t, r = probe_mod.probe(noise[:300], y[:300], noise[300:], y[300:], ridge=1.0)
+    t0, r0 = probe_mod.rmse(y[300:] - y[:300].mean(0))
+    assert abs(t - t0) / t0 < 0.05 and abs(r - r0) / r0 < 0.05
+    np.testing.assert_allclose(probe_mod.rmse(np.array([[3.0, 4.0, 0.0, 0.0, 0.0, np.pi]])), [5.0, 180.0])
