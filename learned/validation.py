@@ -36,15 +36,19 @@ def pose_errors(
     device: torch.device,
     limit: int = 0,
     batch: int = 8,
+    drop_imu: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Errors e (M, 6) and covariances (M, 6, 6) in label space over the deterministic cuts of ``ds``
-    (at most ``limit`` of them, evenly spaced; 0 = all)."""
+    (at most ``limit`` of them, evenly spaced; 0 = all). ``drop_imu``: every normalised IMU window is 0, as in the
+    training's IMU dropout (``augment.drop``)."""
     model.eval()
     es, covs = [], []
     cuts = spread(ds.all_cuts(), limit)
     with torch.no_grad():
         for i in range(0, len(cuts), batch):
             b = ds.batch(cuts[i : i + batch], norm)
+            if drop_imu:
+                b.imu = np.zeros_like(b.imu)
             if teacher:
                 out, y = model(as_tensor(b.rgb, device), as_tensor(b.imu, device)), b.y_rgb
             else:

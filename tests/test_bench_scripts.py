@@ -242,3 +242,47 @@ def test_encoder_probe_recovers_a_linear_code_and_finds_nothing_in_noise():
     t0, r0 = probe_mod.rmse(y[300:] - y[:300].mean(0))
     assert abs(t - t0) / t0 < 0.05 and abs(r - r0) / r0 < 0.05
     np.testing.assert_allclose(probe_mod.rmse(np.array([[3.0, 4.0, 0.0, 0.0, 0.0, np.pi]])), [5.0, 180.0])
+
+
+def test_pair_sensitivity_of_a_rigged_imu_only_model_is_exact(tmp_path):
+    """A model whose output is its IMU prior W vec(imu) + C alone (heads zero, gate open): shuffling the thermal
+    frames changes nothing, and with the IMU dropped the output is C exactly, so those errors are labels - C."""
+    from dataclasses import replace
+
+    import numpy as np
+    import torch
+
+    from hybrid_tio.core.sequence import Sequence
+    from hybrid_tio.learned.bundle import BundleConfig, save_bundle
+    from hybrid_tio.learned.dataset import DataConfig, PairDataset
+    from hybrid_tio.learned.model import build
+    from hybrid_tio.learned.normalisation import Normalisation
+    from hybrid_tio.learned.validation import spread
+    from tests.support.models import tiny_model_config
+    from tests.support.sequences import write_moving_sequence
+
+    mod = _bench_module("pair_sensitivity")
+    c = np.array([0.01, 0.02, -0.03, 0.004, 0.005, -0.006])
+    cfg = replace(tiny_model_config(), imu_skip=True)
+    torch.manual_seed(0)
+    model = build(cfg)
+    with torch.no_grad():
+        for head in (model.regressor.trans, model.regressor.rot):
+            head[-1].weight.zero_()
+            head[-1].bias.zero_()
+        model.imu_skip.weight.normal_(std=0.01)
+        model.imu_skip.bias.copy_(torch.as_tensor(c))
+        model.skip_gate.bias.fill_(40.0)
+    norm = Normalisation(16000.0, 400.0, [128.0] * 3, [40.0] * 3, [0.0] * 6 + [0.013], [0.5] * 6 + [0.01])
+    data = DataConfig(target_fps=5.0, cut_length=4)
+    save_bundle(tmp_path / "model", BundleConfig(model=cfg, data=data), model, norm)
+    root = write_moving_sequence(tmp_path / "seq", seconds=3.0)
+    res = mod.pair_sensitivity(tmp_path / "model", [root], limit=0)
+    assert res["thermal_shuffled"] == res["real"]
+    assert res["thermal_shuffled+imu_dropped"] == res["real+imu_dropped"]
+    ds = PairDataset([Sequence.open(root)], cfg.width, cfg.height, cfg.imu_samples, data)
+    e = np.concatenate([ds.cut_labels(k) for k in spread(ds.all_cuts(), 0)]) - c
+    assert res["real+imu_dropped"]["t_rmse_m"] == pytest.approx(np.sqrt((e[:, :3] ** 2).sum(1).mean()), rel=1e-5)
+    assert res["real+imu_dropped"]["r_rmse_deg"] == pytest.approx(
+        np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean())), rel=1e-5)
+    assert res["real"] != res["real+imu_dropped"]
