@@ -23,21 +23,13 @@ from safetensors.torch import load_file
 
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.factors.baseline_config import ClockConfig
-from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.learned.bundle import load_bundle
 from hybrid_tio.learned.dataset import DataConfig, PairDataset
 from hybrid_tio.learned.imu_prior import fit_linear
 from hybrid_tio.learned.model import VisualBranch
 from hybrid_tio.learned.normalisation import Normalisation
 from hybrid_tio.learned.presets import ModelConfig
-from hybrid_tio.learned.validation import spread
-
-
-def rmse(e: np.ndarray) -> tuple[float, float]:
-    """Per-pair RMSE of label errors (M, 6): translation (m), rotation (deg)."""
-    return (float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
-            float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))))
+from hybrid_tio.learned.validation import label_rmse, spread
 
 
 def probe(f_train: np.ndarray, y_train: np.ndarray, f_val: np.ndarray, y_val: np.ndarray,
@@ -45,14 +37,14 @@ def probe(f_train: np.ndarray, y_train: np.ndarray, f_val: np.ndarray, y_val: np
     """Validation (t, r) RMSE of the ridge map features -> labels fitted on the training pairs."""
     scale = y_train.std(0) + 1e-12
     W, b = fit_linear(f_train, y_train / scale, ridge)
-    return rmse((f_val @ W.T + b) * scale - y_val)
+    return label_rmse((f_val @ W.T + b) * scale - y_val)
 
 
 def thermal_pairs(roots: list[Path], m: ModelConfig, data: DataConfig, norm: Normalisation,
                   cuts: int) -> tuple[torch.Tensor, np.ndarray]:
-    """Normalised thermal pairs (P, 2, H, W) and labels (P, 6) of at most ``cuts`` evenly spread cuts (IMU clock
-    irrelevant: only the thermal frames and their labels are read)."""
-    seqs = [on_camera_clock(Sequence.open(p), ClockConfig()).seq for p in roots]
+    """Normalised thermal pairs (P, 2, H, W) and labels (P, 6) of at most ``cuts`` evenly spread cuts (the IMU is
+    read as recorded: only the thermal frames and their labels are used)."""
+    seqs = [Sequence.open(p) for p in roots]
     ds = PairDataset(seqs, m.width, m.height, m.imu_samples, data)
     chosen = spread(ds.all_cuts(), cuts)
     th, y = [], []
@@ -85,7 +77,7 @@ def main() -> None:
     splits = read_manifest(a.data)
     xt, yt = thermal_pairs(splits["train"], cfg.model, cfg.data, norm, a.train_cuts)
     xv, yv = thermal_pairs(splits["val"], cfg.model, cfg.data, norm, a.val_cuts)
-    t, r = rmse(yv - yt.mean(0))
+    t, r = label_rmse(yv - yt.mean(0))
     print(f"{len(xt)} training and {len(xv)} validation pairs; mean predictor: t {t:.4f} m, r {r:.3f} deg")
     torch.manual_seed(0)
     shipped = model.thermal or model.halluc

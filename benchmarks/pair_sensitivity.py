@@ -27,7 +27,7 @@ from hybrid_tio.factors.clock import on_camera_clock
 from hybrid_tio.learned.bundle import load_bundle
 from hybrid_tio.learned.dataset import PairDataset, frame_stride
 from hybrid_tio.learned.perturb import perturbed
-from hybrid_tio.learned.validation import calibration_metrics, pose_errors, spread
+from hybrid_tio.learned.validation import calibration_metrics, label_rmse, pose_errors, spread
 
 
 def pair_sensitivity(folder: Path, roots: list[Path], limit: int = 100, seed: int = 0) -> dict[str, dict[str, float]]:
@@ -45,9 +45,8 @@ def pair_sensitivity(folder: Path, roots: list[Path], limit: int = 100, seed: in
             out[frames + ("+imu_dropped" if drop else "")] = {k: met[k] for k in ("t_rmse_m", "r_rmse_deg")}
     ds = PairDataset(seqs, m.width, m.height, m.imu_samples, cfg.data)
     y = np.concatenate([ds.cut_labels(c) for c in spread(ds.all_cuts(), limit)]).astype(np.float64)
-    e = y - y.mean(0)
-    out["mean_predictor"] = {"t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
-                             "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean())))}
+    t, r = label_rmse(y - y.mean(0))
+    out["mean_predictor"] = {"t_rmse_m": t, "r_rmse_deg": r}
     return out
 
 

@@ -91,10 +91,13 @@ def image_dependence(
     }
 
 
+def label_rmse(e: np.ndarray) -> tuple[float, float]:
+    """Per-pair RMSE of label-space errors (M, 6): translation (m), rotation (deg)."""
+    return (float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
+            float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))))
+
+
 def calibration_metrics(e: np.ndarray, cov: np.ndarray) -> dict[str, float | None]:
     """RMSE of translation (m) and rotation (deg), ANEES/d and 95 % coverage of NEES (6 dof, ``core.nees``)."""
-    return {
-        "t_rmse_m": float(np.sqrt((e[:, :3] ** 2).sum(1).mean())),
-        "r_rmse_deg": float(np.degrees(np.sqrt((e[:, 3:] ** 2).sum(1).mean()))),
-        **consistency(nees(e, cov), 6),
-    }
+    t, r = label_rmse(e)
+    return {"t_rmse_m": t, "r_rmse_deg": r, **consistency(nees(e, cov), 6)}

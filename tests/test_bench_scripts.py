@@ -230,6 +230,8 @@ def test_encoder_probe_recovers_a_linear_code_and_finds_nothing_in_noise():
     """Features that encode the labels linearly probe to ~0 error; features of pure noise to the mean predictor's."""
     import numpy as np
 
+    from hybrid_tio.learned.validation import label_rmse
+
     probe_mod = _bench_module("encoder_probe")
     rng = np.random.default_rng(0)
     y = rng.normal(size=(400, 6)) * np.r_[0.02, 0.01, 0.03, 0.01, 0.02, 0.005]
@@ -239,9 +241,9 @@ def test_encoder_probe_recovers_a_linear_code_and_finds_nothing_in_noise():
     assert t < 1e-6 and r < 1e-4
     noise = rng.normal(size=(400, 12))
     t, r = probe_mod.probe(noise[:300], y[:300], noise[300:], y[300:], ridge=1.0)
-    t0, r0 = probe_mod.rmse(y[300:] - y[:300].mean(0))
+    t0, r0 = label_rmse(y[300:] - y[:300].mean(0))
     assert abs(t - t0) / t0 < 0.05 and abs(r - r0) / r0 < 0.05
-    np.testing.assert_allclose(probe_mod.rmse(np.array([[3.0, 4.0, 0.0, 0.0, 0.0, np.pi]])), [5.0, 180.0])
+    np.testing.assert_allclose(label_rmse(np.array([[3.0, 4.0, 0.0, 0.0, 0.0, np.pi]])), [5.0, 180.0])
 
 
 def test_pair_sensitivity_of_a_rigged_imu_only_model_is_exact(tmp_path):
