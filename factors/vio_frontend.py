@@ -90,42 +90,6 @@ class KltTracker:
         self.kf_ids, self.kf_pts = self.ids.copy(), self.pts.copy()
         return FrameTracks(self.ids.copy(), self.pts.copy(), len(common) - rejected, rejected)
 
-    def _detect(self, gray: np.ndarray) -> np.ndarray:
-        """New Shi-Tomasi corners (M,2) away from the current ones, bucketed on a grid: each cell is
-        topped up to its share of ``max_features``, so that one salient region (a warm person in a
-        thermal image) cannot supply most of the features."""
-        h, w = gray.shape
-        cols, rows = self.cfg.grid_cols, self.cfg.grid_rows
-        share = int(np.ceil(self.cfg.max_features / (cols * rows)))
-        min_d = max(2.0, self.cfg.min_distance_frac * w)
-        free = np.full(gray.shape, 255, np.uint8)
-        for x, y in self.pts:
-            cv2.circle(free, (int(x), int(y)), int(min_d), 0, -1)
-        cell = (np.minimum(self.pts[:, 1] * rows // h, rows - 1) * cols
-                + np.minimum(self.pts[:, 0] * cols // w, cols - 1)).astype(int)
-        have = np.bincount(cell, minlength=cols * rows)
-        found = []
-        for r in range(rows):
-            for c in range(cols):
-                need = share - have[r * cols + c]
-                if need <= 0:
-                    continue
-                mask = np.zeros_like(free)
-                y0, y1, x0, x1 = r * h // rows, (r + 1) * h // rows, c * w // cols, (c + 1) * w // cols
-                mask[y0:y1, x0:x1] = free[y0:y1, x0:x1]
-                pts = cv2.goodFeaturesToTrack(gray, int(need), self.cfg.quality_level, min_d, mask=mask,
-                                              blockSize=self.cfg.block_size)
-                if pts is not None:
-                    found.append(pts.reshape(-1, 2))
-        return np.concatenate(found).astype(np.float32) if found else np.zeros((0, 2), np.float32)
-
-    def _lk(self, a: np.ndarray, b: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        w = self.cfg.klt_window
-        crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), None, winSize=(w, w),
-                                              maxLevel=self.cfg.klt_levels, criteria=crit)
-        return nxt.reshape(-1, 2), st.reshape(-1).astype(bool)
-
     def _ransac(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """Inlier mask of the essential-matrix RANSAC (all True when too few points or no parallax)."""
         if len(p0) < 8 or np.median(np.linalg.norm(p1 - p0, axis=1)) < 0.5:
@@ -139,13 +103,9 @@ class KltTracker:
 
     def track(self, gray: np.ndarray) -> FrameTracks:
         """Track into ``gray`` (uint8), reject outliers, detect new corners; returns this frame's features."""
-        h, w = gray.shape
         tracked = rejected = 0
         if self.prev is not None and len(self.pts):
-            nxt, ok = self._lk(self.prev, gray, self.pts)
-            back, ok_b = self._lk(gray, self.prev, nxt)
-            inside = (nxt[:, 0] >= 0) & (nxt[:, 0] < w - 1) & (nxt[:, 1] >= 0) & (nxt[:, 1] < h - 1)
-            good = ok & ok_b & inside & (np.linalg.norm(back - self.pts, axis=1) < FB_MAX_PX)
+            nxt, good = track_forward_backward(self.prev, gray, self.pts, self.cfg)
             idx = np.flatnonzero(good)
             inl = self._ransac(self.pts[idx], nxt[idx]) if self.frame_ransac else np.ones(len(idx), bool)
             keep = idx[inl]
@@ -153,7 +113,7 @@ class KltTracker:
             self.ids, self.pts = self.ids[keep], nxt[keep].astype(np.float32)
             tracked = len(keep)
         if len(self.pts) < self.cfg.max_features:
-            new = self._detect(gray)
+            new = detect_corners(gray, self.pts, self.cfg)
             self.ids = np.concatenate([self.ids, np.arange(self.next_id, self.next_id + len(new))])
             self.pts = np.concatenate([self.pts, new])
             self.next_id += len(new)
@@ -161,14 +121,78 @@ class KltTracker:
         return FrameTracks(self.ids.copy(), self.pts.copy(), tracked, rejected)
 
 
-def _bearings(pts: np.ndarray, K: np.ndarray) -> np.ndarray:
+def _lk(a: np.ndarray, b: np.ndarray, pts: np.ndarray, cfg: FrontendConfig,
+        guess: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    w = cfg.klt_window
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    init = None if guess is None else np.ascontiguousarray(guess, np.float32).reshape(-1, 1, 2)
+    flags = 0 if guess is None else cv2.OPTFLOW_USE_INITIAL_FLOW
+    nxt, st, _ = cv2.calcOpticalFlowPyrLK(a, b, pts.reshape(-1, 1, 2), init, winSize=(w, w),
+                                          maxLevel=cfg.klt_levels, criteria=crit, flags=flags)
+    return nxt.reshape(-1, 2), st.reshape(-1).astype(bool)
+
+
+def apply_homography(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Pixels (N,2) mapped by the homography ``H`` (3x3); points sent to infinity stay where they were."""
+    q = np.c_[pts, np.ones(len(pts))] @ np.asarray(H, float).T
+    ok = np.abs(q[:, 2]) > 1e-9
+    out = np.array(pts, dtype=np.float64)
+    out[ok] = q[ok, :2] / q[ok, 2:3]
+    return out
+
+
+def track_forward_backward(a: np.ndarray, b: np.ndarray, pts: np.ndarray, cfg: FrontendConfig,
+                           warp: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pyramidal KLT of ``pts`` (N,2) px from grey image ``a`` into ``b`` and back: the positions in ``b`` (N,2) and
+    the mask of those that tracked both ways to within ``FB_MAX_PX`` and stay inside ``b``. With ``warp`` (3x3, a
+    homography from ``a``'s pixels to ``b``'s, e.g. a rotation's) each search starts at the warped point (backwards:
+    at the inverse warp's), else where the point was."""
+    h, w = b.shape
+    nxt, ok = _lk(a, b, pts, cfg, None if warp is None else apply_homography(warp, pts))
+    back, ok_b = _lk(b, a, nxt, cfg, None if warp is None else apply_homography(np.linalg.inv(warp), nxt))
+    inside = (nxt[:, 0] >= 0) & (nxt[:, 0] < w - 1) & (nxt[:, 1] >= 0) & (nxt[:, 1] < h - 1)
+    return nxt, ok & ok_b & inside & (np.linalg.norm(back - pts, axis=1) < FB_MAX_PX)
+
+
+def detect_corners(gray: np.ndarray, pts: np.ndarray, cfg: FrontendConfig) -> np.ndarray:
+    """New Shi-Tomasi corners (M,2) px away from the current ``pts`` (N,2), bucketed on a grid: each cell is
+    topped up to its share of ``max_features``, so that one salient region (a warm person in a
+    thermal image) cannot supply most of the features."""
+    h, w = gray.shape
+    cols, rows = cfg.grid_cols, cfg.grid_rows
+    share = int(np.ceil(cfg.max_features / (cols * rows)))
+    min_d = max(2.0, cfg.min_distance_frac * w)
+    free = np.full(gray.shape, 255, np.uint8)
+    for x, y in pts:
+        cv2.circle(free, (int(x), int(y)), int(min_d), 0, -1)
+    cell = (np.minimum(pts[:, 1] * rows // h, rows - 1) * cols
+            + np.minimum(pts[:, 0] * cols // w, cols - 1)).astype(int)
+    have = np.bincount(cell, minlength=cols * rows)
+    found = []
+    for r in range(rows):
+        for c in range(cols):
+            need = share - have[r * cols + c]
+            if need <= 0:
+                continue
+            mask = np.zeros_like(free)
+            y0, y1, x0, x1 = r * h // rows, (r + 1) * h // rows, c * w // cols, (c + 1) * w // cols
+            mask[y0:y1, x0:x1] = free[y0:y1, x0:x1]
+            corners = cv2.goodFeaturesToTrack(gray, int(need), cfg.quality_level, min_d, mask=mask,
+                                              blockSize=cfg.block_size)
+            if corners is not None:
+                found.append(corners.reshape(-1, 2))
+    return np.concatenate(found).astype(np.float32) if found else np.zeros((0, 2), np.float32)
+
+
+def bearings(pts: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Normalised image rays (N,3) of pixel points (N,2)."""
     return np.c_[pts, np.ones(len(pts))] @ np.linalg.inv(K).T
 
 
-def epipolar_px(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray, f: float) -> np.ndarray:
-    """Sampson distance (px) of rays ``x0`` and rotated rays ``x1r = R x1`` (N,3) under translation ``t``
-    (E = [t]x R), for focal length ``f``: (N,) for one ``t`` (3,), (M,N) for M hypotheses (M,3)."""
+def epipolar_terms(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Algebraic epipolar residual ``|x0 . (t x x1r)|`` and its Sampson denominator (the norm of its gradient with
+    respect to both points' image coordinates) for rays ``x0`` and rotated rays ``x1r = R x1`` (N,3) under
+    translation ``t`` (E = [t]x R): (N,) each for one ``t`` (3,), (M,N) for M hypotheses (M,3)."""
     T = np.atleast_2d(t)[:, None, :]  # (M,1,3)
     x0, x1r = x0[None], x1r[None]  # (1,N,3)
     # l1 = E x1 = t x x1r, l0 = E^T x0 = x0 x t; only their first two components enter the Sampson distance
@@ -179,8 +203,14 @@ def epipolar_px(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray, f: float) -> np.
     l0y = x0[..., 2] * T[..., 0] - x0[..., 0] * T[..., 2]
     num = np.abs(x0[..., 0] * l1x + x0[..., 1] * l1y + x0[..., 2] * l1z)
     den = np.sqrt(l1x**2 + l1y**2 + l0x**2 + l0y**2)
-    d = num / np.maximum(den, 1e-12) * f
-    return d[0] if np.ndim(t) == 1 else d
+    return (num[0], den[0]) if np.ndim(t) == 1 else (num, den)
+
+
+def epipolar_px(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray, f: float) -> np.ndarray:
+    """Sampson distance (px) of rays ``x0`` and rotated rays ``x1r = R x1`` (N,3) under translation ``t``
+    (E = [t]x R), for focal length ``f``: (N,) for one ``t`` (3,), (M,N) for M hypotheses (M,3)."""
+    num, den = epipolar_terms(x0, x1r, t)
+    return num / np.maximum(den, 1e-12) * f
 
 
 def ransac_known_rotation(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, R_c0_c1: np.ndarray, thr_px: float,
@@ -194,8 +224,8 @@ def ransac_known_rotation(p0: np.ndarray, p1: np.ndarray, K: np.ndarray, R_c0_c1
     """
     n = len(p0)
     f = 0.5 * (K[0, 0] + K[1, 1])
-    x0 = _bearings(p0, K)
-    x1r = _bearings(p1, K) @ R_c0_c1.T
+    x0 = bearings(p0, K)
+    x1r = bearings(p1, K) @ R_c0_c1.T
     proj = x1r[:, :2] / x1r[:, 2:3]
     flow = np.linalg.norm(x0[:, :2] - proj, axis=1) * f
     if n < 2 or np.median(flow) < thr_px:

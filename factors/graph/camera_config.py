@@ -4,7 +4,7 @@ The front end is the VIO's (``FrontendConfig`` defaults); the smart-factor field
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from hybrid_tio.core.config_tree import positive, require
@@ -12,11 +12,61 @@ from hybrid_tio.factors.smart_tracks import Linearization
 
 
 @dataclass
+class DirectionFactorConfig:
+    """Translation directions between camera keyframes (``factors/graph/direction_source.py``): the previous
+    camera keyframe's features tracked into this one (KLT, positions predicted by the gyro), the 2-point RANSAC
+    given the gyro's rotation, the direction refined on its inliers, one 2-dof factor per keyframe pair."""
+
+    keyframe_s: float = 0.4
+    """Spacing of the camera keyframes that are tracked and measured, s (only these frames are decoded and tracked:
+    the cost of this source)."""
+    max_rotation_rad: float = 0.17
+    """A camera keyframe comes earlier once the gyro has turned this much since the previous one, rad: in a fast turn
+    the previous keyframe's features leave the view (hand-held turns reach 40 deg in 0.4 s)."""
+    min_inliers: int = 25
+    """Fewer 2-point RANSAC inliers: no measurement, the camera counts as lost."""
+    min_inlier_fraction: float = 0.7
+    """A smaller share of the tracked features among the inliers: no measurement, lost (KLT on frames of noise,
+    thick smoke or darkness, still tracks, but few tracks agree on one direction)."""
+    min_parallax_px: float = 1.0
+    """A smaller median rotation-compensated flow of the inliers: no measurement (the direction is unobservable
+    without translation; not a loss)."""
+    sigma_scale: float = 1.0
+    """Multiplier on the direction's least-squares standard deviation (from the inliers' epipolar residuals)."""
+    min_sigma_rad: float = 0.005
+    """Floor on each direction standard deviation, rad."""
+    huber_k: float | None = 1.345
+    """Huber kernel width on the whitened error; None: Gaussian."""
+    chi2_gate: float | None = 13.8
+    """A measurement whose squared Mahalanobis distance to the predicted direction (measurement plus prediction
+    covariance, 2 dof) exceeds this is rejected (13.8: 0.1 % for a true one); None: no gate."""
+    recover_keyframes: int = 1
+    """Consecutive healthy camera keyframe pairs before measurements are fused again after a loss (1: every pair is
+    judged on its own)."""
+
+    def check(self, where: str) -> None:
+        """Raise ``ConfigError`` naming the first field out of range."""
+        require(self, where, positive(self, "keyframe_s", "max_rotation_rad", "min_inliers", "sigma_scale",
+                                      "min_sigma_rad", "recover_keyframes") + [
+            ("min_inlier_fraction", 0 <= self.min_inlier_fraction <= 1, "must be in [0, 1]"),
+            ("min_parallax_px", self.min_parallax_px >= 0, "must be >= 0 px"),
+            ("huber_k", self.huber_k is None or self.huber_k > 0, "must be > 0 or null (Gaussian)"),
+            ("chi2_gate", self.chi2_gate is None or self.chi2_gate > 0, "must be > 0 or null (no gate)")])
+
+
+@dataclass
 class CameraFactorConfig:
-    """KLT tracks of one camera as smart projection factors on the graph's keyframe poses, while tracking is healthy."""
+    """KLT tracks of one camera on the graph's keyframe poses, while tracking is healthy: as translation directions
+    between camera keyframes, or as smart projection factors."""
 
     camera: Literal["rgb", "thermal"] = "rgb"
     """Which camera's tracks (the sensor key ``rgb`` of ``--sensors`` switches the source on)."""
+    factors: Literal["direction", "smart"] = "direction"
+    """``direction``: one 2-dof translation-direction factor per camera keyframe pair (``direction`` below); ``smart``:
+    the VIO's smart projection factors (the fields below ``direction``), more accurate with long tracks and several
+    times the cost."""
+    direction: DirectionFactorConfig = field(default_factory=DirectionFactorConfig)
+    """The direction factors (``factors: direction``)."""
     keyframe_s: float = 0.2
     """Shortest spacing of the graph keyframes that get observations, s (the VIO's keyframe spacing). 0.4 cut the
     whole run on dev_lib_mis_40 (40 s, seed 9832, --sensors imu,thermal,foot,rgb, the shipped model) from 66.3 to

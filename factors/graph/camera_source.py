@@ -24,6 +24,7 @@ from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.core.sequence import ImageStream, ImuData, Sequence
 from hybrid_tio.factors.baseline_config import FrontendConfig
 from hybrid_tio.factors.graph.camera_config import CameraFactorConfig
+from hybrid_tio.factors.graph.direction_source import DirectionSource, camera_keyframe_stamps
 from hybrid_tio.factors.graph.step import KeyframeStep
 from hybrid_tio.factors.smart_tracks import SmartFactorSettings, SmartTracks
 from hybrid_tio.factors.smoother import X
@@ -67,12 +68,7 @@ class CameraSource:
 
     def keyframe_stamps(self) -> np.ndarray:
         """Camera frame stamps ``keyframe_s`` apart (ns): the graph's keyframes when no relative poses set them."""
-        out: list[int] = []
-        half_frame = int(0.5e9 / self.cam.rate_hz)
-        for t in self.stream.stamps_ns.tolist():
-            if not out or t - out[-1] >= self.cfg.keyframe_s * 1e9 - half_frame:
-                out.append(int(t))
-        return np.array(out, np.int64)
+        return camera_keyframe_stamps(self.stream.stamps_ns, self.cfg.keyframe_s, self.cam.rate_hz)
 
     def _frame_at(self, t_ns: int) -> int | None:
         """Track every frame up to ``t_ns``; the index of the one at ``t_ns`` (within tolerance), else None."""
@@ -141,11 +137,13 @@ class CameraSource:
         self._remove, self._span, self._kf_pending = [], (0, 0), False
 
 
-def camera_source(seq: Sequence, imu: ImuData, cfg: CameraFactorConfig) -> CameraSource:
-    """The source of ``cfg.camera`` on ``seq`` (``imu``: the body IMU on the camera clock); a ``DataError`` naming
-    the stream when the sequence lacks it."""
+def camera_source(seq: Sequence, imu: ImuData, cfg: CameraFactorConfig) -> CameraSource | DirectionSource:
+    """The source of ``cfg.camera`` on ``seq`` (``imu``: the body IMU on the camera clock), by ``cfg.factors``: a
+    :class:`DirectionSource` or a :class:`CameraSource`; a ``DataError`` naming the stream when the sequence lacks
+    it."""
     stream, cam = getattr(seq, cfg.camera), getattr(seq.sensors, cfg.camera)
     if stream is None or cam is None:
         raise DataError(seq.root / cfg.camera / "data.csv",
                         f"graph camera factors need a {cfg.camera} stream and this sequence has none")
-    return CameraSource(stream, cam, imu, cfg)
+    kind = DirectionSource if cfg.factors == "direction" else CameraSource
+    return kind(stream, cam, imu, cfg)

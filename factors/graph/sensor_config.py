@@ -11,8 +11,9 @@ from hybrid_tio.core.config_tree import positive, require
 
 GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot", "rgb")
 """Sensors the graph can fuse: the body IMU (always needed), the thermal camera (learned, oracle or file
-relative poses), wheel odometry (robot), the foot IMU (hand-held) and the RGB camera's tracks as smart
-projection factors while it tracks (``camera_source``; ``camera.camera: thermal`` takes the thermal tracks)."""
+relative poses), wheel odometry (robot), the foot IMU (hand-held) and the RGB camera's tracks while it tracks, as
+translation directions between camera keyframes or smart projection factors (``camera_source``, by
+``camera.factors``; ``camera.camera: thermal`` takes the thermal tracks)."""
 DEFAULT_SENSORS = ("imu", "thermal", "wheel", "foot")
 """Sensors fused when none are declared (those of these the sequence has). The RGB tracks are opt-in
 (``--sensors ...,rgb``): on new simulated walks (seeds 9202/9203, not in the suite) they added little once the

@@ -6,19 +6,24 @@ from concurrent.futures import Executor, Future
 from hybrid_tio.core import child_process
 from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.factors.graph.camera_source import CameraSource, camera_source
+from hybrid_tio.factors.graph.direction_source import DirectionSource
 from hybrid_tio.factors.graph.foot_config import FootFactorConfig
 from hybrid_tio.factors.graph.foot_source import FootSource, FootStances, stance_positions
 from hybrid_tio.factors.graph.wheel_source import WheelSource
 from hybrid_tio.factors.graph_config import GraphConfig
 
+SensorSource = WheelSource | CameraSource | DirectionSource | FootSource
+"""A factor source of an optional sensor."""
+
 
 def sensor_sources(seq: Sequence, used: tuple[str, ...], cfg: GraphConfig, imu: ImuData,
-                   foot: Future[FootStances] | None) -> dict[str, WheelSource | CameraSource | FootSource]:
+                   foot: Future[FootStances] | None) -> dict[str, SensorSource]:
     """Name -> factor source for each used optional sensor (``wheel``: camera clock already; ``rgb``: the
-    ``cfg.camera`` tracks, ``imu`` the body IMU on the camera clock; ``foot``: the foot ZUPT-INS stances on the
-    foot IMU's clock, ``foot`` from :func:`start_foot_stances` (None when the foot is not used), moved by the body
-    IMU's shift, the two sharing a clock)."""
-    sources: dict[str, WheelSource | CameraSource | FootSource] = {}
+    ``cfg.camera`` tracks, as directions or smart factors by ``cfg.camera.factors``, ``imu`` the body IMU on the
+    camera clock; ``foot``: the foot ZUPT-INS stances on the foot IMU's clock, ``foot`` from
+    :func:`start_foot_stances` (None when the foot is not used), moved by the body IMU's shift, the two sharing a
+    clock)."""
+    sources: dict[str, SensorSource] = {}
     if "wheel" in used:
         sources["wheel"] = WheelSource(seq.wheel, seq.sensors.wheel, cfg.wheel)
     if "rgb" in used:

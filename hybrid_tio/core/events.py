@@ -54,7 +54,9 @@ class EventType(str, Enum):
     RELPOSE_GATE_REOPENED = "relpose_gate_reopened"
     """The gate accepted a measurement after repeated rejections (interval, ``details``: ``chi2``)."""
     VISION_REJECTED = "vision_rejected"
-    """A visual update rejected against the IMU prediction (``details``: ``imu_error``)."""
+    """A visual update rejected against the IMU prediction: the VIO's (``details``: ``imu_error``) or a graph camera
+    direction between two keyframes (interval; ``details``: ``chi2``, the squared Mahalanobis distance, ``cos``, the
+    cosine to the predicted direction, ``camera``)."""
     ZUPT = "zupt"
     """A zero-velocity interval that was fused (interval)."""
     ZUPT_LONG_STOP = "zupt_long_stop"

@@ -1,0 +1,106 @@
+"""Translation direction from keyframe tracks: known answers on projected points (sign, covariance, outliers,
+no parallax) and the keyframe tracker's rotation-predicted KLT on a warped image."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from hybrid_tio.core.conventions import so3_exp
+from hybrid_tio.factors.baseline_config import FrontendConfig
+from hybrid_tio.factors.direction_factor import tangent_basis
+from hybrid_tio.factors.direction_frontend import KeyframePair, KeyframeTracker, measure_direction
+from hybrid_tio.factors.graph.camera_config import DirectionFactorConfig
+from hybrid_tio.factors.vio_frontend import apply_homography
+
+K = np.array([[120.0, 0.0, 63.5], [0.0, 120.0, 47.5], [0.0, 0.0, 1.0]])
+
+
+def _project(P: np.ndarray) -> np.ndarray:
+    q = P @ K.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def _pair(R_c0_c1: np.ndarray, t: np.ndarray, n: int = 80, seed: int = 0,
+          noise_px: float = 0.0) -> tuple[KeyframePair, np.ndarray]:
+    """Points 2-8 m ahead of c0 seen from c0 and from c1 (c0 <- c1: X0 = R X1 + t)."""
+    rng = np.random.default_rng(seed)
+    P0 = np.c_[rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(2, 8, n)]
+    P1 = (P0 - t) @ R_c0_c1  # R^T (X0 - t), row-wise
+    p0, p1 = _project(P0), _project(P1)
+    return KeyframePair(p0 + rng.normal(0, noise_px, p0.shape), p1 + rng.normal(0, noise_px, p1.shape)), P0
+
+
+@pytest.mark.parametrize("t", [[0.0, 0.0, 0.3], [0.0, 0.0, -0.3], [0.2, -0.05, 0.1], [-0.25, 0.0, 0.0]])
+def test_noise_free_tracks_give_the_exact_direction_with_its_sign(t):
+    R = so3_exp([0.02, -0.15, 0.01])
+    pair, _ = _pair(R, np.array(t))
+    m = measure_direction(pair, K, R, FrontendConfig(), DirectionFactorConfig())
+    assert m.problem is None and m.inliers == m.tracked == 80
+    np.testing.assert_allclose(m.d, np.asarray(t) / np.linalg.norm(t), atol=1e-9)
+    # no residual: the covariance is the floor
+    np.testing.assert_allclose(m.cov, np.eye(2) * DirectionFactorConfig().min_sigma_rad**2, rtol=1e-6, atol=1e-15)
+
+
+def test_the_covariance_follows_the_pixel_noise_and_covers_the_error():
+    R, t = so3_exp([0.0, 0.1, 0.0]), np.array([0.1, 0.0, 0.3])
+    cfg = DirectionFactorConfig(min_sigma_rad=1e-6)
+    nees, sig = [], []
+    for seed in range(100):
+        pair, _ = _pair(R, t, seed=seed, noise_px=0.1)  # far inside the RANSAC threshold (1.2 px): no truncation
+        m = measure_direction(pair, K, R, FrontendConfig(), cfg)
+        e = tangent_basis(m.d).T @ (t / np.linalg.norm(t))
+        nees.append(e @ np.linalg.solve(m.cov, e))
+        sig.append(np.sqrt(np.trace(m.cov)))
+    assert 0.7 < np.mean(nees) / 2 < 1.5  # the Sampson-weighted covariance is consistent on independent pixel noise
+    pair, _ = _pair(R, t, seed=0, noise_px=0.3)
+    louder = measure_direction(pair, K, R, FrontendConfig(), cfg)
+    assert np.sqrt(np.trace(louder.cov)) > 2.0 * np.median(sig)  # three times the noise
+    scaled = measure_direction(pair, K, R, FrontendConfig(), DirectionFactorConfig(min_sigma_rad=1e-6, sigma_scale=3))
+    np.testing.assert_allclose(scaled.cov, 9.0 * louder.cov, rtol=1e-9)
+
+
+def test_outliers_are_left_out_and_too_many_mark_the_pair_lost():
+    R, t = so3_exp([0.0, 0.05, 0.0]), np.array([0.0, 0.0, 0.4])
+    pair, _ = _pair(R, t, n=80)
+    # forward motion: the epipolar lines run through the principal point; 15 px across them is far off every line
+    radial = pair.p0 - K[:2, 2]
+    across = np.c_[-radial[:, 1], radial[:, 0]] / np.linalg.norm(radial, axis=1, keepdims=True)
+    p1 = pair.p1.copy()
+    p1[:10] += 15.0 * across[:10]  # 10 of 80 wrong matches
+    m = measure_direction(KeyframePair(pair.p0, p1), K, R, FrontendConfig(), DirectionFactorConfig())
+    assert m.problem is None and m.inliers == 70
+    np.testing.assert_allclose(m.d, t / np.linalg.norm(t), atol=1e-9)
+    p1[:40] += 15.0 * across[:40]  # half of them: a frame of noise
+    m = measure_direction(KeyframePair(pair.p0, p1), K, R, FrontendConfig(), DirectionFactorConfig())
+    assert m.problem == "low_inlier_fraction" and m.d is None and not m.tracking
+    few = measure_direction(KeyframePair(pair.p0[:10], pair.p1[:10]), K, R, FrontendConfig(), DirectionFactorConfig())
+    assert few.problem == "few_inliers" and few.tracked == 10 and not few.tracking
+
+
+def test_a_pure_rotation_has_no_parallax_and_is_not_a_loss():
+    R = so3_exp([0.0, 0.2, 0.0])
+    pair, _ = _pair(R, np.zeros(3))
+    m = measure_direction(pair, K, R, FrontendConfig(), DirectionFactorConfig())
+    assert m.problem == "no_parallax" and m.d is None and m.tracking and m.parallax_px < 1e-9
+
+
+def test_the_keyframe_tracker_follows_a_large_rotation_from_the_gyros_prediction():
+    rng = np.random.default_rng(0)
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (96, 128)).astype(np.float32), (0, 0), 1.5)
+    img0 = cv2.normalize(tex, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    R = so3_exp([0.0, 0.12, 0.0])  # 6.9 deg about camera y: a 14 px shift, most of a pyramid-less window
+    H = K @ R.T @ np.linalg.inv(K)  # pixels of c0 -> c1 for a rotation (any depth)
+    img1 = cv2.warpPerspective(img0, H, (128, 96), flags=cv2.INTER_LINEAR)
+    cfg = FrontendConfig(klt_levels=0)  # no pyramid: only the prediction can bridge 14 px
+    tracker = KeyframeTracker(K, cfg)
+    assert tracker.track(img0, np.eye(3)) is None  # the first keyframe of a chain
+    pair = tracker.track(img1, R)
+    assert len(pair.p0) > 40
+    err = np.linalg.norm(pair.p1 - apply_homography(H, pair.p0), axis=1)
+    assert np.median(err) < 0.1 and np.mean(err < 0.3) > 0.95
+    blind = KeyframeTracker(K, cfg)
+    blind.track(img0, np.eye(3))
+    assert len(blind.track(img1, np.eye(3)).p0) < len(pair.p0) / 4  # without the prediction it loses them
+    tracker.reset()
+    assert tracker.track(img1, np.eye(3)) is None
