@@ -1,8 +1,9 @@
 """Consistency of the graph's camera translation directions (``factors/graph/direction_source.py``) on simulated
-sequences: per camera keyframe pair (chosen as the graph chooses them: ``camera.direction.keyframe_s`` apart, or
-sooner in a turn), the measured direction against the ground truth's, and its NEES under the measured covariance.
+sequences: per camera keyframe pair (chosen as the graph chooses them, ``factors/direction_frontend.py``'s
+``KeyframeDirections``, offered every camera frame), the measured direction against the ground truth's, and its
+NEES under the measured covariance.
 
-    python benchmarks/direction_noise.py data/suite_plus --split train --split validation [--set KEY=VALUE ...]
+    python benchmarks/direction_noise.py data/suite_plus --split train [--condition benign] [--set KEY=VALUE ...]
 
 The front end gets what the graph gives it: the gyro's rotation with the simulator's true gyro bias (the graph's is
 an estimate) and the IMU on the camera clock by the simulator's true offset. Prints per sequence: pairs, the share
@@ -25,8 +26,7 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import interpolate_poses
 from hybrid_tio.factors.baseline_config import FrontendConfig
 from hybrid_tio.factors.direction_factor import tangent_basis
-from hybrid_tio.factors.direction_frontend import KeyframeTracker, measure_direction
-from hybrid_tio.factors.graph.direction_source import keyframe_due
+from hybrid_tio.factors.direction_frontend import KeyframeDirections
 from hybrid_tio.factors.graph_config import graph_config_from_params
 from hybrid_tio.factors.strapdown import gyro_rotation
 from hybrid_tio.factors.time_offset import shift_imu
@@ -52,29 +52,24 @@ def pair_errors(seq: Sequence, params: dict[str, str]) -> dict[str, np.ndarray]:
     offset = float((seq.truth or {}).get("time_offset_imu_s", 0.0))
     imu, gt = shift_imu(seq.imu, offset), seq.groundtruth_or_raise()
     bias_ns, bias = _true_gyro_bias(seq)
-    frontend = FrontendConfig()
-    tracker = KeyframeTracker(cam.K, frontend)
+    directions = KeyframeDirections(cam.K, FrontendConfig(), cfg.direction, cam.rate_hz)
     lo = max(int(gt.stamps_s[0] * NS_PER_S), int(imu.stamps_ns[0]))
     hi = min(int(gt.stamps_s[-1] * NS_PER_S), int(imu.stamps_ns[-1]))
     stamps = stream.stamps_ns[(stream.stamps_ns >= lo) & (stream.stamps_ns <= hi)]
     R_bc = cam.T_body_sensor[:3, :3]
     angle, nees, lost = [], [], []
-    t0: int | None = None
     for t in stamps.tolist():
-        if t0 is None:
-            tracker.track(to_gray(stream.load(stream.index_at(t)), frontend), np.eye(3))
-            t0 = t
+        t0 = directions.keyframe_ns
+        R01 = np.eye(3)
+        if t0 is not None:
+            b = bias[min(int(np.searchsorted(bias_ns, t0)), len(bias) - 1)]
+            R01 = R_bc.T @ gyro_rotation(imu, t0, t, b) @ R_bc
+        m = directions.offer(t, lambda t=t: to_gray(stream.load(stream.index_at(t)), directions.frontend), R01)
+        if m is None:
             continue
-        b = bias[min(int(np.searchsorted(bias_ns, t0)), len(bias) - 1)]
-        R01 = R_bc.T @ gyro_rotation(imu, t0, t, b) @ R_bc
-        if not keyframe_due(t - t0, R01, cfg.direction, cam.rate_hz):
-            continue
-        gray = to_gray(stream.load(stream.index_at(t)), frontend)
-        m = measure_direction(tracker.track(gray, R01), cam.K, R01, frontend, cfg.direction)
         lost.append(not m.tracking)
         T0, T1 = interpolate_poses(gt, np.array([t0, t]) / NS_PER_S) @ cam.T_body_sensor
         t_true = relative_pose(T0, T1)[:3, 3]
-        t0 = t
         if m.d is None or np.linalg.norm(t_true) < 1e-6:
             angle.append(np.nan)
             nees.append(np.nan)
@@ -101,6 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("suite", type=Path)
     parser.add_argument("--split", action="append", default=None, help="manifest split(s); default train")
     parser.add_argument("--platform", choices=["handheld", "robot"], default=None, help="only this platform")
+    parser.add_argument("--condition", action="append", default=None, choices=["benign", "smoke", "dark", "poor"],
+                        help="only sequences tagged with these conditions (simulated sequences carry one)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="graph config override, e.g. camera.direction.keyframe_s=0.2")
     args = parser.parse_args(argv)
@@ -116,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     for path in paths:
         seq = Sequence.open(path)
         cam = graph_config_from_params(params).camera.camera
-        if getattr(seq, cam) is None or (args.platform and seq.platform != args.platform):
+        if getattr(seq, cam) is None or (args.platform and seq.platform != args.platform) or (
+                args.condition and not set(args.condition) & set(seq.tags)):
             continue
         r = pair_errors(seq, params)
         pooled.append(r)

@@ -1,23 +1,26 @@
 """Translation direction between two camera keyframes from their KLT tracks, given the gyro's rotation.
 
-Only keyframes are tracked (:class:`KeyframeTracker`): the previous keyframe's features go straight into the new
-frame, each KLT started where the rotation alone would move it (``x1 ~ K R_c0_c1^T K^-1 x0``, exact for distant
-points), so that the search covers only the translation's parallax. :func:`measure_direction` then runs the
-2-point RANSAC of ``factors/vio_frontend.py`` (``x0 ~ R_c0_c1 x1 + t``), refines ``t / |t|`` on the inliers (the
-smallest eigenvector of ``sum w^2 n n^T``, ``n = x0 x R x1`` the epipolar plane normals, ``w`` one over each
-residual's Sampson denominator, so that every residual has the pixel noise's scale: unweighted, the rays far from
-the direction dominate both signal and noise and the covariance came out 3-4x too small in variance), picks its
-sign so that the inliers lie in front of both cameras, and gives its covariance from the weighted residuals (2x2,
-in ``direction_factor.tangent_basis``'s coordinates).
+Only keyframes are tracked (:class:`KeyframeTracker`, driven by :class:`KeyframeDirections`): the previous
+keyframe's features go straight into the new frame, each KLT started where the rotation alone would move it
+(``x1 ~ K R_c0_c1^T K^-1 x0``, exact for distant points), so that the search covers only the translation's
+parallax. :func:`measure_direction` then runs the 2-point RANSAC of ``factors/vio_frontend.py``
+(``x0 ~ R_c0_c1 x1 + t``), refines ``t / |t|`` on the inliers (the smallest eigenvector of ``sum w^2 n n^T``,
+``n = x0 x R x1`` the epipolar plane normals, ``w`` one over each residual's Sampson denominator, so that every
+residual has the pixel noise's scale: unweighted, the rays far from the direction dominate both signal and noise and
+the covariance came out 3-4x too small in variance), picks its sign so that the inliers lie in front of both
+cameras, and gives its covariance from the weighted residuals (2x2, in ``direction_factor.tangent_basis``'s
+coordinates).
 
 Pixels: OpenCV (x right, y down); rays and directions in the camera frame of the earlier keyframe ``c0``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_tio.core.conventions import so3_log
 from hybrid_tio.factors.baseline_config import FrontendConfig
 from hybrid_tio.factors.direction_factor import tangent_basis
 from hybrid_tio.factors.graph.camera_config import DirectionFactorConfig
@@ -73,26 +76,82 @@ class KeyframeTracker:
         self.cfg = cfg
         self.prev: np.ndarray | None = None
         self.pts = np.zeros((0, 2), np.float32)
+        self._pending: tuple[np.ndarray, np.ndarray] | None = None  # (gray, its tracked features) of the last match
 
     def reset(self) -> None:
-        """Forget the previous keyframe (the next one starts a new chain)."""
-        self.prev, self.pts = None, np.zeros((0, 2), np.float32)
+        """Forget the keyframe (the next one starts a new chain)."""
+        self.prev, self.pts, self._pending = None, np.zeros((0, 2), np.float32), None
 
-    def track(self, gray: np.ndarray, R_c0_c1: np.ndarray) -> KeyframePair | None:
-        """Track the previous keyframe's features into ``gray`` (uint8); ``R_c0_c1`` rotates the new camera's rays
-        into the previous one's (from the gyro). Returns the matches (None for the first keyframe of a chain) and
-        makes ``gray`` the previous keyframe."""
-        pair = None
-        if self.prev is not None and len(self.pts):
-            nxt, good = track_forward_backward(self.prev, gray, self.pts, self.cfg, self.K @ R_c0_c1.T @ self.K_inv)
-            pair = KeyframePair(self.pts[good].astype(np.float64), nxt[good].astype(np.float64))
-            self.pts = nxt[good].astype(np.float32)
-        elif self.prev is not None:
-            pair = KeyframePair(np.zeros((0, 2)), np.zeros((0, 2)))
-        if len(self.pts) < self.cfg.max_features:
-            self.pts = np.concatenate([self.pts, detect_corners(gray, self.pts, self.cfg)]).astype(np.float32)
-        self.prev = gray
-        return pair
+    def match(self, gray: np.ndarray, R_c0_c1: np.ndarray) -> KeyframePair | None:
+        """Track the keyframe's features into ``gray`` (uint8); ``R_c0_c1`` rotates the new camera's rays into the
+        keyframe's (from the gyro). Returns the matches, None when there is no keyframe yet. The keyframe stays until
+        :meth:`commit`."""
+        if self.prev is None:
+            self._pending = (gray, self.pts)
+            return None
+        if not len(self.pts):
+            self._pending = (gray, self.pts)
+            return KeyframePair(np.zeros((0, 2)), np.zeros((0, 2)))
+        nxt, good = track_forward_backward(self.prev, gray, self.pts, self.cfg, self.K @ R_c0_c1.T @ self.K_inv)
+        self._pending = (gray, nxt[good].astype(np.float32))
+        return KeyframePair(self.pts[good].astype(np.float64), nxt[good].astype(np.float64))
+
+    def commit(self) -> None:
+        """Make the last matched frame the keyframe, its tracked features topped up with new corners."""
+        if self._pending is None:
+            raise RuntimeError("KeyframeTracker.commit before match")
+        gray, pts = self._pending
+        if len(pts) < self.cfg.max_features:
+            pts = np.concatenate([pts, detect_corners(gray, pts, self.cfg)]).astype(np.float32)
+        self.prev, self.pts, self._pending = gray, pts, None
+
+
+def keyframe_due(elapsed_ns: int, R_c0_c1: np.ndarray, cfg: DirectionFactorConfig, rate_hz: float) -> bool:
+    """Whether a camera frame ``elapsed_ns`` after the keyframe, the camera having turned by ``R_c0_c1`` since, is
+    measured against it: ``keyframe_s`` have passed (less half a frame at ``rate_hz``) or the turn reached
+    ``max_rotation_rad``."""
+    return elapsed_ns >= cfg.keyframe_s * 1e9 - 0.5e9 / rate_hz or _turned(R_c0_c1, cfg)
+
+
+def _turned(R_c0_c1: np.ndarray, cfg: DirectionFactorConfig) -> bool:
+    return float(np.linalg.norm(so3_log(R_c0_c1))) >= cfg.max_rotation_rad
+
+
+class KeyframeDirections:
+    """Directions between camera keyframes as frames are offered in time order: a frame is measured against the
+    keyframe once :func:`keyframe_due`; without parallax the keyframe is held (the next due frame is measured against
+    it again) until ``max_keyframe_s`` or a ``max_rotation_rad`` turn, so that slow motion still yields a baseline."""
+
+    def __init__(self, K: np.ndarray, frontend: FrontendConfig, cfg: DirectionFactorConfig, rate_hz: float):
+        self.K, self.frontend, self.cfg, self.rate_hz = np.asarray(K, np.float64), frontend, cfg, rate_hz
+        self.tracker = KeyframeTracker(self.K, frontend)
+        self.keyframe_ns: int | None = None
+        """Stamp of the keyframe, ns (None before the first frame of a chain)."""
+
+    def reset(self) -> None:
+        """Start a new chain at the next frame."""
+        self.tracker.reset()
+        self.keyframe_ns = None
+
+    def offer(self, t_ns: int, load: Callable[[], np.ndarray], R_c0_c1: np.ndarray) -> DirectionMeasurement | None:
+        """Offer the frame at ``t_ns`` (``load``: its uint8 image, called only when the frame is used; ``R_c0_c1``:
+        the gyro's rotation from the keyframe to it). Returns the measurement when the frame became the keyframe
+        after one (its ``problem`` says when there is no direction), else None (the first frame, one not due, or a
+        held keyframe)."""
+        if self.keyframe_ns is None:
+            self.tracker.match(load(), np.eye(3))
+            self.tracker.commit()
+            self.keyframe_ns = t_ns
+            return None
+        elapsed = t_ns - self.keyframe_ns
+        if not keyframe_due(elapsed, R_c0_c1, self.cfg, self.rate_hz):
+            return None
+        m = measure_direction(self.tracker.match(load(), R_c0_c1), self.K, R_c0_c1, self.frontend, self.cfg)
+        if m.problem == "no_parallax" and elapsed < self.cfg.max_keyframe_s * 1e9 and not _turned(R_c0_c1, self.cfg):
+            return None
+        self.tracker.commit()
+        self.keyframe_ns = t_ns
+        return m
 
 
 def _in_front(x0: np.ndarray, x1r: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -112,8 +171,7 @@ def measure_direction(pair: KeyframePair, K: np.ndarray, R_c0_c1: np.ndarray, fr
     if n < max(cfg.min_inliers, 2):
         return DirectionMeasurement(None, None, n, 0, 0.0, "few_inliers")
     f = 0.5 * (K[0, 0] + K[1, 1])
-    inl = ransac_known_rotation(pair.p0, pair.p1, K, R_c0_c1, frontend.ransac_threshold_frac * f,
-                                frontend.ransac_iterations)
+    inl = ransac_known_rotation(pair.p0, pair.p1, K, R_c0_c1, cfg.inlier_threshold_px, frontend.ransac_iterations)
     x0 = bearings(pair.p0[inl], K)
     x1r = bearings(pair.p1[inl], K) @ R_c0_c1.T
     m = len(x0)
@@ -124,12 +182,13 @@ def measure_direction(pair: KeyframePair, K: np.ndarray, R_c0_c1: np.ndarray, fr
     if problem is not None:
         return DirectionMeasurement(None, None, n, m, parallax, problem)
     normals = np.cross(x0, x1r)
-    weighted = normals
+    w = np.ones(m)
     for _ in range(1 + SAMPSON_PASSES):
-        d = np.linalg.eigh(weighted.T @ weighted)[1][:, 0]
-        weighted = normals / np.maximum(epipolar_terms(x0, x1r, d)[1], 1e-12)[:, None]
+        d = np.linalg.eigh((normals * w[:, None]).T @ (normals * w[:, None]))[1][:, 0]
+        w = 1.0 / np.maximum(epipolar_terms(x0, x1r, d)[1], 1e-12)
     if np.count_nonzero(_in_front(x0, x1r, d)) < np.count_nonzero(_in_front(x0, x1r, -d)):
         d = -d
+    weighted = normals * w[:, None]
     B = tangent_basis(d)
     G = weighted @ B  # Sampson residual n . (d + B delta) / den = n . d / den + G delta
     s2 = float(np.sum((weighted @ d) ** 2)) / max(m - 2, 1)

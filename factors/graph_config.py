@@ -403,10 +403,12 @@ class GraphConfig:
     time_offset: TimeOffsetConfig = field(default_factory=TimeOffsetConfig)
     """Camera-IMU time offset."""
     camera: CameraFactorConfig = field(default_factory=CameraFactorConfig)
-    """Camera tracks as smart projection factors while the tracker is healthy (sensor ``rgb``)."""
+    """Camera tracks while the tracker is healthy, as translation directions or smart projection factors (sensor
+    ``rgb``)."""
     sensors: str | None = None
-    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot,rgb`` (``run --sensors``); None: every one
-    of ``imu,thermal,wheel,foot`` the sequence has (RGB tracks are opt-in; ``factors.graph.sensor_config``).
+    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot,rgb`` (``run --sensors``); None: the ones
+    the sequence has of ``factors.graph.sensor_config.DEFAULT_SENSORS`` for its platform (hand-held
+    ``imu,thermal,foot,rgb``, robot ``imu,thermal,wheel``).
     A declared sensor the sequence lacks is a ``DataError``."""
     wheel: WheelFactorConfig = field(default_factory=WheelFactorConfig)
     """Wheel odometry factors (robot)."""

@@ -9,7 +9,7 @@ import pytest
 from hybrid_tio.core.conventions import so3_exp
 from hybrid_tio.factors.baseline_config import FrontendConfig
 from hybrid_tio.factors.direction_factor import tangent_basis
-from hybrid_tio.factors.direction_frontend import KeyframePair, KeyframeTracker, measure_direction
+from hybrid_tio.factors.direction_frontend import KeyframeDirections, KeyframePair, KeyframeTracker, measure_direction
 from hybrid_tio.factors.graph.camera_config import DirectionFactorConfig
 from hybrid_tio.factors.vio_frontend import apply_homography
 
@@ -44,7 +44,7 @@ def test_noise_free_tracks_give_the_exact_direction_with_its_sign(t):
 
 def test_the_covariance_follows_the_pixel_noise_and_covers_the_error():
     R, t = so3_exp([0.0, 0.1, 0.0]), np.array([0.1, 0.0, 0.3])
-    cfg = DirectionFactorConfig(min_sigma_rad=1e-6)
+    cfg = DirectionFactorConfig(min_sigma_rad=1e-6, sigma_scale=1.0)
     nees, sig = [], []
     for seed in range(100):
         pair, _ = _pair(R, t, seed=seed, noise_px=0.1)  # far inside the RANSAC threshold (1.2 px): no truncation
@@ -94,13 +94,39 @@ def test_the_keyframe_tracker_follows_a_large_rotation_from_the_gyros_prediction
     img1 = cv2.warpPerspective(img0, H, (128, 96), flags=cv2.INTER_LINEAR)
     cfg = FrontendConfig(klt_levels=0)  # no pyramid: only the prediction can bridge 14 px
     tracker = KeyframeTracker(K, cfg)
-    assert tracker.track(img0, np.eye(3)) is None  # the first keyframe of a chain
-    pair = tracker.track(img1, R)
+    assert tracker.match(img0, np.eye(3)) is None  # the first keyframe of a chain
+    tracker.commit()
+    pair = tracker.match(img1, R)
     assert len(pair.p0) > 40
     err = np.linalg.norm(pair.p1 - apply_homography(H, pair.p0), axis=1)
     assert np.median(err) < 0.1 and np.mean(err < 0.3) > 0.95
     blind = KeyframeTracker(K, cfg)
-    blind.track(img0, np.eye(3))
-    assert len(blind.track(img1, np.eye(3)).p0) < len(pair.p0) / 4  # without the prediction it loses them
+    blind.match(img0, np.eye(3))
+    blind.commit()
+    assert len(blind.match(img1, np.eye(3)).p0) < len(pair.p0) / 4  # without the prediction it loses them
     tracker.reset()
-    assert tracker.track(img1, np.eye(3)) is None
+    assert tracker.match(img1, np.eye(3)) is None
+
+
+def test_without_parallax_the_keyframe_is_held_until_max_keyframe_s():
+    rng = np.random.default_rng(1)
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (96, 128)).astype(np.float32), (0, 0), 1.5)
+    still = cv2.normalize(tex, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    cfg = DirectionFactorConfig(keyframe_s=0.4, max_keyframe_s=1.0)
+    directions = KeyframeDirections(K, FrontendConfig(), cfg, 10.0)
+    loads = []
+
+    def offer(t_s: float, R: np.ndarray | None = None) -> object:
+        R = np.eye(3) if R is None else R
+        return directions.offer(int(round(t_s * 1e9)), lambda: loads.append(t_s) or still, R)
+
+    assert offer(0.0) is None and directions.keyframe_ns == 0  # the first frame of a chain
+    assert offer(0.2) is None and loads == [0.0]  # not due: not even decoded
+    assert offer(0.4) is None and offer(0.8) is None  # due, no parallax: held
+    assert directions.keyframe_ns == 0 and loads == [0.0, 0.4, 0.8]
+    m = offer(1.0)  # max_keyframe_s: the pair is given up and the frame starts the next link
+    assert m.problem == "no_parallax" and m.tracking and directions.keyframe_ns == 1_000_000_000
+    turned = offer(1.1, so3_exp([0.0, 0.2, 0.0]))  # a 0.2 rad turn forces a measurement at once
+    assert turned is not None and directions.keyframe_ns == 1_100_000_000
+    directions.reset()
+    assert directions.keyframe_ns is None and offer(2.0) is None and directions.keyframe_ns == 2_000_000_000

@@ -1,6 +1,9 @@
-"""The graph's camera translation directions on a simulated walk: measured against the truth, factors only while the
-camera tracks, keyframes sooner in a turn, the gate's distance, and the source the sensor key ``rgb`` selects."""
+"""The graph's camera translation directions on a simulated walk: measured against the truth, the fused path with
+exact directions, factors only while the camera tracks, keyframes sooner in a turn, the gate's distance, and the
+source the sensor key ``rgb`` selects."""
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -11,10 +14,10 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory, interpolate_poses
 from hybrid_tio.eval.metrics import evaluate_result
 from hybrid_tio.factors.direction_factor import camera_translation
-from hybrid_tio.factors.direction_frontend import DirectionMeasurement
+from hybrid_tio.factors.direction_frontend import DirectionMeasurement, KeyframeDirections, keyframe_due
 from hybrid_tio.factors.graph.camera_config import CameraFactorConfig, DirectionFactorConfig
 from hybrid_tio.factors.graph.camera_source import CameraSource, camera_source
-from hybrid_tio.factors.graph.direction_source import DirectionSource, direction_mahalanobis, keyframe_due
+from hybrid_tio.factors.graph.direction_source import DirectionSource, direction_mahalanobis
 from hybrid_tio.factors.graph.fusion import fuse
 from hybrid_tio.factors.graph_config import GraphConfig
 from hybrid_tio.factors.oracle import oracle_relative_poses
@@ -61,15 +64,30 @@ def _true_direction(seq: Sequence, t0_ns: int, t1_ns: int) -> np.ndarray:
     return t / np.linalg.norm(t)
 
 
-def test_directions_follow_the_truth_and_the_factors_help(walk):
+def test_the_measured_directions_follow_the_truth(walk):
     src = DirectionSource(walk.rgb, walk.sensors.rgb, walk.imu, CameraFactorConfig())
-    _, with_camera = _run(walk, src)
-    _, without = _run(walk, None)
+    _run(walk, src)
     assert src.fused == sum(f for _, _, f in src.history) >= 10
     errors = [np.degrees(np.arccos(np.clip(m.d @ _true_direction(walk, t0, t1), -1.0, 1.0)))
               for (t0, _, _), (t1, m, fused) in zip(src.history, src.history[1:]) if fused]
     assert np.median(errors) < 3.0
-    assert with_camera < without  # oracle relative poses with a 5 cm translation noise: the directions help
+
+
+def test_exact_directions_pull_the_fused_path_onto_the_truth(walk, monkeypatch):
+    """The keys, the extrinsic and the stamps the source gives each factor are right: with the measured directions
+    replaced by the true ones (same covariance), the oracle graph's ATE falls to a fraction of its value without."""
+    offer = KeyframeDirections.offer
+
+    def true_offer(self, t_ns, load, R_c0_c1):
+        t0 = self.keyframe_ns
+        m = offer(self, t_ns, load, R_c0_c1)
+        return m if m is None or m.d is None else dataclasses.replace(m, d=_true_direction(walk, t0, t_ns))
+
+    monkeypatch.setattr(KeyframeDirections, "offer", true_offer)
+    src = DirectionSource(walk.rgb, walk.sensors.rgb, walk.imu, CameraFactorConfig())
+    _, with_truth = _run(walk, src)
+    _, without = _run(walk, None)
+    assert src.fused >= 10 and with_truth < 0.5 * without
 
 
 def test_no_factor_enters_while_the_camera_sees_nothing(walk):

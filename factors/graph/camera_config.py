@@ -19,20 +19,32 @@ class DirectionFactorConfig:
 
     keyframe_s: float = 0.4
     """Spacing of the camera keyframes that are tracked and measured, s (only these frames are decoded and tracked:
-    the cost of this source)."""
+    the cost of this source); longer while there is too little parallax (``min_parallax_px``)."""
+    max_keyframe_s: float = 1.2
+    """Longest a camera keyframe is held for want of parallax, s; then the pair gives no measurement and the next
+    chain link starts."""
     max_rotation_rad: float = 0.17
     """A camera keyframe comes earlier once the gyro has turned this much since the previous one, rad: in a fast turn
     the previous keyframe's features leave the view (hand-held turns reach 40 deg in 0.4 s)."""
+    inlier_threshold_px: float = 1.2
+    """2-point RANSAC inlier threshold on the epipolar distance, px. 0.5 (with ``min_inlier_fraction`` 0.5 or 0.7)
+    cut the median direction error on paper-plus's benign training runs from 1.26 to 0.92-0.95 deg and p90 from
+    4.1 to 2.3-2.4 deg (``benchmarks/direction_noise.py``), but moved validation graph ATE on hh_library_5 from
+    0.201 to 0.284-0.375 m (hh_corridor_4: 0.084 -> 0.098 / 0.054 m): the default stays."""
     min_inliers: int = 25
     """Fewer 2-point RANSAC inliers: no measurement, the camera counts as lost."""
     min_inlier_fraction: float = 0.7
     """A smaller share of the tracked features among the inliers: no measurement, lost (KLT on frames of noise,
     thick smoke or darkness, still tracks, but few tracks agree on one direction)."""
     min_parallax_px: float = 1.0
-    """A smaller median rotation-compensated flow of the inliers: no measurement (the direction is unobservable
-    without translation; not a loss)."""
-    sigma_scale: float = 1.0
-    """Multiplier on the direction's least-squares standard deviation (from the inliers' epipolar residuals)."""
+    """A smaller median rotation-compensated flow of the inliers: the keyframe is held and the next graph keyframe
+    measured against it (up to ``max_keyframe_s`` or a ``max_rotation_rad`` turn; then no measurement: the direction
+    is unobservable without translation; not a loss)."""
+    sigma_scale: float = 4.0
+    """Multiplier on the direction's least-squares standard deviation (from the inliers' epipolar residuals): 4.0
+    makes the mean NEES/2 one on paper-plus's benign training walks and robot runs (``benchmarks/direction_noise.py
+    SUITE --split train --condition benign``: 4.02; the fit of the median NEES to the chi-square median, 2.43, leaves
+    the tails far outside, and on validation graph ATE 2.3 lost to 4.66 on 5 of 6 sequences)."""
     min_sigma_rad: float = 0.005
     """Floor on each direction standard deviation, rad."""
     huber_k: float | None = 1.345
@@ -46,8 +58,8 @@ class DirectionFactorConfig:
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
-        require(self, where, positive(self, "keyframe_s", "max_rotation_rad", "min_inliers", "sigma_scale",
-                                      "min_sigma_rad", "recover_keyframes") + [
+        require(self, where, positive(self, "keyframe_s", "max_keyframe_s", "max_rotation_rad", "inlier_threshold_px",
+                                      "min_inliers", "sigma_scale", "min_sigma_rad", "recover_keyframes") + [
             ("min_inlier_fraction", 0 <= self.min_inlier_fraction <= 1, "must be in [0, 1]"),
             ("min_parallax_px", self.min_parallax_px >= 0, "must be >= 0 px"),
             ("huber_k", self.huber_k is None or self.huber_k > 0, "must be > 0 or null (Gaussian)"),

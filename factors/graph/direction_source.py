@@ -1,13 +1,16 @@
 """Camera translation directions in the graph: one 2-dof factor (``factors/direction_factor.py``) between
 consecutive camera keyframes while the camera tracks. A :class:`~hybrid_tio.factors.graph.step.FactorSource`.
 
-Time: a graph keyframe is a camera keyframe when it coincides with a camera frame (within
-``camera.stamp_tolerance_s``) ``direction.keyframe_s`` after the previous one, or earlier once the gyro has turned
-``direction.max_rotation_rad``; only those frames are decoded and tracked (``factors/direction_frontend.py``),
-with the gyro's rotation between them (the body IMU on the camera clock, bias from the window's estimate). A chain
-of keyframes restarts when the previous camera keyframe has left the window (or the window itself restarted).
+Time: a graph keyframe is measured against the camera keyframe when it coincides with a camera frame (within
+``camera.stamp_tolerance_s``) ``direction.keyframe_s`` after it, or earlier once the gyro has turned
+``direction.max_rotation_rad``, and becomes the next camera keyframe unless the pair lacks parallax (then the
+camera keyframe is held, up to ``direction.max_keyframe_s``); only those frames are decoded and tracked
+(``factors/direction_frontend.py``'s ``KeyframeDirections``), with the gyro's rotation between them (the body IMU
+on the camera clock, bias from the window's estimate). A chain of keyframes restarts when the camera keyframe has
+left the window (or the window itself restarted).
 Health: a pair without enough agreeing tracks is lost (``LossMonitor``, the VIO's); measurements return after
-``recover_keyframes`` healthy pairs. A pair without parallax adds nothing and is not a loss.
+``recover_keyframes`` healthy pairs. A pair still without parallax at ``max_keyframe_s`` adds nothing and is not a
+loss.
 Gate: a measurement whose squared Mahalanobis distance to the direction predicted from the window (key ``c0``'s
 estimate and the IMU's guess of the new key) exceeds ``chi2_gate`` is rejected, the distance taken against the
 measurement's covariance plus the prediction's (``sources.prediction_covariance``, asked for only when the
@@ -18,28 +21,20 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from hybrid_tio.core.conventions import ns_to_s, relative_pose, so3_log
+from hybrid_tio.core.conventions import ns_to_s, relative_pose
 from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.core.sequence import ImageStream, ImuData
 from hybrid_tio.factors.baseline_config import FrontendConfig
 from hybrid_tio.factors.direction_factor import camera_translation, direction_error, direction_factor, tangent_basis
-from hybrid_tio.factors.direction_frontend import DirectionMeasurement, KeyframeTracker, measure_direction
-from hybrid_tio.factors.graph.camera_config import CameraFactorConfig, DirectionFactorConfig
+from hybrid_tio.factors.direction_frontend import DirectionMeasurement, KeyframeDirections
+from hybrid_tio.factors.graph.camera_config import CameraFactorConfig
 from hybrid_tio.factors.graph.sources import prediction_covariance
 from hybrid_tio.factors.graph.step import KeyframeStep
 from hybrid_tio.factors.smoother import X
 from hybrid_tio.factors.strapdown import gyro_rotation
 from hybrid_tio.factors.vio import LossMonitor
 from hybrid_tio.factors.vio_frontend import to_gray
-
-
-def keyframe_due(elapsed_ns: int, R_c0_c1: np.ndarray, cfg: DirectionFactorConfig, rate_hz: float) -> bool:
-    """Whether a camera frame ``elapsed_ns`` after the previous camera keyframe, the camera having turned by
-    ``R_c0_c1`` since, is the next one: ``keyframe_s`` have passed (less half a frame at ``rate_hz``) or the turn
-    reached ``max_rotation_rad``."""
-    return (elapsed_ns >= cfg.keyframe_s * 1e9 - 0.5e9 / rate_hz
-            or float(np.linalg.norm(so3_log(R_c0_c1))) >= cfg.max_rotation_rad)
 
 
 def camera_keyframe_stamps(stamps_ns: np.ndarray, spacing_s: float, rate_hz: float) -> np.ndarray:
@@ -71,7 +66,7 @@ class DirectionSource:
                  frontend: FrontendConfig | None = None):
         self.stream, self.cam, self.imu, self.cfg = stream, cam, imu, cfg
         self.frontend = frontend or FrontendConfig()
-        self.tracker = KeyframeTracker(cam.K, self.frontend)
+        self.directions = KeyframeDirections(cam.K, self.frontend, cfg.direction, cam.rate_hz)
         self.events: list[RunEvent] = []
         self.monitor = LossMonitor(cfg.direction.recover_keyframes, self.events)
         self.fused = 0
@@ -99,22 +94,21 @@ class DirectionSource:
         if step.window_start_ns != self._window_start_ns or (
                 self._last is not None and not step.smoother.in_window(self._last[0], step.t_ns)):
             self._window_start_ns, self._last = step.window_start_ns, None
-            self.tracker.reset()
+            self.directions.reset()
         i = self._frame_at(step.t_ns)
         if i is None:
             return self._drain()
-        if self._last is None:
-            self.tracker.track(to_gray(self.stream.load(i), self.frontend), np.eye(3))
+        R_c0_c1 = np.eye(3)
+        if self._last is not None:
+            R_bc = self.cam.T_body_sensor[:3, :3]
+            R_c0_c1 = R_bc.T @ gyro_rotation(self.imu, self._last[1], step.t_ns, step.prev.bias.gyroscope()) @ R_bc
+        previous = self._last
+        m = self.directions.offer(step.t_ns, lambda: to_gray(self.stream.load(i), self.frontend), R_c0_c1)
+        if self.directions.keyframe_ns == step.t_ns:
             self._last = (step.k, step.t_ns)
+        if m is None or previous is None:
             return self._drain()
-        k0, t0 = self._last
-        R_bc = self.cam.T_body_sensor[:3, :3]
-        R_c0_c1 = R_bc.T @ gyro_rotation(self.imu, t0, step.t_ns, step.prev.bias.gyroscope()) @ R_bc
-        if not keyframe_due(step.t_ns - t0, R_c0_c1, dcfg, self.cam.rate_hz):
-            return self._drain()
-        self._last = (step.k, step.t_ns)
-        pair = self.tracker.track(to_gray(self.stream.load(i), self.frontend), R_c0_c1)
-        m = measure_direction(pair, self.cam.K, R_c0_c1, self.frontend, dcfg)
+        k0, t0 = previous
         healthy = self.monitor.step(step.t_ns, m.tracking, m.problem or "", tracked=m.tracked, inliers=m.inliers,
                                     camera=self.cfg.camera)
         fuse = healthy and m.d is not None and not step.saturated and self._gate(m, k0, t0, step)

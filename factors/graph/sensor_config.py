@@ -14,11 +14,15 @@ GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot", "rgb")
 relative poses), wheel odometry (robot), the foot IMU (hand-held) and the RGB camera's tracks while it tracks, as
 translation directions between camera keyframes or smart projection factors (``camera_source``, by
 ``camera.factors``; ``camera.camera: thermal`` takes the thermal tracks)."""
-DEFAULT_SENSORS = ("imu", "thermal", "wheel", "foot")
-"""Sensors fused when none are declared (those of these the sequence has). The RGB tracks are opt-in
-(``--sensors ...,rgb``): on new simulated walks (seeds 9202/9203, not in the suite) they added little once the
-foot IMU was fused (corridor 0.234 m without, 0.221 m with, same settings), cost 57-83 ms CPU per keyframe
-against 2.5-4 ms, and a 1.4 s-misaligned library walk went from 0.334 m to 5.38 m with them."""
+DEFAULT_SENSORS: dict[str, tuple[str, ...]] = {"handheld": ("imu", "thermal", "foot", "rgb"),
+                                               "robot": ("imu", "thermal", "wheel")}
+"""Sensors fused per ``sequence.yaml`` platform when none are declared (those of these the sequence has), chosen on
+paper-plus validation walks (hh_library_5, hh_corridor_4; the training smoke walk hh_firefighter_extra_2) and robot
+runs (rb_lab_train_9, rb_corridor_train_8, rb_office_train_6), graph ATE with and without the RGB directions
+(``runs`` of ``hybrid-tio run --mode graph --sensors ...``, the shipped model): hand-held 0.235 -> 0.201 m,
+0.126 -> 0.084 m and 0.286 m unchanged in smoke (no direction passes the health checks there); robot 0.014 -> 0.020,
+0.052 -> 0.061 and 0.011 -> 0.015 m, worse on all three, the wheels already holding the path to centimetres. So
+the RGB camera is on by default on foot and opt-in on wheels (``--sensors imu,thermal,wheel,rgb``)."""
 
 
 @dataclass
