@@ -6,13 +6,15 @@ Up to scale, this is what two calibrated views tell about translation once the r
 2-point RANSAC takes it from the gyro, ``factors/direction_frontend.py``): two degrees of freedom, no depth, no
 landmark. The predicted direction is ``u = t / |t|`` with
 ``t = R_bc^T (R_0^T (p_1 + R_1 p_bc - p_0) - p_bc)``, the camera's translation ``c0 -> c1`` in ``c0``.
-The error is ``e = B^T u`` (2-dof, unitless: about the angle in rad for small errors), ``B`` (3x2) an orthonormal
-basis of the plane orthogonal to ``d``. ``e`` also vanishes at ``u = -d``: a factor is only added where the
-prediction lies on ``d``'s side (``factors/graph/direction_source.py`` gates each one).
+The error is the sphere's log map at ``d``: ``e = theta y / |y|`` with ``y = B^T u``, ``theta = atan2(|y|, d . u)``
+the angle between ``u`` and ``d`` (2-dof, rad), ``B`` (3x2) an orthonormal basis of the plane orthogonal to ``d``.
+Unlike ``B^T u`` alone it does not vanish at ``u = -d``: a path that reverses its motion costs the most, not nothing.
 
 Jacobians (GTSAM right perturbation ``X Exp([w, v])``: ``p -> p + R v``, ``R -> R Exp(w)``), with
 ``q = p_1 + R_1 p_bc - p_0`` (world): ``dt/dw_0 = R_bc^T [R_0^T q]x``, ``dt/dv_0 = -R_bc^T``,
-``dt/dw_1 = -R_bc^T R_0^T R_1 [p_bc]x``, ``dt/dv_1 = R_bc^T R_0^T R_1``; ``du/dt = (I - u u^T) / |t|``.
+``dt/dw_1 = -R_bc^T R_0^T R_1 [p_bc]x``, ``dt/dv_1 = R_bc^T R_0^T R_1``; ``du/dt = (I - u u^T) / |t|``;
+with ``s = |y|``, ``c = d . u`` (``s^2 + c^2 = 1``), ``g = theta / s``:
+``de/du = g B^T + y ((c s - theta) / s^3 y^T B^T - d^T)``.
 """
 from __future__ import annotations
 
@@ -47,14 +49,29 @@ def camera_translation(T0: np.ndarray, T1: np.ndarray,
     return t, J0, J1
 
 
+def sphere_log(u: np.ndarray, d: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The log map at unit ``d`` of unit ``u`` in ``B``'s coordinates (2,), rad, and its Jacobian (2x3) in ``u``."""
+    y = B.T @ u
+    s, c = float(np.linalg.norm(y)), float(d @ u)
+    if s < 1e-6:  # at d (the series limits g -> 1, (c s - theta) / s^3 -> -2/3), or at -d (no direction: push away)
+        if c > 0:
+            return y, B.T - np.outer(y, (2.0 / 3.0) * (y @ B.T) + d)
+        return np.array([np.pi, 0.0]), np.zeros((2, 3))
+    theta = float(np.arctan2(s, c))
+    g = theta / s
+    return g * y, g * B.T + np.outer(y, (c * s - theta) / s**3 * (y @ B.T) - d)
+
+
 def direction_error(T0: np.ndarray, T1: np.ndarray, T_body_cam: np.ndarray,
                     B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``e = B^T t / |t|`` (2,) and its Jacobians (2x6) with respect to ``T0`` and ``T1``."""
+    """The angle error ``e`` (2,), rad, of the predicted direction against ``d = B[:, 0] x B[:, 1]`` (module doc)
+    and its Jacobians (2x6) with respect to ``T0`` and ``T1``."""
     t, J0, J1 = camera_translation(T0, T1, T_body_cam)
     n = max(float(np.linalg.norm(t)), 1e-12)
     u = t / n
-    D = B.T @ (np.eye(3) - np.outer(u, u)) / n
-    return B.T @ u, D @ J0, D @ J1
+    e, De = sphere_log(u, np.cross(B[:, 0], B[:, 1]), B)
+    D = De @ (np.eye(3) - np.outer(u, u)) / n
+    return e, D @ J0, D @ J1
 
 
 def direction_factor(key0: int, key1: int, d: np.ndarray, cov: np.ndarray, T_body_cam: np.ndarray,

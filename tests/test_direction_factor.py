@@ -1,5 +1,6 @@
 """Camera translation-direction factor: the tangent basis, exact errors through the camera extrinsic (lever arm
-included), the whitened error, and whitened Jacobians against central differences."""
+included), the error as the angle (largest for a reversed path), the whitened error, and whitened Jacobians against
+central differences (near the measurement and far from it)."""
 from __future__ import annotations
 
 import gtsam
@@ -31,8 +32,8 @@ def test_forward_and_sideways_body_motion_in_the_camera_frame():
     t, _, _ = camera_translation(np.eye(4), make_T(np.eye(3), [1.0, -1.0, 0.0]), T_BC)
     np.testing.assert_allclose(t, [1.0, 0.0, 1.0], atol=1e-15)
     e, _, _ = direction_error(np.eye(4), make_T(np.eye(3), [1.0, -1.0, 0.0]), T_BC, tangent_basis([0.0, 0.0, 1.0]))
-    # d = z: b1 = z x x = y, b2 = z x y = -x; u = [1, 0, 1] / sqrt 2
-    np.testing.assert_allclose(e, [0.0, -1.0 / np.sqrt(2.0)], atol=1e-15)
+    # d = z: b1 = z x x = y, b2 = z x y = -x; u = [1, 0, 1] / sqrt 2, 45 deg from d towards x = -b2
+    np.testing.assert_allclose(e, [0.0, -np.pi / 4], atol=1e-15)
 
 
 def test_a_turn_on_the_spot_moves_the_camera_by_its_lever_arm():
@@ -50,17 +51,32 @@ def test_the_error_vanishes_on_the_measured_direction_wherever_the_first_pose_is
     np.testing.assert_allclose(e, 0.0, atol=1e-15)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_error_is_the_angle_to_the_measured_direction_up_to_a_reversal(seed):
+    rng = np.random.default_rng(seed)
+    T0 = make_T(so3_exp(rng.normal(size=3)), rng.normal(size=3))
+    T1 = T0 @ make_T(so3_exp(0.2 * rng.normal(size=3)), rng.normal(size=3))
+    t, _, _ = camera_translation(T0, T1, T_BC)
+    u = t / np.linalg.norm(t)
+    d = rng.normal(size=3)
+    d /= np.linalg.norm(d)
+    e, _, _ = direction_error(T0, T1, T_BC, tangent_basis(d))
+    assert np.linalg.norm(e) == pytest.approx(np.arccos(u @ d), abs=1e-12)
+    back, _, _ = direction_error(T0, T1, T_BC, tangent_basis(-u))  # the path runs exactly against the measurement
+    assert np.linalg.norm(back) == pytest.approx(np.pi, abs=1e-9)  # the largest error, not none
+
+
 def test_the_factor_whitens_its_error_by_the_measured_covariance():
     d = np.array([0.0, 0.0, 1.0])
     cov = np.diag([0.02, 0.05]) ** 2
     f = direction_factor(X(0), X(1), d, cov, T_BC, huber_k=None)
     values = {X(0): gtsam.Pose3(), X(1): gtsam.Pose3(make_T(np.eye(3), [1.0, -1.0, 0.0]))}
-    np.testing.assert_allclose(whitened_error(f, values), [0.0 / 0.02, -1.0 / np.sqrt(2.0) / 0.05], atol=1e-12)
+    np.testing.assert_allclose(whitened_error(f, values), [0.0 / 0.02, -np.pi / 4 / 0.05], atol=1e-12)
     robust = direction_factor(X(0), X(1), d, cov, T_BC, huber_k=1.345)
     assert isinstance(robust.noiseModel(), gtsam.noiseModel.Robust)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_whitened_jacobians_match_central_differences(seed):
     rng = np.random.default_rng(seed)
     T0 = make_T(so3_exp(rng.normal(size=3)), rng.normal(size=3))
@@ -68,6 +84,7 @@ def test_whitened_jacobians_match_central_differences(seed):
     T_bc = make_T(so3_exp(rng.normal(size=3)), 0.1 * rng.normal(size=3))
     t, _, _ = camera_translation(T0, T1, T_bc)
     d = t / np.linalg.norm(t) + 0.1 * rng.normal(size=3)  # off the prediction: a non-zero error
+    d = -d if seed == 2 else t if seed == 3 else d  # nearly reversed; exactly on the prediction (the series)
     cov = np.array([[4e-4, 1e-4], [1e-4, 9e-4]])
     f = direction_factor(X(0), X(1), d, cov, T_bc, huber_k=None)
     assert_factor_jacobians(f, {X(0): gtsam.Pose3(T0), X(1): gtsam.Pose3(T1)})

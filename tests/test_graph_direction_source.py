@@ -116,8 +116,8 @@ def test_the_gate_distance_is_the_error_against_measurement_plus_prediction_cova
     cov = np.diag([0.1, 0.2]) ** 2
     m = DirectionMeasurement(d, cov, 50, 50, 5.0, None)
     d2, cos = direction_mahalanobis(m, T_pred, T_BC)
-    # basis of d = z: (y, -x); error (0, -1/sqrt 2)
-    assert d2 == pytest.approx(0.5 / 0.2**2, rel=1e-12) and cos == pytest.approx(1 / np.sqrt(2), rel=1e-12)
+    # basis of d = z: (y, -x); error (0, -pi/4): 45 deg towards x
+    assert d2 == pytest.approx((np.pi / 4) ** 2 / 0.2**2, rel=1e-12) and cos == pytest.approx(1 / np.sqrt(2), rel=1e-12)
     t = camera_translation(np.eye(4), T_pred, T_BC)[0]
     on = DirectionMeasurement(t / np.linalg.norm(t), cov, 50, 50, 5.0, None)
     assert direction_mahalanobis(on, T_pred, T_BC) == pytest.approx((0.0, 1.0), abs=1e-12)
