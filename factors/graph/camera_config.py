@@ -29,8 +29,9 @@ class DirectionFactorConfig:
     inlier_threshold_px: float = 1.2
     """2-point RANSAC inlier threshold on the epipolar distance, px. 0.5 (with ``min_inlier_fraction`` 0.5 or 0.7)
     cut the median direction error on paper-plus's benign training runs from 1.26 to 0.92-0.95 deg and p90 from
-    4.1 to 2.3-2.4 deg (``benchmarks/direction_noise.py``), but moved validation graph ATE on hh_library_5 from
-    0.201 to 0.284-0.375 m (hh_corridor_4: 0.084 -> 0.098 / 0.054 m): the default stays."""
+    4.1 to 2.3-2.4 deg (``benchmarks/direction_noise.py``), but in exploratory validation runs (the earlier chordal
+    error) moved graph ATE on hh_library_5 from 0.201 to 0.284-0.375 m (hh_corridor_4: 0.084 -> 0.098 / 0.054 m):
+    the default stays."""
     min_inliers: int = 25
     """Fewer 2-point RANSAC inliers: no measurement, the camera counts as lost."""
     min_inlier_fraction: float = 0.7
@@ -40,11 +41,12 @@ class DirectionFactorConfig:
     """A smaller median rotation-compensated flow of the inliers: the keyframe is held and the next graph keyframe
     measured against it (up to ``max_keyframe_s`` or a ``max_rotation_rad`` turn; then no measurement: the direction
     is unobservable without translation; not a loss)."""
-    sigma_scale: float = 4.0
-    """Multiplier on the direction's least-squares standard deviation (from the inliers' epipolar residuals): 4.0
+    sigma_scale: float = 4.4
+    """Multiplier on the direction's least-squares standard deviation (from the inliers' epipolar residuals): 4.4
     makes the mean NEES/2 one on paper-plus's benign training walks and robot runs (``benchmarks/direction_noise.py
-    SUITE --split train --condition benign``: 4.02; the fit of the median NEES to the chi-square median, 2.43, leaves
-    the tails far outside, and on validation graph ATE 2.3 lost to 4.66 on 5 of 6 sequences)."""
+    SUITE --split train --condition benign --set camera.direction.sigma_scale=1``: 4.38, median error 1.26 deg, p90
+    4.1 deg); fitting the median NEES to the chi-square median instead (2.42) leaves the tails far outside, and on
+    validation graph ATE 2.3 lost to 4.66 on 5 of 6 sequences (at a 1.23 px RANSAC threshold)."""
     min_sigma_rad: float = 0.005
     """Floor on each direction standard deviation, rad."""
     huber_k: float | None = 1.345
