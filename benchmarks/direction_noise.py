@@ -10,7 +10,8 @@ an estimate) and the IMU on the camera clock by the simulator's true offset. Pri
 measured, the share lost (too few agreeing tracks), the median and p90 angle error (deg), mean NEES / 2 (1 =
 consistent), the median NEES over the chi-square median (1 = a consistent core), the share above the 2-dof 95 %
 chi-square bound (0.05 = consistent); then, pooled, the ``camera.direction.sigma_scale`` that would make each of
-those consistent. Use train and validation sequences only.
+those consistent, scaling the whole covariance: the ``min_sigma_rad`` floor scales with it only once unclamped, so
+rerun at the fitted value to confirm it. Use train and validation sequences only.
 """
 from __future__ import annotations
 
