@@ -20,11 +20,12 @@ DEFAULT_SENSORS: dict[str, tuple[str, ...]] = {"handheld": ("imu", "thermal", "f
 paper-plus validation walks (hh_library_5, hh_corridor_4; the training smoke walk hh_firefighter_extra_2) and robot
 runs (rb_lab_train_9, rb_corridor_train_8, rb_office_train_6), graph ATE without and with the RGB directions
 (``hybrid-tio run --mode graph --sensors ...``, the shipped model, the direction defaults of this revision):
-hand-held 0.235 -> 0.204 m, 0.126 -> 0.102 m, and 0.286 -> 0.287 m in smoke (two directions pass the health checks
-there); robot 0.014 -> 0.025, 0.052 -> 0.060 and 0.011 -> 0.014 m, worse on all three, the wheels already holding the
+hand-held 0.235 -> 0.180 m, 0.126 -> 0.101 m, and 0.286 m unchanged in smoke (one direction passes the health checks
+there); robot 0.014 -> 0.035, 0.052 -> 0.059 and 0.011 -> 0.014 m, worse on all three, the wheels already holding the
 path to centimetres. So the RGB camera is on by default on foot and opt-in on wheels
 (``--sensors imu,thermal,wheel,rgb``). The hand-held figures move by 10-25 % with small front-end changes
-(hh_library_5: 0.201-0.266 m over RANSAC thresholds of 1.2-1.23 px and the error's form): two walks decide this."""
+(hh_library_5: 0.180-0.266 m over RANSAC thresholds of 1.2-1.23 px, the error's form and sigma_scale 4-5.2): two
+walks decide this."""
 
 
 @dataclass
