@@ -42,7 +42,7 @@ def robot_seq(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_default_is_every_fusable_sensor_and_declared_ones_are_checked(robot_seq: Path):
     seq = Sequence.open(robot_seq)
     assert available_sensors(seq) == ("imu", "thermal", "wheel", "rgb")
-    assert sensors_to_use(seq, None) == ("imu", "thermal", "wheel")  # RGB is opt-in on a robot
+    assert sensors_to_use(seq, None) == ("imu", "thermal", "wheel")  # RGB directions are opt-in
     assert sensors_to_use(seq, "imu,thermal,wheel,rgb") == ("imu", "thermal", "wheel", "rgb")
     assert sensors_to_use(seq, "wheel, imu") == ("imu", "wheel")
     assert sensors_to_use(seq, "rgb,imu") == ("imu", "rgb")

@@ -14,18 +14,14 @@ GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot", "rgb")
 relative poses), wheel odometry (robot), the foot IMU (hand-held) and the RGB camera's tracks while it tracks, as
 translation directions between camera keyframes or smart projection factors (``camera_source``, by
 ``camera.factors``; ``camera.camera: thermal`` takes the thermal tracks)."""
-DEFAULT_SENSORS: dict[str, tuple[str, ...]] = {"handheld": ("imu", "thermal", "foot", "rgb"),
-                                               "robot": ("imu", "thermal", "wheel")}
-"""Sensors fused per ``sequence.yaml`` platform when none are declared (those of these the sequence has), chosen on
-paper-plus validation walks (hh_library_5, hh_corridor_4; the training smoke walk hh_firefighter_extra_2) and robot
-runs (rb_lab_train_9, rb_corridor_train_8, rb_office_train_6), graph ATE without and with the RGB directions
-(``hybrid-tio run --mode graph --sensors ...``, the shipped model, the direction defaults of this revision):
-hand-held 0.235 -> 0.180 m, 0.126 -> 0.101 m, and 0.286 m unchanged in smoke (one direction passes the health checks
-there); robot 0.014 -> 0.035, 0.052 -> 0.059 and 0.011 -> 0.014 m, worse on all three, the wheels already holding the
-path to centimetres. So the RGB camera is on by default on foot and opt-in on wheels
-(``--sensors imu,thermal,wheel,rgb``). The hand-held figures move by 10-25 % with small front-end changes
-(hh_library_5: 0.180-0.266 m over RANSAC thresholds of 1.2-1.23 px, the error's form and sigma_scale 4-5.2): two
-walks decide this."""
+DEFAULT_SENSORS = ("imu", "thermal", "wheel", "foot")
+"""Sensors fused when none are declared (those of these the sequence has). The RGB directions are opt-in
+(``--sensors ...,rgb``): graph ATE without / with them (``hybrid-tio run --mode graph``, the shipped model, 8f6ea1b's
+direction defaults) on paper-plus validation hh_library_5 0.235 / 0.180 m and hh_corridor_4 0.126 / 0.101 m, but on
+training walks hh_office_1 0.382 / 0.246, hh_corridor_3 0.080 / 0.145 (81 % worse) and hh_apartment_1 0.081 /
+0.076 m, on the training smoke walk hh_firefighter_extra_2 0.286 both, and on the robots rb_lab_train_9 0.014 /
+0.035, rb_corridor_train_8 0.052 / 0.059, rb_office_train_6 0.011 / 0.014 m: not the 10 % gain with no walk 10 %
+worse that a default needs. They cost about 14 ms at the per-keyframe p95 (``benchmarks/bench_graph.py``)."""
 
 
 @dataclass
