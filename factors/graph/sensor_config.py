@@ -18,10 +18,12 @@ DEFAULT_SENSORS = ("imu", "thermal", "wheel", "foot")
 """Sensors fused when none are declared (those of these the sequence has). The RGB directions are opt-in
 (``--sensors ...,rgb``): graph ATE without / with them (``hybrid-tio run --mode graph``, the shipped model, 8f6ea1b's
 direction defaults) on paper-plus validation hh_library_5 0.235 / 0.180 m and hh_corridor_4 0.126 / 0.101 m, but on
-training walks hh_office_1 0.382 / 0.246, hh_corridor_3 0.080 / 0.145 (81 % worse) and hh_apartment_1 0.081 /
-0.076 m, on the training smoke walk hh_firefighter_extra_2 0.286 both, and on the robots rb_lab_train_9 0.014 /
-0.035, rb_corridor_train_8 0.052 / 0.059, rb_office_train_6 0.011 / 0.014 m: not the 10 % gain with no walk 10 %
-worse that a default needs. They cost about 14 ms at the per-keyframe p95 (``benchmarks/bench_graph.py``)."""
+training walks hh_office_1 0.382 / 0.246, hh_corridor_3 0.080 / 0.145 (81 % worse), hh_apartment_1 0.081 /
+0.076, hh_storage_1 0.217 / 0.112 and the misaligned hh_library_4 0.374 / 0.253, hh_office_2 0.148 / 0.099,
+hh_library_extra_1 0.318 / 0.330 m (geometric mean of the nine hand-held ratios 0.82), on the training smoke walk
+hh_firefighter_extra_2 0.286 both, and on the robots rb_lab_train_9 0.014 / 0.035, rb_corridor_train_8 0.052 /
+0.059, rb_office_train_6 0.011 / 0.014 m: a gain on most walks, but not the rule a default needs (a 10 % gain with
+no walk 10 % worse). They cost about 14 ms at the per-keyframe p95 (``benchmarks/bench_graph.py``)."""
 
 
 @dataclass
