@@ -26,7 +26,7 @@ from hybrid_tio.core.events import EventType, RunEvent, event
 from hybrid_tio.core.sensors import CameraSensor
 from hybrid_tio.core.sequence import ImageStream, ImuData
 from hybrid_tio.factors.baseline_config import FrontendConfig
-from hybrid_tio.factors.direction_factor import camera_translation, direction_error, direction_factor, tangent_basis
+from hybrid_tio.factors.direction_factor import direction_error, direction_factor, tangent_basis
 from hybrid_tio.factors.direction_frontend import DirectionMeasurement, KeyframeDirections
 from hybrid_tio.factors.graph.camera_config import CameraFactorConfig
 from hybrid_tio.factors.graph.sources import prediction_covariance
@@ -51,12 +51,11 @@ def direction_mahalanobis(m: DirectionMeasurement, T_pred: np.ndarray, T_body_ca
                           pred_cov: np.ndarray | None = None) -> tuple[float, float]:
     """Squared Mahalanobis distance of measurement ``m`` at the predicted body relative pose ``T_pred`` (T_0_1),
     against ``m.cov`` plus the prediction's covariance ``pred_cov`` (6x6, right tangent at ``T_pred``, GTSAM order)
-    mapped through the direction's Jacobian; and ``u . d``, the cosine between prediction and measurement."""
+    mapped through the direction's Jacobian; and ``u . d``, the cosine between prediction and measurement (the
+    error's norm is their angle)."""
     e, _, J = direction_error(np.eye(4), T_pred, T_body_cam, tangent_basis(m.d))
     S = m.cov + (J @ pred_cov @ J.T if pred_cov is not None else 0.0)
-    t = camera_translation(np.eye(4), T_pred, T_body_cam)[0]
-    cos = float(m.d @ t / max(np.linalg.norm(t), 1e-12))
-    return float(e @ np.linalg.solve(S, e)), cos
+    return float(e @ np.linalg.solve(S, e)), float(np.cos(np.linalg.norm(e)))
 
 
 class DirectionSource:
