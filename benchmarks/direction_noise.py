@@ -37,13 +37,14 @@ CHI2_2DOF_95 = 5.991
 CHI2_2DOF_50 = 1.386
 
 
-def _true_gyro_bias(seq: Sequence) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps ns, (N,3) gyro bias) from the simulator's ``truth/imu_bias.csv``, or a zero bias."""
+def _true_gyro_bias(seq: Sequence, offset_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(camera-clock stamps ns, (N,3) gyro bias) from the simulator's ``truth/imu_bias.csv`` (stamped in recorded
+    IMU time, ``offset_s`` ahead of the camera clock), or a zero bias."""
     path = seq.root / "truth" / "imu_bias.csv"
     if not path.is_file():
         return np.array([0], np.int64), np.zeros((1, 3))
     a = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
-    return a[:, 0].astype(np.int64), a[:, 1:4]
+    return a[:, 0].astype(np.int64) - int(round(offset_s * NS_PER_S)), a[:, 1:4]
 
 
 def pair_errors(seq: Sequence, params: dict[str, str]) -> dict[str, np.ndarray]:
@@ -52,7 +53,7 @@ def pair_errors(seq: Sequence, params: dict[str, str]) -> dict[str, np.ndarray]:
     stream, cam = getattr(seq, cfg.camera), getattr(seq.sensors, cfg.camera)
     offset = float((seq.truth or {}).get("time_offset_imu_s", 0.0))
     imu, gt = shift_imu(seq.imu, offset), seq.groundtruth_or_raise()
-    bias_ns, bias = _true_gyro_bias(seq)
+    bias_ns, bias = _true_gyro_bias(seq, offset)
     directions = KeyframeDirections(cam.K, FrontendConfig(), cfg.direction, cam.rate_hz)
     lo = max(int(gt.stamps_s[0] * NS_PER_S), int(imu.stamps_ns[0]))
     hi = min(int(gt.stamps_s[-1] * NS_PER_S), int(imu.stamps_ns[-1]))
