@@ -4,12 +4,19 @@ Only keyframes are tracked (:class:`KeyframeTracker`, driven by :class:`Keyframe
 keyframe's features go straight into the new frame, each KLT started where the rotation alone would move it
 (``x1 ~ K R_c0_c1^T K^-1 x0``, exact for distant points), so that the search covers only the translation's
 parallax. :func:`measure_direction` then runs the 2-point RANSAC of ``factors/vio_frontend.py``
-(``x0 ~ R_c0_c1 x1 + t``), refines ``t / |t|`` on the inliers (the smallest eigenvector of ``sum w^2 n n^T``,
-``n = x0 x R x1`` the epipolar plane normals, ``w`` one over each residual's Sampson denominator, so that every
-residual has the pixel noise's scale: unweighted, the rays far from the direction dominate both signal and noise and
-the covariance came out 3-4x too small in variance), picks its sign so that the inliers lie in front of both
-cameras, and gives its covariance from the weighted residuals (2x2, in ``direction_factor.tangent_basis``'s
-coordinates).
+(``x0 ~ R_c0_c1 x1 + t``) and refines ``d = t / |t|`` on the inliers by minimising the Sampson error
+``sum (n . d)^2 / s(d)^2`` (``n = x0 x R x1`` the epipolar plane normals, ``s`` the residual's Sampson denominator,
+so that every residual has the pixel noise's scale) with Gauss-Newton on the sphere, the denominators' dependence on
+``d`` included. It starts from Sampson's reweighting (the smallest eigenvector of ``sum w^2 n n^T``, ``w = 1 / s``
+held fixed per pass), which is biased towards the tracks: with the tracks in one half of a 128x96 image and 0.4 px of
+noise on a 0.15 m forward baseline, its elevation is 2.0-2.4 deg off the truth (the median of 300 draws) against
+0.05-0.07 deg for the minimum. On the simulated robots, whose near floor fills the lower half, that bias was a
+steady +0.8 to +1.0 deg (median elevation error, true gyro bias); on rb_lab_train_9 the minimum with its inliers
+chosen again brings it from +0.96 to +0.72 deg, the rest coming from the floor's tracks themselves (17 % of them
+beyond 1.2 px of the true epipolar line, against 4-10 % elsewhere). Unweighted, the rays far from the direction
+dominate both signal and noise and the covariance came out 3-4x too small in variance. The sign is chosen so that the
+inliers lie in front of both cameras, and the covariance follows from the residuals and their Jacobian (2x2, in
+``direction_factor.tangent_basis``'s coordinates).
 
 Pixels: OpenCV (x right, y down); rays and directions in the camera frame of the earlier keyframe ``c0``.
 """
@@ -27,13 +34,19 @@ from hybrid_tio.factors.graph.camera_config import DirectionFactorConfig
 from hybrid_tio.factors.vio_frontend import (
     bearings,
     detect_corners,
+    epipolar_px,
     epipolar_terms,
     ransac_known_rotation,
     track_forward_backward,
 )
 
 SAMPSON_PASSES = 2
-"""Re-weightings of the direction's least squares by each residual's Sampson denominator (its noise's scale)."""
+"""Re-weightings of the direction's least squares by each residual's Sampson denominator: the starting point."""
+INLIER_ROUNDS = 2
+"""Times the inliers are chosen again, at the RANSAC threshold, around the Sampson minimum: the RANSAC's own
+refinement (the algebraic least squares) is biased towards the tracks too, and the threshold keeps that bias."""
+GAUSS_NEWTON_STEPS = 10
+"""Most Gauss-Newton steps of the Sampson-error minimum (it stops earlier once a step is below 1e-12 rad)."""
 
 
 @dataclass(frozen=True)
@@ -172,27 +185,64 @@ def measure_direction(pair: KeyframePair, K: np.ndarray, R_c0_c1: np.ndarray, fr
         return DirectionMeasurement(None, None, n, 0, 0.0, "few_inliers")
     f = 0.5 * (K[0, 0] + K[1, 1])
     inl = ransac_known_rotation(pair.p0, pair.p1, K, R_c0_c1, cfg.inlier_threshold_px, frontend.ransac_iterations)
-    x0 = bearings(pair.p0[inl], K)
-    x1r = bearings(pair.p1[inl], K) @ R_c0_c1.T
-    m = len(x0)
-    proj = x1r[:, :2] / x1r[:, 2:3]
-    parallax = float(np.median(np.linalg.norm(x0[:, :2] - proj, axis=1)) * f) if m else 0.0
-    problem = ("few_inliers" if m < cfg.min_inliers else "low_inlier_fraction" if m < cfg.min_inlier_fraction * n
-               else "no_parallax" if parallax < cfg.min_parallax_px else None)
-    if problem is not None:
-        return DirectionMeasurement(None, None, n, m, parallax, problem)
-    normals = np.cross(x0, x1r)
-    w = np.ones(m)
-    for _ in range(1 + SAMPSON_PASSES):
-        d = np.linalg.eigh((normals * w[:, None]).T @ (normals * w[:, None]))[1][:, 0]
-        w = 1.0 / np.maximum(epipolar_terms(x0, x1r, d)[1], 1e-12)
+    X0, X1r = bearings(pair.p0, K), bearings(pair.p1, K) @ R_c0_c1.T
+    for _ in range(1 + INLIER_ROUNDS):
+        x0, x1r = X0[inl], X1r[inl]
+        m = len(x0)
+        proj = x1r[:, :2] / x1r[:, 2:3]
+        parallax = float(np.median(np.linalg.norm(x0[:, :2] - proj, axis=1)) * f) if m else 0.0
+        problem = ("few_inliers" if m < cfg.min_inliers else "low_inlier_fraction" if m < cfg.min_inlier_fraction * n
+                   else "no_parallax" if parallax < cfg.min_parallax_px else None)
+        if problem is not None:
+            return DirectionMeasurement(None, None, n, m, parallax, problem)
+        normals = np.cross(x0, x1r)
+        w = np.ones(m)
+        for _ in range(1 + SAMPSON_PASSES):
+            d = np.linalg.eigh((normals * w[:, None]).T @ (normals * w[:, None]))[1][:, 0]
+            w = 1.0 / np.maximum(epipolar_terms(x0, x1r, d)[1], 1e-12)
+        d, r, G = sampson_minimum(x0, x1r, normals, d)
+        again = epipolar_px(X0, X1r, d, f) < cfg.inlier_threshold_px
+        if np.array_equal(again, inl):
+            break
+        inl = again
     if np.count_nonzero(_in_front(x0, x1r, d)) < np.count_nonzero(_in_front(x0, x1r, -d)):
-        d = -d
-    weighted = normals * w[:, None]
-    B = tangent_basis(d)
-    G = weighted @ B  # Sampson residual n . (d + B delta) / den = n . d / den + G delta
-    s2 = float(np.sum((weighted @ d) ** 2)) / max(m - 2, 1)
+        d, G = -d, -G @ np.diag([1.0, -1.0])  # tangent_basis(-d) = tangent_basis(d) diag(-1, 1), and r flips sign
+    s2 = float(np.sum(r**2)) / max(m - 2, 1)
     cov = s2 * np.linalg.inv(G.T @ G) * cfg.sigma_scale**2
     w, V = np.linalg.eigh(0.5 * (cov + cov.T))
     cov = (V * np.maximum(w, cfg.min_sigma_rad**2)) @ V.T
     return DirectionMeasurement(d, cov, n, m, parallax, None)
+
+
+def _sampson_rows(x0: np.ndarray, x1r: np.ndarray) -> np.ndarray:
+    """(N,4,3): the four epipolar line components of the Sampson denominator as linear maps of the direction ``d``
+    (``l1 = d x x1r``'s first two and ``l0 = x0 x d``'s first two, ``epipolar_terms``'s ``l1x, l1y, l0x, l0y``)."""
+    z = np.zeros(len(x0))
+    return np.stack([np.c_[z, x1r[:, 2], -x1r[:, 1]], np.c_[-x1r[:, 2], z, x1r[:, 0]],
+                     np.c_[z, -x0[:, 2], x0[:, 1]], np.c_[x0[:, 2], z, -x0[:, 0]]], axis=1)
+
+
+def sampson_minimum(x0: np.ndarray, x1r: np.ndarray, normals: np.ndarray,
+                    d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gauss-Newton from ``d`` on the unit sphere for the direction minimising the Sampson residuals
+    ``r_i = (n_i . d) / s_i(d)`` of rays ``x0``, rotated rays ``x1r`` and their plane normals ``n = x0 x x1r``
+    ((N,3) each). Returns ``(d, r, G)``: the unit direction, its residuals (N,) and their Jacobian (N,2) with
+    respect to ``tangent_basis(d)``'s coordinates (the denominators' dependence on ``d`` included)."""
+    C = _sampson_rows(x0, x1r)
+    d = np.asarray(d, np.float64) / np.linalg.norm(d)
+    for step in range(GAUSS_NEWTON_STEPS + 1):
+        B = tangent_basis(d)
+        a = normals @ d
+        lines = C @ d  # (N,4)
+        s = np.maximum(np.sqrt(np.sum(lines**2, axis=1)), 1e-12)
+        r = a / s
+        dr = normals / s[:, None] - (a / s**3)[:, None] * np.einsum("nk,nkj->nj", lines, C)
+        G = dr @ B
+        if step == GAUSS_NEWTON_STEPS:
+            break
+        delta = np.linalg.lstsq(G, -r, rcond=None)[0]
+        if float(np.linalg.norm(delta)) < 1e-12:
+            break
+        d = d + B @ delta
+        d /= np.linalg.norm(d)
+    return d, r, G

@@ -9,9 +9,15 @@ import pytest
 from hybrid_tio.core.conventions import so3_exp
 from hybrid_tio.factors.baseline_config import FrontendConfig
 from hybrid_tio.factors.direction_factor import tangent_basis
-from hybrid_tio.factors.direction_frontend import KeyframeDirections, KeyframePair, KeyframeTracker, measure_direction
+from hybrid_tio.factors.direction_frontend import (
+    KeyframeDirections,
+    KeyframePair,
+    KeyframeTracker,
+    measure_direction,
+    sampson_minimum,
+)
 from hybrid_tio.factors.graph.camera_config import DirectionFactorConfig
-from hybrid_tio.factors.vio_frontend import apply_homography
+from hybrid_tio.factors.vio_frontend import apply_homography, bearings, epipolar_terms
 
 K = np.array([[120.0, 0.0, 63.5], [0.0, 120.0, 47.5], [0.0, 0.0, 1.0]])
 
@@ -58,6 +64,50 @@ def test_the_covariance_follows_the_pixel_noise_and_covers_the_error():
     assert np.sqrt(np.trace(louder.cov)) > 2.0 * np.median(sig)  # three times the noise
     scaled = measure_direction(pair, K, R, FrontendConfig(), DirectionFactorConfig(min_sigma_rad=1e-6, sigma_scale=3))
     np.testing.assert_allclose(scaled.cov, 9.0 * louder.cov, rtol=1e-9)
+
+
+def _one_sided_pair(upper: bool, seed: int, noise_px: float) -> tuple[KeyframePair, np.ndarray]:
+    """Tracks in one half of the image only (rows above or below the principal point, 1.5-10 m deep), the camera
+    moving 0.15 m forward and slightly down: the geometry of a robot whose near floor fills the lower half."""
+    rng = np.random.default_rng(seed)
+    n = 120
+    v = rng.uniform(0, 47.5, n) if upper else rng.uniform(47.5, 95, n)
+    uv, Z = np.c_[rng.uniform(0, 127, n), v], rng.uniform(1.5, 10, n)
+    P0 = np.c_[(uv - K[:2, 2]) / K[0, 0] * Z[:, None], Z]
+    t = np.array([0.0, 0.01, 1.0]) / np.linalg.norm([0.0, 0.01, 1.0]) * 0.15
+    p0, p1 = _project(P0), _project(P0 - t)
+    return KeyframePair(p0 + rng.normal(0, noise_px, p0.shape), p1 + rng.normal(0, noise_px, p1.shape)), t
+
+
+@pytest.mark.parametrize("upper", [True, False])
+def test_tracks_in_one_half_of_the_image_do_not_pull_the_direction_towards_them(upper):
+    # Sampson's reweighting alone (the starting point) is 2.0-2.4 deg off in elevation here, towards the tracks
+    elevation = []
+    for seed in range(60):
+        pair, t = _one_sided_pair(upper, seed, noise_px=0.4)
+        m = measure_direction(pair, K, np.eye(3), FrontendConfig(), DirectionFactorConfig())
+        assert m.problem is None
+        elevation.append(np.degrees(np.arcsin(m.d[1]) - np.arcsin(t[1] / np.linalg.norm(t))))
+    assert abs(np.median(elevation)) < 0.4
+
+
+def test_the_sampson_minimum_has_zero_gradient_and_its_jacobian_matches_differences():
+    pair, _ = _pair(so3_exp([0.0, 0.1, 0.0]), np.array([0.1, -0.05, 0.3]), noise_px=0.5)
+    R = so3_exp([0.0, 0.1, 0.0])
+    x0, x1r = bearings(pair.p0, K), bearings(pair.p1, K) @ R.T
+    normals = np.cross(x0, x1r)
+
+    def residuals(d: np.ndarray) -> np.ndarray:
+        return (normals @ d) / epipolar_terms(x0, x1r, d)[1]
+
+    d, r, G = sampson_minimum(x0, x1r, normals, np.array([0.2, 0.1, 1.0]))
+    assert np.linalg.norm(d) == pytest.approx(1.0)
+    np.testing.assert_allclose(r, residuals(d), rtol=1e-12)
+    B, eps = tangent_basis(d), 1e-6
+    numeric = np.stack([(residuals((d + eps * b) / np.linalg.norm(d + eps * b))
+                         - residuals((d - eps * b) / np.linalg.norm(d - eps * b))) / (2 * eps) for b in B.T], axis=1)
+    np.testing.assert_allclose(G, numeric, atol=1e-7 * np.abs(G).max())
+    assert np.linalg.norm(G.T @ r) < 1e-9 * np.linalg.norm(G) * np.linalg.norm(r)  # a minimum of sum r^2
 
 
 def test_outliers_are_left_out_and_too_many_mark_the_pair_lost():

@@ -41,13 +41,13 @@ class DirectionFactorConfig:
     """A smaller median rotation-compensated flow of the inliers: the keyframe is held and the next graph keyframe
     measured against it (up to ``max_keyframe_s`` or a ``max_rotation_rad`` turn; then no measurement: the direction
     is unobservable without translation; not a loss)."""
-    sigma_scale: float = 5.2
-    """Multiplier on the direction's least-squares standard deviation (from the inliers' epipolar residuals): at 5.2
-    the mean NEES/2 is 1.01 and 5.5 % of the NEES lie beyond the 2-dof 95 % bound on paper-plus's benign training
-    walks and robot runs (``benchmarks/direction_noise.py SUITE --split train --condition benign``; median error
-    1.26 deg, p90 4.1 deg). The errors are heavy-tailed: the median NEES is then 0.23 of the chi-square median, and
-    fitting that instead (2.5) leaves the tails far outside; on validation graph ATE 2.3 lost to 4.66 on 5 of 6
-    sequences (exploratory runs at a 1.23 px RANSAC threshold)."""
+    sigma_scale: float = 5.4
+    """Multiplier on the direction's least-squares standard deviation (from the inliers' Sampson residuals): the fit
+    for a mean NEES/2 of 1 on paper-plus's benign training walks and robot runs (``benchmarks/direction_noise.py SUITE
+    --split train --condition benign`` at 5.2 gave 2442 pairs, median error 1.18 deg, p90 4.0 deg, mean NEES/2 1.08,
+    fit 5.41). The errors are heavy-tailed: the median NEES is then 0.19 of the chi-square median. Fitting the core
+    instead (2.5) moved graph ATE with RGB on the train and validation walks by -28 % to +41 % against 5.4
+    (hh_corridor_3 0.115 -> 0.083 m, hh_library_5 0.215 -> 0.303 m): no better."""
     min_sigma_rad: float = 0.005
     """Floor on each direction standard deviation, rad."""
     huber_k: float | None = 1.345
