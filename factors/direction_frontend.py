@@ -45,8 +45,10 @@ SAMPSON_PASSES = 2
 INLIER_ROUNDS = 2
 """Times the inliers are chosen again, at the RANSAC threshold, around the Sampson minimum: the RANSAC's own
 refinement (the algebraic least squares) is biased towards the tracks too, and the threshold keeps that bias."""
-GAUSS_NEWTON_STEPS = 10
+GAUSS_NEWTON_STEPS = 15
 """Most Gauss-Newton steps of the Sampson-error minimum (it stops earlier once a step is below 1e-12 rad)."""
+BACKTRACKS = 5
+"""Halvings of a Gauss-Newton step that would raise the loss before the minimisation stops where it is."""
 
 
 @dataclass(frozen=True)
@@ -200,17 +202,17 @@ def measure_direction(pair: KeyframePair, K: np.ndarray, R_c0_c1: np.ndarray, fr
         for _ in range(1 + SAMPSON_PASSES):
             d = np.linalg.eigh((normals * w[:, None]).T @ (normals * w[:, None]))[1][:, 0]
             w = 1.0 / np.maximum(epipolar_terms(x0, x1r, d)[1], 1e-12)
-        d, r, G = sampson_minimum(x0, x1r, normals, d)
+        d, r, G, w = sampson_minimum(x0, x1r, normals, d, None if cfg.cauchy_px is None else cfg.cauchy_px / f)
         again = epipolar_px(X0, X1r, d, f) < cfg.inlier_threshold_px
         if np.array_equal(again, inl):
             break
         inl = again
     if np.count_nonzero(_in_front(x0, x1r, d)) < np.count_nonzero(_in_front(x0, x1r, -d)):
         d, G = -d, -G @ np.diag([1.0, -1.0])  # tangent_basis(-d) = tangent_basis(d) diag(-1, 1), and r flips sign
-    s2 = float(np.sum(r**2)) / max(m - 2, 1)
-    cov = s2 * np.linalg.inv(G.T @ G) * cfg.sigma_scale**2
-    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
-    cov = (V * np.maximum(w, cfg.min_sigma_rad**2)) @ V.T
+    s2 = float(np.sum(w * r**2)) / max(float(np.sum(w)) - 2.0, 1.0)
+    cov = s2 * np.linalg.inv(G.T @ (G * w[:, None])) * cfg.sigma_scale**2
+    ev, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    cov = (V * np.maximum(ev, cfg.min_sigma_rad**2)) @ V.T
     return DirectionMeasurement(d, cov, n, m, parallax, None)
 
 
@@ -222,27 +224,44 @@ def _sampson_rows(x0: np.ndarray, x1r: np.ndarray) -> np.ndarray:
                      np.c_[z, -x0[:, 2], x0[:, 1]], np.c_[x0[:, 2], z, -x0[:, 0]]], axis=1)
 
 
-def sampson_minimum(x0: np.ndarray, x1r: np.ndarray, normals: np.ndarray,
-                    d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _sampson_residuals(C: np.ndarray, normals: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sampson residuals ``(n . d) / s(d)`` (N,) at the unit direction ``d`` and their Jacobian (N,3) in ``d``."""
+    a = normals @ d
+    lines = C @ d  # (N,4)
+    s = np.maximum(np.sqrt(np.sum(lines**2, axis=1)), 1e-12)
+    return a / s, normals / s[:, None] - (a / s**3)[:, None] * np.einsum("nk,nkj->nj", lines, C)
+
+
+def sampson_minimum(x0: np.ndarray, x1r: np.ndarray, normals: np.ndarray, d: np.ndarray,
+                    cauchy: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Gauss-Newton from ``d`` on the unit sphere for the direction minimising the Sampson residuals
     ``r_i = (n_i . d) / s_i(d)`` of rays ``x0``, rotated rays ``x1r`` and their plane normals ``n = x0 x x1r``
-    ((N,3) each). Returns ``(d, r, G)``: the unit direction, its residuals (N,) and their Jacobian (N,2) with
-    respect to ``tangent_basis(d)``'s coordinates (the denominators' dependence on ``d`` included)."""
+    ((N,3) each): their sum of squares, or with ``cauchy`` (a width in normalised image units, px / focal length) the
+    Cauchy loss ``sum log(1 + (r / c)^2)`` by iteratively reweighted steps. A step that does not lower the loss is
+    halved (up to ``BACKTRACKS`` times), so the loss never rises from the start. Returns ``(d, r, G, w)``: the unit
+    direction, its residuals (N,), their Jacobian (N,2) with respect to ``tangent_basis(d)``'s coordinates (the
+    denominators' dependence on ``d`` included) and the final weights (N,; ones without ``cauchy``)."""
+
+    def loss(r: np.ndarray) -> float:
+        return float(np.sum(r**2) if cauchy is None else np.sum(np.log1p((r / cauchy) ** 2)))
+
     C = _sampson_rows(x0, x1r)
     d = np.asarray(d, np.float64) / np.linalg.norm(d)
-    for step in range(GAUSS_NEWTON_STEPS + 1):
+    r, J = _sampson_residuals(C, normals, d)
+    for _ in range(GAUSS_NEWTON_STEPS):
         B = tangent_basis(d)
-        a = normals @ d
-        lines = C @ d  # (N,4)
-        s = np.maximum(np.sqrt(np.sum(lines**2, axis=1)), 1e-12)
-        r = a / s
-        dr = normals / s[:, None] - (a / s**3)[:, None] * np.einsum("nk,nkj->nj", lines, C)
-        G = dr @ B
-        if step == GAUSS_NEWTON_STEPS:
-            break
-        delta = np.linalg.lstsq(G, -r, rcond=None)[0]
+        sw = np.ones_like(r) if cauchy is None else 1.0 / np.sqrt(1.0 + (r / cauchy) ** 2)
+        delta = np.linalg.lstsq((J @ B) * sw[:, None], -r * sw, rcond=None)[0]
         if float(np.linalg.norm(delta)) < 1e-12:
             break
-        d = d + B @ delta
-        d /= np.linalg.norm(d)
-    return d, r, G
+        for _ in range(BACKTRACKS + 1):
+            trial = (d + B @ delta) / np.linalg.norm(d + B @ delta)
+            r_trial, J_trial = _sampson_residuals(C, normals, trial)
+            if loss(r_trial) <= loss(r):
+                break
+            delta = 0.5 * delta
+        else:
+            break
+        d, r, J = trial, r_trial, J_trial
+    w = np.ones_like(r) if cauchy is None else 1.0 / (1.0 + (r / cauchy) ** 2)
+    return d, r, J @ tangent_basis(d), w

@@ -406,8 +406,9 @@ class GraphConfig:
     """Camera tracks while the tracker is healthy, as translation directions or smart projection factors (sensor
     ``rgb``)."""
     sensors: str | None = None
-    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot,rgb`` (``run --sensors``); None: every one
-    of ``imu,thermal,wheel,foot`` the sequence has (RGB directions are opt-in; ``factors.graph.sensor_config``).
+    """Comma-separated sensors to fuse, from ``imu,thermal,wheel,foot,rgb`` (``run --sensors``); None: the ones
+    the sequence has of ``factors.graph.sensor_config.DEFAULT_SENSORS`` for its platform (hand-held
+    ``imu,thermal,foot,rgb``, robot ``imu,thermal,wheel``).
     A declared sensor the sequence lacks is a ``DataError``."""
     wheel: WheelFactorConfig = field(default_factory=WheelFactorConfig)
     """Wheel odometry factors (robot)."""

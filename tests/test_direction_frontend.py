@@ -100,7 +100,8 @@ def test_the_sampson_minimum_has_zero_gradient_and_its_jacobian_matches_differen
     def residuals(d: np.ndarray) -> np.ndarray:
         return (normals @ d) / epipolar_terms(x0, x1r, d)[1]
 
-    d, r, G = sampson_minimum(x0, x1r, normals, np.array([0.2, 0.1, 1.0]))
+    d, r, G, w = sampson_minimum(x0, x1r, normals, np.array([0.2, 0.1, 1.0]))
+    assert np.all(w == 1.0)
     assert np.linalg.norm(d) == pytest.approx(1.0)
     np.testing.assert_allclose(r, residuals(d), rtol=1e-12)
     B, eps = tangent_basis(d), 1e-6
@@ -108,6 +109,27 @@ def test_the_sampson_minimum_has_zero_gradient_and_its_jacobian_matches_differen
                          - residuals((d - eps * b) / np.linalg.norm(d - eps * b))) / (2 * eps) for b in B.T], axis=1)
     np.testing.assert_allclose(G, numeric, atol=1e-7 * np.abs(G).max())
     assert np.linalg.norm(G.T @ r) < 1e-9 * np.linalg.norm(G) * np.linalg.norm(r)  # a minimum of sum r^2
+
+
+def test_a_cauchy_loss_discounts_biased_tracks_inside_the_ransac_threshold():
+    R, t = so3_exp([0.0, 0.05, 0.0]), np.array([0.0, 0.0, 0.3])
+    pair, _ = _pair(R, t, n=100, seed=4, noise_px=0.02)
+    radial = pair.p0 - K[:2, 2]
+    across = np.c_[-radial[:, 1], radial[:, 0]] / np.linalg.norm(radial, axis=1, keepdims=True)
+    p1 = pair.p1.copy()
+    p1[:20] += 0.9 * across[:20]  # a fifth of the tracks 0.9 px off their epipolar lines, all one way round
+    biased = KeyframePair(pair.p0, p1)
+    plain = measure_direction(biased, K, R, FrontendConfig(), DirectionFactorConfig())
+    robust = measure_direction(biased, K, R, FrontendConfig(), DirectionFactorConfig(cauchy_px=0.3))
+    assert plain.inliers == robust.inliers == 100  # all inside the 1.2 px threshold
+
+    def angle(m):
+        return np.degrees(np.arccos(np.clip(m.d @ t / np.linalg.norm(t), -1.0, 1.0)))
+
+    assert angle(robust) < 0.5 * angle(plain)
+    wide = measure_direction(biased, K, R, FrontendConfig(), DirectionFactorConfig(cauchy_px=1e6))
+    np.testing.assert_allclose(wide.d, plain.d, atol=1e-9)  # a very wide loss is least squares
+    np.testing.assert_allclose(wide.cov, plain.cov, rtol=1e-6)
 
 
 def test_outliers_are_left_out_and_too_many_mark_the_pair_lost():

@@ -42,7 +42,7 @@ def robot_seq(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_default_is_every_fusable_sensor_and_declared_ones_are_checked(robot_seq: Path):
     seq = Sequence.open(robot_seq)
     assert available_sensors(seq) == ("imu", "thermal", "wheel", "rgb")
-    assert sensors_to_use(seq, None) == ("imu", "thermal", "wheel")  # RGB directions are opt-in
+    assert sensors_to_use(seq, None) == ("imu", "thermal", "wheel")  # RGB is opt-in on a robot
     assert sensors_to_use(seq, "imu,thermal,wheel,rgb") == ("imu", "thermal", "wheel", "rgb")
     assert sensors_to_use(seq, "wheel, imu") == ("imu", "wheel")
     assert sensors_to_use(seq, "rgb,imu") == ("imu", "rgb")
@@ -54,6 +54,13 @@ def test_default_is_every_fusable_sensor_and_declared_ones_are_checked(robot_seq
         sensors_to_use(seq, "imu,lidar")
     with pytest.raises(ConfigError, match="twice"):
         sensors_to_use(seq, "imu,imu")
+
+
+def test_rgb_is_a_default_on_foot(tmp_path: Path):
+    root = write_moving_sequence(tmp_path / "walk", seconds=3.0, speed=SPEED, yaw_rate=YAW_RATE)
+    seq = Sequence.open(root)
+    assert seq.platform == "handheld" and available_sensors(seq) == ("imu", "thermal", "rgb")
+    assert sensors_to_use(seq, None) == ("imu", "thermal", "rgb")  # no foot IMU here; the RGB directions are on
 
 
 def test_wheel_factors_carry_the_speed_the_imu_alone_cannot(robot_seq: Path, tmp_path: Path):

@@ -42,16 +42,26 @@ class DirectionFactorConfig:
     measured against it (up to ``max_keyframe_s`` or a ``max_rotation_rad`` turn; then no measurement: the direction
     is unobservable without translation; not a loss)."""
     sigma_scale: float = 5.4
-    """Multiplier on the direction's least-squares standard deviation (from the inliers' Sampson residuals): the fit
-    for a mean NEES/2 of 1 on paper-plus's benign training walks and robot runs (``benchmarks/direction_noise.py SUITE
-    --split train --condition benign`` at 5.2 gave 2442 pairs, median error 1.18 deg, p90 4.0 deg, mean NEES/2 1.08,
-    fit 5.41). The errors are heavy-tailed: the median NEES is then 0.19 of the chi-square median. Fitting the core
-    instead (2.5) moved graph ATE with RGB on the train and validation walks by -28 % to +41 % against 5.4
-    (hh_corridor_3 0.115 -> 0.083 m, hh_library_5 0.215 -> 0.303 m): no better."""
+    """Multiplier on the direction's least-squares standard deviation (from the inliers' Sampson residuals), fitted on
+    paper-plus's benign training walks and robot runs (``benchmarks/direction_noise.py SUITE --split train
+    --condition benign``): at 5.4, 2442 pairs, median error 1.18 deg, p90 4.05 deg, 5.0 % of the NEES beyond the 2-dof
+    95 % bound (that share's fit: 5.31). The errors are heavy-tailed: the median NEES is 0.18 of the chi-square median
+    (its fit: 2.26), and the mean NEES/2 is 1.20, carried by a few pairs (its fit, 5.91, moved by 0.5 between two
+    revisions that changed single pairs). Fitting the core (2.5) moved graph ATE with RGB on the train and validation
+    walks by -28 % to +41 % against 5.4 (hh_corridor_3 0.115 -> 0.083 m, hh_library_5 0.215 -> 0.303 m, at
+    ``huber_k`` 1.345): no better; the tails are left to ``huber_k``."""
+    cauchy_px: float | None = None
+    """Width of a Cauchy loss on the inliers' Sampson residuals in the direction's refinement, px; None: least
+    squares. At 0.5 the directions are more accurate per pair (the benign training runs above: median 0.98 deg, p90
+    3.19 deg; 0.3: 0.95 / 2.95 deg), but the graph is not: with RGB on the hand-held train and validation walks the
+    geometric mean of the ATE ratios to the graph without RGB was 0.81 against 0.74 (``huber_k`` 1.345)."""
     min_sigma_rad: float = 0.005
     """Floor on each direction standard deviation, rad."""
-    huber_k: float | None = 1.345
-    """Huber kernel width on the whitened error; None: Gaussian."""
+    huber_k: float | None = 0.5
+    """Huber kernel width on the whitened error; None: Gaussian. With the heavy tails above, 0.5 against 1.345 took
+    the hand-held training and validation walks' geometric-mean ATE ratio (with / without RGB) from 0.74 to 0.78 but
+    the worst walk from +44 % (hh_corridor_3, 0.080 -> 0.115 m) to +6 % (0.085 m), and the robots' from 1.20 to 1.03
+    (the dark rb_lab_train_9 0.026 -> 0.018 m, against 0.014 m without RGB)."""
     chi2_gate: float | None = 13.8
     """A measurement whose squared Mahalanobis distance to the predicted direction (measurement plus prediction
     covariance, 2 dof) exceeds this is rejected (13.8: 0.1 % for a true one); None: no gate."""
@@ -65,6 +75,7 @@ class DirectionFactorConfig:
                                       "min_inliers", "sigma_scale", "min_sigma_rad", "recover_keyframes") + [
             ("min_inlier_fraction", 0 <= self.min_inlier_fraction <= 1, "must be in [0, 1]"),
             ("min_parallax_px", self.min_parallax_px >= 0, "must be >= 0 px"),
+            ("cauchy_px", self.cauchy_px is None or self.cauchy_px > 0, "must be > 0 or null (least squares)"),
             ("huber_k", self.huber_k is None or self.huber_k > 0, "must be > 0 or null (Gaussian)"),
             ("chi2_gate", self.chi2_gate is None or self.chi2_gate > 0, "must be > 0 or null (no gate)")])
 

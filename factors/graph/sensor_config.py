@@ -14,16 +14,22 @@ GRAPH_SENSORS = ("imu", "thermal", "wheel", "foot", "rgb")
 relative poses), wheel odometry (robot), the foot IMU (hand-held) and the RGB camera's tracks while it tracks, as
 translation directions between camera keyframes or smart projection factors (``camera_source``, by
 ``camera.factors``; ``camera.camera: thermal`` takes the thermal tracks)."""
-DEFAULT_SENSORS = ("imu", "thermal", "wheel", "foot")
-"""Sensors fused when none are declared (those of these the sequence has). The RGB directions are opt-in
-(``--sensors ...,rgb``): graph ATE without / with them (``hybrid-tio run --mode graph``, the shipped model, 8f6ea1b's
-direction defaults) on paper-plus validation hh_library_5 0.235 / 0.180 m and hh_corridor_4 0.126 / 0.101 m, but on
-training walks hh_office_1 0.382 / 0.246, hh_corridor_3 0.080 / 0.145 (81 % worse), hh_apartment_1 0.081 /
-0.076, hh_storage_1 0.217 / 0.112 and the misaligned hh_library_4 0.374 / 0.253, hh_office_2 0.148 / 0.099,
-hh_library_extra_1 0.318 / 0.330 m (geometric mean of the nine hand-held ratios 0.82), on the training smoke walk
-hh_firefighter_extra_2 0.286 both, and on the robots rb_lab_train_9 0.014 / 0.035, rb_corridor_train_8 0.052 /
-0.059, rb_office_train_6 0.011 / 0.014 m: a gain on most walks, but not the rule a default needs (a 10 % gain with
-no walk 10 % worse). They cost about 14 ms at the per-keyframe p95 (``benchmarks/bench_graph.py``)."""
+DEFAULT_SENSORS: dict[str, tuple[str, ...]] = {"handheld": ("imu", "thermal", "foot", "rgb"),
+                                               "robot": ("imu", "thermal", "wheel")}
+"""Sensors fused per ``sequence.yaml`` platform when none are declared (those of these the sequence has): the RGB
+directions are on by default on foot and opt-in on wheels (``--sensors imu,thermal,wheel,rgb``). The rule a default
+needs: a 10 % gain in the geometric mean of the graph ATE ratios with / without, and no walk 10 % worse, on the
+paper-plus training and validation walks (``hybrid-tio run --mode graph --sensors ...``, the shipped model, the
+direction defaults of this revision: the Sampson minimum, ``huber_k`` 0.5). Hand-held, without / with (m):
+validation hh_library_5 0.235 / 0.248, hh_corridor_4 0.126 / 0.092; training hh_office_1 0.382 / 0.290,
+hh_corridor_3 0.080 / 0.085, hh_apartment_1 0.081 / 0.064, hh_storage_1 0.217 / 0.120 and the misaligned
+hh_library_4 0.374 / 0.278, hh_office_2 0.148 / 0.093, hh_library_extra_1 0.318 / 0.270: geometric mean 0.78, worst
++6 %; the training smoke walk hh_firefighter_extra_2 0.286 / 0.286 (one direction passes the health checks there).
+Robot: rb_lab_train_1 0.015 / 0.015, rb_corridor_train_1 0.037 / 0.037, rb_office_train_2 (poor light) 0.048 /
+0.050, validation rb_lab_train_9 (dark) 0.014 / 0.018, rb_corridor_train_8 0.052 / 0.052, rb_office_train_6 (poor)
+0.011 / 0.010: no gain, and 26 % worse in the dark, where the wheels already hold the path to centimetres. Single-walk
+ratios are noisy: on hh_corridor_3, directions replaced by the truth plus an independent error of each measured
+error's size gave 0.065 and 0.135 m for two seeds."""
 
 
 @dataclass

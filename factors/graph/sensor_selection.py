@@ -1,7 +1,7 @@
 """Which sensors ``run --mode graph`` fuses: declared (``GraphConfig.sensors``, ``run --sensors``), never guessed.
 
-By default every sensor of ``DEFAULT_SENSORS`` the sequence has (RGB directions are opt-in); a declared sensor
-the sequence lacks is a ``DataError`` naming it and the ``sequence.yaml``; an unknown name or a
+By default every sensor of ``DEFAULT_SENSORS[platform]`` the sequence has (RGB on foot, not on wheels); a
+declared sensor the sequence lacks is a ``DataError`` naming it and the ``sequence.yaml``; an unknown name or a
 list without the body IMU is a ``ConfigError``.
 """
 from __future__ import annotations
@@ -38,10 +38,10 @@ def parse_sensors(text: str) -> tuple[str, ...]:
 
 def sensors_to_use(seq: Sequence, declared: str | None) -> tuple[str, ...]:
     """The sensors the graph fuses on ``seq``: ``declared`` (comma-separated) checked against the sequence, or,
-    when None, every sensor of ``DEFAULT_SENSORS`` it has. Always includes the body IMU."""
+    when None, every sensor of ``DEFAULT_SENSORS`` for its platform it has. Always includes the body IMU."""
     have = available_sensors(seq)
     if declared is None:
-        return tuple(n for n in GRAPH_SENSORS if n in DEFAULT_SENSORS and n in have)
+        return tuple(n for n in GRAPH_SENSORS if n in DEFAULT_SENSORS[seq.platform] and n in have)
     names = parse_sensors(declared)
     if "imu" not in names:
         raise ConfigError(f"graph sensors {declared!r}: the graph needs the body IMU (add imu)")

@@ -63,7 +63,8 @@ def resolved_config(mode: str, params: dict[str, Any]) -> Any:
               help="vio: camera to track features in.")
 @click.option("--sensors", type=str, default=None, metavar="NAME,...",
               help="graph: sensors to fuse, from imu,thermal,wheel,foot,rgb (default: the ones the sequence has of "
-                   "imu,thermal,wheel,foot; rgb is opt-in); the same as --set sensors=NAME,...")
+                   "imu,thermal,foot,rgb on a hand-held platform, imu,thermal,wheel on a robot); the same as "
+                   "--set sensors=NAME,...")
 @click.option("--imu-rate-output", is_flag=True, help="graph: also output IMU-rate poses propagated between keyframes.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed for oracle noise.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
