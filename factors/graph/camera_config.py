@@ -54,14 +54,16 @@ class DirectionFactorConfig:
     """Width of a Cauchy loss on the inliers' Sampson residuals in the direction's refinement, px; None: least
     squares. At 0.5 the directions are more accurate per pair (the benign training runs above: median 0.98 deg, p90
     3.19 deg; 0.3: 0.95 / 2.95 deg), but the graph is not: with RGB on the hand-held train and validation walks the
-    geometric mean of the ATE ratios to the graph without RGB was 0.81 against 0.74 (``huber_k`` 1.345)."""
+    geometric mean of the ATE ratios to the graph without RGB was 0.81 against 0.74 (``huber_k`` 1.345, 0e3c0d3)."""
     min_sigma_rad: float = 0.005
     """Floor on each direction standard deviation, rad."""
     huber_k: float | None = 0.5
     """Huber kernel width on the whitened error; None: Gaussian. With the heavy tails above, 0.5 against 1.345 took
-    the hand-held training and validation walks' geometric-mean ATE ratio (with / without RGB) from 0.74 to 0.78 but
-    the worst walk from +44 % (hh_corridor_3, 0.080 -> 0.115 m) to +6 % (0.085 m), and the robots' from 1.20 to 1.03
-    (the dark rb_lab_train_9 0.026 -> 0.018 m, against 0.014 m without RGB)."""
+    the hand-held training and validation walks' geometric-mean ATE ratio (with / without RGB) from 0.75 to 0.78 but
+    the worst walk from +44 % (hh_corridor_3, 0.080 -> 0.115 m) to +6 % (0.085 m), and the robots' from 1.19 to 1.03
+    (the dark rb_lab_train_9 0.026 -> 0.018 m, against 0.014 m without RGB). The graph is sensitive to this width:
+    on a new 40 s corridor walk (seed 9301, not used to choose) 0.5 gave 0.190 m and 1.345 gave 0.045 m (0.129 m
+    without RGB), the path 1.9 % too long at 0.5."""
     chi2_gate: float | None = 13.8
     """A measurement whose squared Mahalanobis distance to the predicted direction (measurement plus prediction
     covariance, 2 dof) exceeds this is rejected (13.8: 0.1 % for a true one); None: no gate."""

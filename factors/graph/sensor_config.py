@@ -29,7 +29,10 @@ Robot: rb_lab_train_1 0.015 / 0.015, rb_corridor_train_1 0.037 / 0.037, rb_offic
 0.050, validation rb_lab_train_9 (dark) 0.014 / 0.018, rb_corridor_train_8 0.052 / 0.052, rb_office_train_6 (poor)
 0.011 / 0.010: no gain, and 26 % worse in the dark, where the wheels already hold the path to centimetres. Single-walk
 ratios are noisy: on hh_corridor_3, directions replaced by the truth plus an independent error of each measured
-error's size gave 0.065 and 0.135 m for two seeds."""
+error's size gave 0.065 and 0.135 m for two seeds. On ten new walks (seeds 9301-9304, 9311-9314; not used to
+choose) the eight hand-held ratios had a geometric mean of 0.97, from 0.74 (a 30 s library walk with a 1.4 s IMU
+offset, 0.102 -> 0.076 m, and a 160 s office walk, 0.342 -> 0.252 m) to 1.48 (a 40 s corridor, 0.129 -> 0.190 m):
+the gain measured on train and validation did not carry over."""
 
 
 @dataclass
