@@ -54,7 +54,8 @@ class DirectionFactorConfig:
     """Width of a Cauchy loss on the inliers' Sampson residuals in the direction's refinement, px; None: least
     squares. At 0.5 the directions are more accurate per pair (the benign training runs above: median 0.98 deg, p90
     3.19 deg; 0.3: 0.95 / 2.95 deg), but the graph is not: with RGB on the hand-held train and validation walks the
-    geometric mean of the ATE ratios to the graph without RGB was 0.81 against 0.74 (``huber_k`` 1.345, 0e3c0d3)."""
+    geometric mean of the ATE ratios to the graph without RGB was 0.81 against 0.75 without it (both at ``huber_k``
+    1.345)."""
     min_sigma_rad: float = 0.005
     """Floor on each direction standard deviation, rad."""
     huber_k: float | None = 0.5
