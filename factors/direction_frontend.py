@@ -35,8 +35,8 @@ from hybrid_tio.factors.vio_frontend import (
     bearings,
     detect_corners,
     epipolar_px,
-    epipolar_terms,
     ransac_known_rotation,
+    sampson_rows,
     track_forward_backward,
 )
 
@@ -197,12 +197,7 @@ def measure_direction(pair: KeyframePair, K: np.ndarray, R_c0_c1: np.ndarray, fr
                    else "no_parallax" if parallax < cfg.min_parallax_px else None)
         if problem is not None:
             return DirectionMeasurement(None, None, n, m, parallax, problem)
-        normals = np.cross(x0, x1r)
-        w = np.ones(m)
-        for _ in range(1 + SAMPSON_PASSES):
-            d = np.linalg.eigh((normals * w[:, None]).T @ (normals * w[:, None]))[1][:, 0]
-            w = 1.0 / np.maximum(epipolar_terms(x0, x1r, d)[1], 1e-12)
-        d, r, G, w = sampson_minimum(x0, x1r, normals, d, None if cfg.cauchy_px is None else cfg.cauchy_px / f)
+        d, r, G, w = sampson_minimum(x0, x1r, None if cfg.cauchy_px is None else cfg.cauchy_px / f)
         again = epipolar_px(X0, X1r, d, f) < cfg.inlier_threshold_px
         if np.array_equal(again, inl):
             break
@@ -216,37 +211,34 @@ def measure_direction(pair: KeyframePair, K: np.ndarray, R_c0_c1: np.ndarray, fr
     return DirectionMeasurement(d, cov, n, m, parallax, None)
 
 
-def _sampson_rows(x0: np.ndarray, x1r: np.ndarray) -> np.ndarray:
-    """(N,4,3): the four epipolar line components of the Sampson denominator as linear maps of the direction ``d``
-    (``l1 = d x x1r``'s first two and ``l0 = x0 x d``'s first two, ``epipolar_terms``'s ``l1x, l1y, l0x, l0y``)."""
-    z = np.zeros(len(x0))
-    return np.stack([np.c_[z, x1r[:, 2], -x1r[:, 1]], np.c_[-x1r[:, 2], z, x1r[:, 0]],
-                     np.c_[z, -x0[:, 2], x0[:, 1]], np.c_[x0[:, 2], z, -x0[:, 0]]], axis=1)
-
-
 def _sampson_residuals(C: np.ndarray, normals: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sampson residuals ``(n . d) / s(d)`` (N,) at the unit direction ``d`` and their Jacobian (N,3) in ``d``."""
+    """Sampson residuals ``(n . d) / s(d)`` (N,) at the unit direction ``d`` and their Jacobian (N,3) in ``d``
+    (``C``: ``sampson_rows``, so that ``s(d) = |C d|``)."""
     a = normals @ d
     lines = C @ d  # (N,4)
     s = np.maximum(np.sqrt(np.sum(lines**2, axis=1)), 1e-12)
     return a / s, normals / s[:, None] - (a / s**3)[:, None] * np.einsum("nk,nkj->nj", lines, C)
 
 
-def sampson_minimum(x0: np.ndarray, x1r: np.ndarray, normals: np.ndarray, d: np.ndarray,
+def sampson_minimum(x0: np.ndarray, x1r: np.ndarray,
                     cauchy: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Gauss-Newton from ``d`` on the unit sphere for the direction minimising the Sampson residuals
-    ``r_i = (n_i . d) / s_i(d)`` of rays ``x0``, rotated rays ``x1r`` and their plane normals ``n = x0 x x1r``
-    ((N,3) each): their sum of squares, or with ``cauchy`` (a width in normalised image units, px / focal length) the
-    Cauchy loss ``sum log(1 + (r / c)^2)`` by iteratively reweighted steps. A step that does not lower the loss is
-    halved (up to ``BACKTRACKS`` times), so the loss never rises from the start. Returns ``(d, r, G, w)``: the unit
-    direction, its residuals (N,), their Jacobian (N,2) with respect to ``tangent_basis(d)``'s coordinates (the
-    denominators' dependence on ``d`` included) and the final weights (N,; ones without ``cauchy``)."""
+    """The direction minimising the Sampson residuals ``r_i = (n_i . d) / s_i(d)`` of rays ``x0`` and rotated rays
+    ``x1r`` ((N,3) each; ``n = x0 x x1r`` the epipolar plane normals): their sum of squares, or with ``cauchy`` (a
+    width in normalised image units, px / focal length) the Cauchy loss ``sum log(1 + (r / c)^2)`` by iteratively
+    reweighted steps. Gauss-Newton on the unit sphere starts from Sampson's reweighting (``SAMPSON_PASSES``); a step
+    that does not lower the loss is halved (up to ``BACKTRACKS`` times), so the loss never rises from the start.
+    Returns ``(d, r, G, w)``: the unit direction (either sign), its residuals (N,), their Jacobian (N,2) with respect
+    to ``tangent_basis(d)``'s coordinates (the denominators' dependence on ``d`` included) and the final weights (N,;
+    ones without ``cauchy``)."""
 
     def loss(r: np.ndarray) -> float:
         return float(np.sum(r**2) if cauchy is None else np.sum(np.log1p((r / cauchy) ** 2)))
 
-    C = _sampson_rows(x0, x1r)
-    d = np.asarray(d, np.float64) / np.linalg.norm(d)
+    normals, C = np.cross(x0, x1r), sampson_rows(x0, x1r)
+    w = np.ones(len(x0))
+    for _ in range(1 + SAMPSON_PASSES):
+        d = np.linalg.eigh((normals * w[:, None]).T @ (normals * w[:, None]))[1][:, 0]
+        w = 1.0 / np.maximum(np.linalg.norm(C @ d, axis=1), 1e-12)
     r, J = _sampson_residuals(C, normals, d)
     for _ in range(GAUSS_NEWTON_STEPS):
         B = tangent_basis(d)

@@ -189,20 +189,23 @@ def bearings(pts: np.ndarray, K: np.ndarray) -> np.ndarray:
     return np.c_[pts, np.ones(len(pts))] @ np.linalg.inv(K).T
 
 
+def sampson_rows(x0: np.ndarray, x1r: np.ndarray) -> np.ndarray:
+    """(N,4,3): the components of the epipolar lines that enter the Sampson denominator, as linear maps of the
+    translation ``t``: the first two of ``l1 = E x1 = t x x1r`` and of ``l0 = E^T x0 = x0 x t`` (``E = [t]x R``), for
+    rays ``x0`` and rotated rays ``x1r = R x1`` (N,3)."""
+    z = np.zeros(len(x0))
+    return np.stack([np.c_[z, x1r[:, 2], -x1r[:, 1]], np.c_[-x1r[:, 2], z, x1r[:, 0]],
+                     np.c_[z, -x0[:, 2], x0[:, 1]], np.c_[x0[:, 2], z, -x0[:, 0]]], axis=1)
+
+
 def epipolar_terms(x0: np.ndarray, x1r: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Algebraic epipolar residual ``|x0 . (t x x1r)|`` and its Sampson denominator (the norm of its gradient with
-    respect to both points' image coordinates) for rays ``x0`` and rotated rays ``x1r = R x1`` (N,3) under
-    translation ``t`` (E = [t]x R): (N,) each for one ``t`` (3,), (M,N) for M hypotheses (M,3)."""
-    T = np.atleast_2d(t)[:, None, :]  # (M,1,3)
-    x0, x1r = x0[None], x1r[None]  # (1,N,3)
-    # l1 = E x1 = t x x1r, l0 = E^T x0 = x0 x t; only their first two components enter the Sampson distance
-    l1x = T[..., 1] * x1r[..., 2] - T[..., 2] * x1r[..., 1]
-    l1y = T[..., 2] * x1r[..., 0] - T[..., 0] * x1r[..., 2]
-    l1z = T[..., 0] * x1r[..., 1] - T[..., 1] * x1r[..., 0]
-    l0x = x0[..., 1] * T[..., 2] - x0[..., 2] * T[..., 1]
-    l0y = x0[..., 2] * T[..., 0] - x0[..., 0] * T[..., 2]
-    num = np.abs(x0[..., 0] * l1x + x0[..., 1] * l1y + x0[..., 2] * l1z)
-    den = np.sqrt(l1x**2 + l1y**2 + l0x**2 + l0y**2)
+    respect to both points' image coordinates, ``|sampson_rows t|``) for rays ``x0`` and rotated rays ``x1r = R x1``
+    (N,3) under translation ``t`` (E = [t]x R): (N,) each for one ``t`` (3,), (M,N) for M hypotheses (M,3)."""
+    T = np.atleast_2d(t)  # (M,3)
+    num = np.abs(T @ np.cross(x0, x1r).T)  # x0 . (t x x1r) = -t . (x0 x x1r)
+    lines = (sampson_rows(x0, x1r).reshape(-1, 3) @ T.T).reshape(len(x0), 4, len(T))  # (N,4,M)
+    den = np.sqrt(np.sum(lines**2, axis=1)).T
     return (num[0], den[0]) if np.ndim(t) == 1 else (num, den)
 
 

@@ -100,7 +100,7 @@ def test_the_sampson_minimum_has_zero_gradient_and_its_jacobian_matches_differen
     def residuals(d: np.ndarray) -> np.ndarray:
         return (normals @ d) / epipolar_terms(x0, x1r, d)[1]
 
-    d, r, G, w = sampson_minimum(x0, x1r, normals, np.array([0.2, 0.1, 1.0]))
+    d, r, G, w = sampson_minimum(x0, x1r)
     assert np.all(w == 1.0)
     assert np.linalg.norm(d) == pytest.approx(1.0)
     np.testing.assert_allclose(r, residuals(d), rtol=1e-12)
