@@ -1,5 +1,6 @@
 """Per-pair covariance consistency per platform on given sequences: the global ``cov_scale`` against each
-platform's own scale (``hybrid-tio calibrate``), both read from one model folder.
+platform's own calibration (``hybrid-tio calibrate``: its scale, after its per-axis multipliers when it has them),
+both read from one model folder.
 
 For every sequence DeepTIO runs once (``learned.calibrate.unscaled_measurements``); its pairs are pooled per
 platform and scored with ANEES/6 (1 = calibrated) and the 95 % coverage of NEES (0.95 = calibrated), GTSAM
@@ -18,15 +19,19 @@ import numpy as np
 
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.learned.bundle import cov_scale_for, load_bundle
+from hybrid_tio.learned.bundle import calibrated_covariance, cov_scale_for, load_bundle
 from hybrid_tio.learned.calibrate import unscaled_measurements
 
+Recalibrations = dict[str, tuple[float, list[float] | None]]
+"""Label -> (scale, per-axis multipliers or None)."""
 
-def _rows(group: dict[str, str | list[str]], e: np.ndarray, c: np.ndarray, scales: dict[str, float]) -> None:
+
+def _rows(group: dict[str, str | list[str]], e: np.ndarray, c: np.ndarray, recals: Recalibrations) -> None:
     """Print one JSON line per recalibration of the (errors, unscaled covariances) of ``group``."""
-    for label, scale in scales.items():
-        row = consistency(nees(e, scale * c), 6)
-        print(json.dumps({**group, "recalibration": label, "scale": round(float(scale), 4), "pairs": len(e),
+    for label, (scale, axes) in recals.items():
+        row = consistency(nees(e, calibrated_covariance(c, scale, axes)), 6)
+        print(json.dumps({**group, "recalibration": label, "scale": round(float(scale), 4),
+                          "axis_sigma": None if axes is None else [round(v, 4) for v in axes], "pairs": len(e),
                           "anees_over_d": round(row["anees_over_d"], 3), "coverage95": round(row["coverage95"], 3)}))
 
 
@@ -37,8 +42,9 @@ def main() -> None:
     a = ap.parse_args()
     cfg = load_bundle(a.model)[0]
 
-    def scales(platform: str) -> dict[str, float]:
-        return {"global": cfg.cov_scale, "platform": float(cov_scale_for(cfg, platform)["scale"])}
+    def scales(platform: str) -> Recalibrations:
+        own = cov_scale_for(cfg, platform)
+        return {"global": (cfg.cov_scale, None), "platform": (float(own["scale"]), own["axis_sigma"])}
 
     pooled: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     names: dict[str, list[str]] = {}

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from torch import nn
 
 from hybrid_tio.core.config_tree import from_dict, load_yaml, save_yaml
@@ -48,6 +49,14 @@ class PlatformCalibration:
     criterion: Criterion = "anees"
     """What ``scale`` does on those pairs (``learned.calibrate.scale_for``): ``anees`` (ANEES/d = 1), ``coverage95``
     (95 % coverage = 0.95) or ``goals`` (both in the middle of their goal intervals)."""
+    axis_sigma: list[float] | None = None
+    """Per-axis standard-deviation multipliers (6, the GTSAM tangent [rotation, translation] of the body relative
+    pose), applied before ``scale``: ``C -> scale D C D`` with ``D = diag(axis_sigma)`` (``calibrated_covariance``),
+    fitted by maximum likelihood on the same pairs (``eval.calibration.fit_recalibration``'s ``per_axis``); None:
+    isotropic, ``C -> scale C``. The network's covariances are mis-shaped, not only mis-scaled: on the shipped
+    model's validation pairs before recalibration the per-axis RMS of ``e / sigma`` was 0.17 / 0.12 / 0.15 (rotation)
+    against 0.41 / 0.87 / 0.50 (translation) hand-held, and 0.05 / 0.04 / 0.08 against 0.59 / 0.14 / 0.04 on the
+    robot, so that one scale leaves the coverage short where ANEES/6 is 1."""
 
 
 @dataclass
@@ -72,16 +81,31 @@ class BundleConfig:
             for key in ("scale", "graph_scale"):
                 if not getattr(c, key) > 0:
                     raise ConfigError(f"calibration.{name}.{key} must be > 0, got {getattr(c, key)}")
+            if c.axis_sigma is not None and (len(c.axis_sigma) != 6 or not all(v > 0 for v in c.axis_sigma)):
+                raise ConfigError(f"calibration.{name}.axis_sigma must be 6 numbers > 0 or null, got {c.axis_sigma}")
 
 
-def cov_scale_for(cfg: BundleConfig, platform: str) -> dict[str, str | float]:
-    """The recalibration a ``platform`` sequence gets: ``{platform, scale, graph_scale, source}`` with source
-    ``"platform"`` (its own fit) or ``"global"`` (no fit for it in ``calibration``: ``cov_scale``, graph 1)."""
+def cov_scale_for(cfg: BundleConfig, platform: str) -> dict[str, str | float | list[float] | None]:
+    """The recalibration a ``platform`` sequence gets: ``{platform, scale, axis_sigma, graph_scale, source}`` with
+    source ``"platform"`` (its own fit) or ``"global"`` (no fit for it in ``calibration``: ``cov_scale``, isotropic,
+    graph 1)."""
     own = cfg.calibration.get(platform)
     if own is not None:
-        return {"platform": platform, "scale": float(own.scale), "graph_scale": float(own.graph_scale),
-                "source": "platform"}
-    return {"platform": platform, "scale": float(cfg.cov_scale), "graph_scale": 1.0, "source": "global"}
+        axes = None if own.axis_sigma is None else [float(v) for v in own.axis_sigma]
+        return {"platform": platform, "scale": float(own.scale), "axis_sigma": axes,
+                "graph_scale": float(own.graph_scale), "source": "platform"}
+    return {"platform": platform, "scale": float(cfg.cov_scale), "axis_sigma": None, "graph_scale": 1.0,
+            "source": "global"}
+
+
+def calibrated_covariance(cov: np.ndarray, scale: float, axis_sigma: list[float] | np.ndarray | None,
+                          undo: bool = False) -> np.ndarray:
+    """``scale D cov D`` with ``D = diag(axis_sigma)`` (identity when None) for one (6,6) or many (N,6,6) GTSAM
+    covariances ([rotation, translation]); ``undo``: the inverse map, ``D^-1 cov D^-1 / scale``."""
+    d = np.ones(6) if axis_sigma is None else np.asarray(axis_sigma, dtype=np.float64)
+    if undo:
+        d, scale = 1.0 / d, 1.0 / scale
+    return scale * np.asarray(cov, dtype=np.float64) * d[:, None] * d[None, :]
 
 
 def save_bundle(folder: str | Path, cfg: BundleConfig, model: nn.Module, norm: Normalisation,

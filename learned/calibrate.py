@@ -1,14 +1,15 @@
 """Per-platform covariance recalibration of a model folder, fitted on a suite's validation split only.
 
-For each platform the scale is closed-form, from the NEES of the network's relative-pose measurements on that
-platform's validation sequences, against ground truth, in GTSAM's tangent space ([rotation, translation]) and
-before any recalibration. Criterion ``anees``: s* = ANEES/d (d = 6), which makes their ANEES/d exactly 1;
-``coverage95``: s* = the NEES's 95 % quantile over chi-square_6's, which makes exactly 95 % of them fall inside
-their 95 % region (heavy-tailed errors need the second: at ANEES/d = 1 the coverage falls short); ``goals``: the
-scale that puts both in the middle of their goal intervals (``core.nees.goal_scale``). The graph
-inflation (``PlatformCalibration.graph_scale``) is then chosen from ``GRAPH_SCALES`` by running
-``run --mode graph`` (default sensors) on the same sequences with the recalibrated measurements: the candidate
-with the lowest geometric-mean ATE, the smallest on a tie. The test split is never read.
+For each platform, first (``per_axis``, the default) one standard-deviation multiplier per axis by maximum
+likelihood (``PlatformCalibration.axis_sigma``), then a closed-form scale on top, both from the NEES of the
+network's relative-pose measurements on that platform's validation sequences, against ground truth, in GTSAM's
+tangent space ([rotation, translation]) and before any recalibration. Criterion ``anees``: s* = ANEES/d (d = 6),
+which makes their ANEES/d exactly 1; ``coverage95``: s* = the NEES's 95 % quantile over chi-square_6's, which makes
+exactly 95 % of them fall inside their 95 % region (heavy-tailed errors need the second: at ANEES/d = 1 the coverage
+falls short); ``goals`` (the default): the scale that puts both in the middle of their goal intervals
+(``core.nees.goal_scale``). The graph inflation (``PlatformCalibration.graph_scale``) is then chosen from
+``GRAPH_SCALES`` by running ``run --mode graph`` (default sensors) on the same sequences with the recalibrated
+measurements: the candidate with the lowest geometric-mean ATE, the smallest on a tie. The test split is never read.
 """
 from __future__ import annotations
 
@@ -30,10 +31,10 @@ from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.nees import consistency, goal_scale, nees
 from hybrid_tio.core.relpose import RelativePose, write_measurements
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.eval.calibration import measurement_errors
+from hybrid_tio.eval.calibration import fit_recalibration, measurement_errors
 from hybrid_tio.eval.metrics import evaluate_result
 from hybrid_tio.factors.graph_mode import estimate_graph
-from hybrid_tio.learned.bundle import BundleConfig, Criterion, PlatformCalibration, load_bundle
+from hybrid_tio.learned.bundle import BundleConfig, Criterion, PlatformCalibration, calibrated_covariance, load_bundle
 from hybrid_tio.learned.inference import estimate_end2end
 
 PLATFORMS: tuple[str, ...] = ("handheld", "robot")
@@ -91,9 +92,10 @@ def parse_criteria(text: str) -> Criteria:
 
 
 def fit_platform_scales(samples: Mapping[str, list[Samples]], sequences: Mapping[str, list[str]],
-                        criterion: Criteria = "anees") -> dict[str, PlatformCalibration]:
-    """s* per platform over all its pairs (``samples[platform]``: one (errors, covs) per sequence), by that
-    platform's criterion."""
+                        criterion: Criteria = "anees", per_axis: bool = False) -> dict[str, PlatformCalibration]:
+    """The calibration per platform over all its pairs (``samples[platform]``: one (errors, covs) per sequence):
+    with ``per_axis`` the axis multipliers first (maximum likelihood), then s* of the covariances they give, by
+    that platform's criterion."""
     out = {}
     for platform, parts in samples.items():
         e = np.concatenate([p[0] for p in parts])
@@ -101,8 +103,10 @@ def fit_platform_scales(samples: Mapping[str, list[Samples]], sequences: Mapping
         if len(e) == 0:
             raise ValueError(f"platform {platform!r} has no pairs to fit on")
         rule = criterion_for(criterion, platform)
-        out[platform] = PlatformCalibration(scale=scale_for(e, c, rule), pairs=len(e),
-                                            sequences=list(sequences[platform]), criterion=rule)
+        axes = [float(v) for v in np.exp(fit_recalibration(e, c, "per_axis").params)] if per_axis else None
+        out[platform] = PlatformCalibration(scale=scale_for(e, calibrated_covariance(c, 1.0, axes), rule),
+                                            pairs=len(e), sequences=list(sequences[platform]), criterion=rule,
+                                            axis_sigma=axes)
     return out
 
 
@@ -110,10 +114,11 @@ def unscaled_measurements(seq: Sequence, model: Path) -> tuple[Samples, list[Rel
     """DeepTIO on ``seq``: (errors, covariances) with the folder's recalibration undone, and the relative poses
     with their covariances unscaled too."""
     out = estimate_end2end(seq, RunOptions(model=model))
-    scale = out.info["cov_calibration"]["scale"]
+    calib = out.info["cov_calibration"]
     e, c, _ = measurement_errors(out.measurements, seq.groundtruth_or_raise())
-    meas = [dataclasses.replace(m, cov=m.cov / scale) for m in out.measurements]
-    return (e, c / scale), meas
+    meas = [dataclasses.replace(m, cov=calibrated_covariance(m.cov, calib["scale"], calib["axis_sigma"], undo=True))
+            for m in out.measurements]
+    return (e, calibrated_covariance(c, calib["scale"], calib["axis_sigma"], undo=True)), meas
 
 
 def graph_ate(seq: Sequence, meas: list[RelativePose], cov_scale: float, folder: Path) -> float:
@@ -134,9 +139,10 @@ def fit_graph_scale(ates: Mapping[float, Seq[float]]) -> float:
 
 
 def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None,
-              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criteria = "anees") -> BundleConfig:
-    """Fit the per-platform calibration of ``model`` on ``data``'s validation split (the pair scale by
-    ``criterion``, one or per platform, then the
+              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criteria = "goals",
+              per_axis: bool = True) -> BundleConfig:
+    """Fit the per-platform calibration of ``model`` on ``data``'s validation split (with ``per_axis`` the axis
+    multipliers, then the pair scale by ``criterion``, one or per platform, then the
     graph inflation from ``graph_scales``; empty: graph_scale 1) and write it into ``out/config.yaml`` (default:
     ``model`` itself; otherwise the folder's files are copied there first), each file atomically.
     A validation split without sequences of every platform in ``PLATFORMS`` is a ``DataError``."""
@@ -156,11 +162,13 @@ def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None
     if missing:
         raise DataError(data / "manifest.yaml", f"the validation split holds no {' or '.join(missing)} sequence: "
                         "a per-platform calibration needs every platform")
-    cfg.calibration = fit_platform_scales(samples, names, criterion)
+    cfg.calibration = fit_platform_scales(samples, names, criterion, per_axis)
     if graph_scales:
         with tempfile.TemporaryDirectory() as tmp:
             for platform, c in cfg.calibration.items():
-                ates = {g: [graph_ate(seq, meas, c.scale * g, Path(tmp)) for seq, meas in runs[platform]]
+                shaped = [(seq, [dataclasses.replace(m, cov=calibrated_covariance(m.cov, 1.0, c.axis_sigma))
+                                 for m in meas]) for seq, meas in runs[platform]]
+                ates = {g: [graph_ate(seq, meas, c.scale * g, Path(tmp)) for seq, meas in shaped]
                         for g in graph_scales}
                 c.graph_scale = fit_graph_scale(ates)
                 c.graph_ate_m = {f"{g:g}": [round(a, 4) for a in v] for g, v in ates.items()}

@@ -28,7 +28,7 @@ from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.clock import on_camera_clock
-from hybrid_tio.learned.bundle import cov_scale_for, load_bundle
+from hybrid_tio.learned.bundle import calibrated_covariance, cov_scale_for, load_bundle
 from hybrid_tio.learned.covariance import label_cov_to_gtsam
 from hybrid_tio.learned.dataset import Cut, PairDataset, frame_stride
 from hybrid_tio.learned.fast_path import FastModel
@@ -64,7 +64,7 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
                         f"only {len(chain)} network frame(s) at stride {stride}: need at least 2")
     T_bc = cam.T_body_sensor
     # the recalibration was fitted on DeepTIO, not on the teacher
-    calib = {"platform": seq.platform, "scale": 1.0, "source": "none (teacher)"} if teacher \
+    calib = {"platform": seq.platform, "scale": 1.0, "axis_sigma": None, "source": "none (teacher)"} if teacher \
         else cov_scale_for(cfg, seq.platform)
     scale = float(calib["scale"])
     stamps = seq.thermal.stamps_ns[chain]
@@ -86,7 +86,8 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
             for k in range(len(frames) - 1):
                 T_cam = T_from_label(y[k])
                 T_body = conjugate_relative_pose(T_cam, T_bc)
-                cov = label_cov_to_gtsam(scale * (L[k] @ L[k].T), T_cam, y[k, 3:], T_bc)
+                cov = calibrated_covariance(label_cov_to_gtsam(L[k] @ L[k].T, T_cam, y[k, 3:], T_bc), scale,
+                                            calib["axis_sigma"])
                 meas.append(RelativePose(int(seq.thermal.stamps_ns[frames[k]]),
                                          int(seq.thermal.stamps_ns[frames[k + 1]]), T_body, cov))
                 pose = pose @ T_body

@@ -14,7 +14,14 @@ from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.relpose import read_measurements
 from hybrid_tio.core.sequence import Sequence
-from hybrid_tio.learned.bundle import BundleConfig, PlatformCalibration, cov_scale_for, load_bundle, save_bundle
+from hybrid_tio.learned.bundle import (
+    BundleConfig,
+    PlatformCalibration,
+    calibrated_covariance,
+    cov_scale_for,
+    load_bundle,
+    save_bundle,
+)
 from hybrid_tio.learned.calibrate import (
     GRAPH_SCALES,
     calibrate,
@@ -80,6 +87,27 @@ def test_fit_recovers_known_scale_per_platform():
         assert fit[platform].scale == pytest.approx(s, rel=0.03) and fit[platform].pairs == 8000
 
 
+def test_per_axis_fit_recovers_known_axis_multipliers():
+    """Errors drawn from D C D with known D: the maximum-likelihood multipliers recover D, and the scale on top
+    (``anees``) is then 1, since that fit already makes ANEES/6 exactly 1 at its optimum."""
+    rng = np.random.default_rng(1)
+    d_true = np.array([0.2, 0.1, 0.15, 0.4, 0.9, 0.5])
+    A = rng.normal(size=(8000, 6, 6))
+    covs = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(6)
+    e = np.einsum("nij,nj->ni", np.linalg.cholesky(calibrated_covariance(covs, 1.0, d_true)),
+                  rng.normal(size=(8000, 6)))
+    fit = fit_platform_scales({"handheld": [(e, covs)]}, {"handheld": ["h"]}, per_axis=True)["handheld"]
+    np.testing.assert_allclose(fit.axis_sigma, d_true, rtol=0.05)
+    assert fit.scale == pytest.approx(1.0, abs=1e-3)
+    assert fit_platform_scales({"handheld": [(e, covs)]}, {"handheld": ["h"]})["handheld"].axis_sigma is None
+    # the map and its inverse, for one covariance and for many
+    np.testing.assert_allclose(calibrated_covariance(calibrated_covariance(covs, 3.0, d_true), 3.0, d_true,
+                                                     undo=True), covs, rtol=1e-12)
+    c1 = calibrated_covariance(covs[0], 2.0, d_true)
+    np.testing.assert_allclose(c1, 2.0 * np.diag(d_true) @ covs[0] @ np.diag(d_true), rtol=1e-12)
+    np.testing.assert_array_equal(calibrated_covariance(covs[0], 2.0, None), 2.0 * covs[0])
+
+
 def test_scale_criteria_have_exact_closed_forms():
     """NEES of 1, 2, ..., 100 (unit covariances, errors along one axis): ``anees`` gives mean/6 = 50.5/6,
     ``coverage95`` the 95 % quantile (95.05) over chi-square_6's 12.5916; each then meets its own goal."""
@@ -120,26 +148,33 @@ def test_criteria_parse_one_or_per_platform_and_refuse_the_rest(capsys):
 def test_bundle_round_trip_and_checks(bundle, tmp_path):
     cfg, model, _ = load_bundle(bundle)
     assert cfg.calibration == {}
+    axes = [0.5, 0.25, 0.5, 1.0, 2.0, 1.5]
     cfg.calibration = {"handheld": PlatformCalibration(scale=3.0, pairs=14, sequences=["hh"], graph_scale=8.0,
-                                                       graph_ate_m={"1": [0.5], "8": [0.25]})}
+                                                       graph_ate_m={"1": [0.5], "8": [0.25]}, axis_sigma=axes)}
     save_bundle(tmp_path, cfg, model, NORM)
     back = load_bundle(tmp_path)[0]
     assert back.calibration == cfg.calibration and back.cov_scale == GLOBAL
-    assert cov_scale_for(back, "handheld") == {"platform": "handheld", "scale": 3.0, "graph_scale": 8.0,
-                                               "source": "platform"}
-    assert cov_scale_for(back, "robot") == {"platform": "robot", "scale": GLOBAL, "graph_scale": 1.0,
-                                            "source": "global"}
+    assert cov_scale_for(back, "handheld") == {"platform": "handheld", "scale": 3.0, "axis_sigma": axes,
+                                               "graph_scale": 8.0, "source": "platform"}
+    assert cov_scale_for(back, "robot") == {"platform": "robot", "scale": GLOBAL, "axis_sigma": None,
+                                            "graph_scale": 1.0, "source": "global"}
     doc = yaml.safe_load((tmp_path / "config.yaml").read_text())
     for key in ("scale", "graph_scale"):
         doc["calibration"]["robot"] = {"scale": 1.0, key: -1.0}
         (tmp_path / "config.yaml").write_text(yaml.safe_dump(doc))
         with pytest.raises(DataError, match=rf"calibration\.robot\.{key} must be > 0"):
             load_bundle(tmp_path)
+    for bad in ([1.0] * 5, [1.0] * 5 + [0.0]):
+        doc["calibration"]["robot"] = {"scale": 1.0, "axis_sigma": bad}
+        (tmp_path / "config.yaml").write_text(yaml.safe_dump(doc))
+        with pytest.raises(DataError, match=r"calibration\.robot\.axis_sigma must be 6 numbers > 0"):
+            load_bundle(tmp_path)
 
 
 def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_path, capsys):
     out = tmp_path / "calibrated"
-    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out", str(out)], capsys)
+    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out", str(out),
+                                 "--axes", "isotropic", "--criterion", "anees"], capsys)
     assert code == 0, err
     assert "robot: scale" in stdout and "from 14 pairs of rb" in stdout
     cfg = load_bundle(out)[0]
@@ -155,13 +190,31 @@ def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_p
         run("end2end", suite / name, tmp_path / name, RunOptions(model=out))
         rec = json.loads((tmp_path / name / "run.json").read_text())
         assert rec["cov_calibration"] == {"platform": platform, "scale": cfg.calibration[platform].scale,
-                                          "graph_scale": cfg.calibration[platform].graph_scale, "source": "platform"}
+                                          "axis_sigma": None, "graph_scale": cfg.calibration[platform].graph_scale,
+                                          "source": "platform"}
         meas, _ = read_measurements(tmp_path / name / "measurements.csv")
         np.testing.assert_allclose(np.array([m.cov for m in meas]), scaled, rtol=1e-5, atol=1e-12)
     assert cfg.calibration["handheld"].scale != pytest.approx(cfg.calibration["robot"].scale)
     assert {c.criterion for c in cfg.calibration.values()} == {"anees"}
+    # the defaults: per-axis multipliers, then the goals scale; inference applies both
     code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out",
-                                 str(tmp_path / "by_coverage"), "--criterion", "coverage95"], capsys)
+                                 str(tmp_path / "per_axis")], capsys)
+    assert code == 0, err
+    assert "(goals, axis sigma " in stdout
+    for platform, c in load_bundle(tmp_path / "per_axis")[0].calibration.items():
+        name = "hh" if platform == "handheld" else "rb"
+        (e, raw), _ = unscaled_measurements(Sequence.open(suite / name), bundle)
+        assert c.criterion == "goals" and len(c.axis_sigma) == 6
+        shaped = calibrated_covariance(raw, 1.0, c.axis_sigma)
+        assert c.scale == pytest.approx(scale_for(e, shaped, "goals"), rel=1e-9)
+        run("end2end", suite / name, tmp_path / f"pa_{name}", RunOptions(model=tmp_path / "per_axis"))
+        meas, _ = read_measurements(tmp_path / f"pa_{name}" / "measurements.csv")
+        np.testing.assert_allclose(np.array([m.cov for m in meas]), c.scale * shaped, rtol=1e-5, atol=1e-12)
+        (_, back), _ = unscaled_measurements(Sequence.open(suite / name), tmp_path / "per_axis")
+        np.testing.assert_allclose(back, raw, rtol=1e-5, atol=1e-12)
+    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out",
+                                 str(tmp_path / "by_coverage"), "--criterion", "coverage95", "--axes", "isotropic"],
+                                capsys)
     assert code == 0, err
     assert "robot: scale" in stdout and "(coverage95)" in stdout
     for platform, c in load_bundle(tmp_path / "by_coverage")[0].calibration.items():
@@ -180,7 +233,8 @@ def test_graph_fuses_with_the_platform_inflation(bundle, suite, tmp_path, capsys
     recalibrated covariances by it: the same trajectory as fusing the written measurements with
     ``relpose.cov_scale`` = graph_scale."""
     out = tmp_path / "calibrated"
-    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out", str(out)], capsys)
+    code, stdout, err = run_cli(["calibrate", "--model", str(bundle), "--data", str(suite), "--out", str(out),
+                                 "--axes", "isotropic", "--criterion", "anees"], capsys)
     assert code == 0, err
     cfg = load_bundle(out)[0]
     for c in cfg.calibration.values():
@@ -206,7 +260,8 @@ def test_graph_fuses_with_the_platform_inflation(bundle, suite, tmp_path, capsys
 def test_missing_platform_falls_back_to_global_scale(bundle, suite, tmp_path):
     run("end2end", suite / "rb", tmp_path, RunOptions(model=bundle))
     rec = json.loads((tmp_path / "run.json").read_text())
-    assert rec["cov_calibration"] == {"platform": "robot", "scale": GLOBAL, "graph_scale": 1.0, "source": "global"}
+    assert rec["cov_calibration"] == {"platform": "robot", "scale": GLOBAL, "axis_sigma": None, "graph_scale": 1.0,
+                                      "source": "global"}
     assert rec["cov_scale"] == GLOBAL
 
 

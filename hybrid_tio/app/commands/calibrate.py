@@ -13,14 +13,18 @@ import click
               help="Suite folder with manifest.yaml; only its validation split is read.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Folder to write the calibrated model to (default: rewrite --model's config.yaml in place).")
-@click.option("--criterion", default="anees", show_default=True,
+@click.option("--criterion", default="goals", show_default=True,
               help="What the pair scale does on the validation pairs: anees (makes ANEES/6 = 1), coverage95 (makes "
                    "95 % coverage = 0.95) or goals (puts both in the middle of their goal intervals, [0.8, 1.25] and "
                    "[0.90, 0.98]), for every platform or per platform, e.g. handheld=goals,robot=coverage95 (a "
                    "platform left out: anees).")
-def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: str) -> None:
-    """Fit the pair scale s* per platform (handheld, robot) on the validation split (``--criterion``), and the
-    graph's inflation of the learned factor, and store both in the bundle.
+@click.option("--axes", type=click.Choice(["per-axis", "isotropic"]), default="per-axis", show_default=True,
+              help="per-axis: first one standard-deviation multiplier per axis of the relative pose (maximum "
+                   "likelihood), then the scale; isotropic: the scale alone.")
+def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: str, axes: str) -> None:
+    """Fit the per-axis multipliers (``--axes``) and the pair scale s* per platform (handheld, robot) on the
+    validation split (``--criterion``), and the graph's inflation of the learned factor, and store them in the
+    bundle.
 
     Runs DeepTIO on every validation sequence; inference then applies the scale of each sequence's platform
     (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one. Then runs the
@@ -34,8 +38,9 @@ def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: s
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--criterion") from None
     model = model or DEFAULT_MODEL
-    cfg = calibrate(model, data, out, criterion=criteria)
+    cfg = calibrate(model, data, out, criterion=criteria, per_axis=axes == "per-axis")
     for name, c in sorted(cfg.calibration.items()):
-        click.echo(f"{name}: scale {c.scale:.4f} ({c.criterion}) from {c.pairs} pairs of {', '.join(c.sequences)}; "
-                   f"graph_scale {c.graph_scale:g}")
+        shape = "" if c.axis_sigma is None else f", axis sigma {' '.join(f'{v:.3g}' for v in c.axis_sigma)}"
+        click.echo(f"{name}: scale {c.scale:.4f} ({c.criterion}{shape}) from {c.pairs} pairs of "
+                   f"{', '.join(c.sequences)}; graph_scale {c.graph_scale:g}")
     click.echo(f"calibrate: wrote {(out or model) / 'config.yaml'}")
