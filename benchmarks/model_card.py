@@ -91,11 +91,13 @@ def calibration(model: Path) -> list[str]:
     cfg = load_bundle(model)[0]
     out = ["## Covariance calibration (validation split only; `hybrid-tio calibrate`)", "",
            f"Pooled scale (`cov_scale`, from training): {cfg.cov_scale:.4f}.", "",
-           "| platform | scale s* | criterion | pairs | sequences | graph_scale | graph ATE (m) per candidate |",
-           "|---|---:|---|---:|---|---:|---|"]
+           "| platform | axis sigma (rot xyz, trans xyz) | scale s* | criterion | pairs | sequences | graph_scale "
+           "| graph ATE (m) per candidate |",
+           "|---|---|---:|---|---:|---|---:|---|"]
     for name, c in sorted(cfg.calibration.items()):
         ates = "; ".join(f"{k}: {', '.join(f'{a:.3f}' for a in v)}" for k, v in c.graph_ate_m.items())
-        out.append(f"| {name} | {c.scale:.4f} | {c.criterion} | {c.pairs} | {', '.join(c.sequences)} "
+        axes = "-" if c.axis_sigma is None else " ".join(f"{v:.3g}" for v in c.axis_sigma)
+        out.append(f"| {name} | {axes} | {c.scale:.4f} | {c.criterion} | {c.pairs} | {', '.join(c.sequences)} "
                    f"| {c.graph_scale:g} | {ates} |")
     return [*out, ""]
 

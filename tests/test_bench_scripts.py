@@ -40,7 +40,9 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     torch.manual_seed(0)
     bundle = BundleConfig(model=cfg, cov_scale=0.5, calibration={
         "robot": PlatformCalibration(scale=0.25, pairs=9, sequences=["rb"], graph_scale=8.0,
-                                     graph_ate_m={"1": [0.2], "8": [0.1]})})
+                                     graph_ate_m={"1": [0.2], "8": [0.1]}),
+        "handheld": PlatformCalibration(scale=1.5, pairs=7, sequences=["hh"], criterion="goals",
+                                        axis_sigma=[0.25, 0.2, 0.2, 0.5, 1.0, 0.55])})
     save_bundle(tmp_path / "m", bundle, build(cfg),
                 Normalisation(0.0, 1.0, [0.0] * 3, [1.0] * 3, [0.0] * 7, [1.0] * 7, "highpass"))
     run = tmp_path / "run"
@@ -63,7 +65,8 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     assert "`abc1234`" in card and "normalisation `highpass`" in card
     assert "| flow | 2 | 50 |" in card and "| odometry | 2 | 42 |" in card  # flow: since the stage began
     assert "Training wall time, all stages: 1.5 min" in card
-    assert "| robot | 0.2500 | anees | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
+    assert "| robot | - | 0.2500 | anees | 9 | rb | 8 | 1: 0.200; 8: 0.100 |" in card
+    assert "| handheld | 0.25 0.2 0.2 0.5 1 0.55 | 1.5000 | goals | 7 | hh | 1 |  |" in card
     assert "| rb | 10 | 20.0 | 0.500 | 2.5 % | 1.500 |" in card and "image dependence" in card
     assert "| odometry | 2 | 0.02 | 1.2 | 1.250 | 1.062 |" in card  # the one epoch with a check, 1-based
     assert "imu_skip False |" in card
