@@ -6,7 +6,10 @@ Inputs, each the output of a command (the card prints those commands back):
 * ``--bench-val`` / ``--bench-test``: ``hybrid-tio bench model --split val|test`` JSON;
 * ``--sensitivity``: ``hybrid-tio study sensitivity`` JSON (``sensitivity.json``);
 * ``--test-table``: a Markdown table from ``hybrid-tio report`` (end2end, graph and the baselines);
-* ``--commands``: a text file with the exact commands run, printed verbatim.
+* ``--commands``: a text file with the exact commands run, printed verbatim;
+* ``--training-from``: an earlier card of the same weights, whose training section and training revision are
+  copied verbatim (a recalibration of shipped weights, when their training run folder is no longer on the machine;
+  those figures were measured by that run).
 
     python benchmarks/model_card.py --model models/compact --run runs/s/train2/run --bench-val V.json \\
         --bench-test T.json --sensitivity S/sensitivity.json --commands C.txt --out models/compact/MODEL_CARD.md
@@ -29,12 +32,30 @@ def _mb(path: Path) -> str:
     return f"{path.stat().st_size / 1e6:.1f} MB"
 
 
-def header(model: Path, run: Path | None) -> list[str]:
+TRAINING_TITLE = "## Training (`metrics.csv` of the run)"
+CODE_ROW = "| code | training run at git revision "
+
+
+def earlier_training(card: Path) -> tuple[str, list[str]]:
+    """From an earlier card: the training revision text of its header row and its training section's lines (up to
+    the next section). A card without either is a ``ValueError`` naming it."""
+    lines = card.read_text().splitlines()
+    code = [ln for ln in lines if ln.startswith(CODE_ROW)]
+    if not code or TRAINING_TITLE not in lines:
+        raise ValueError(f"{card}: no training revision row or no '{TRAINING_TITLE}' section")
+    start = lines.index(TRAINING_TITLE)
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+    revision = code[0][len(CODE_ROW):].split(" (one per invocation")[0]
+    return revision, lines[start:end]
+
+
+def header(model: Path, run: Path | None, revision: str | None = None) -> list[str]:
+    """The card's title and facts; the training revision from ``run``'s ``git_revision.txt``, or ``revision``."""
     cfg, _, norm = load_bundle(model)
     info = model_info(cfg.model)
     rev_file = run / "git_revision.txt" if run else None
     lines = rev_file.read_text().splitlines() if rev_file and rev_file.is_file() else ["?"]
-    revision = ", ".join(f"`{line}`" for line in lines)
+    revision = revision or ", ".join(f"`{line}`" for line in lines)
     files = [f"`{p.name}` ({_mb(p)})" for p in sorted(model.glob("*.safetensors"))]
     return [
         f"# DeepTIO {cfg.model.preset} ({cfg.model.variant})",
@@ -48,7 +69,7 @@ def header(model: Path, run: Path | None) -> list[str]:
         f"| parameters | {info['params']:,}; {info['gflop_per_frame']:.3f} GFLOP per pair; imu_skip "
         f"{cfg.model.imu_skip}" + (f" (rotation gated: {cfg.model.imu_skip_gate_rotation})" if cfg.model.imu_skip
                                    else "") + " |",
-        f"| code | training run at git revision {revision} (one per invocation of the run) |",
+        f"{CODE_ROW}{revision} (one per invocation of the run) |",
         "",
     ]
 
@@ -60,7 +81,7 @@ def training(run: Path) -> list[str]:
     stages: dict[str, list[dict]] = {}
     for r in rows:
         stages.setdefault(r["stage"], []).append(r)
-    out = ["## Training (`metrics.csv` of the run)", "",
+    out = [TRAINING_TITLE, "",
            "| stage | epochs | wall (s) | last train loss | val t RMSE (m) | val r RMSE (deg) "
            "| pairs/s |", "|---|---:|---:|---:|---:|---:|---:|"]
     total = 0.0
@@ -150,13 +171,22 @@ def main() -> None:
     ap.add_argument("--test-table", type=Path, default=None, help="Markdown from hybrid-tio report")
     ap.add_argument("--commands", type=Path, default=None, help="text file: the exact commands, printed verbatim")
     ap.add_argument("--notes", type=Path, default=None, help="Markdown appended as it is (design notes, limits)")
+    ap.add_argument("--training-from", type=Path, default=None,
+                    help="earlier card of the same weights: copy its training section and revision (without --run)")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args()
-    lines = header(a.model, a.run)
+    if a.run and a.training_from:
+        ap.error("--run and --training-from both give the training section: choose one")
+    try:
+        revision, earlier = earlier_training(a.training_from) if a.training_from else (None, [])
+    except ValueError as exc:
+        ap.error(str(exc))
+    lines = header(a.model, a.run, revision)
     if a.commands:
         lines += ["## How it was made (exact commands)", "", "```", a.commands.read_text().strip(), "```", ""]
     if a.run:
         lines += training(a.run)
+    lines += earlier
     lines += calibration(a.model)
     if a.bench_val:
         lines += bench(a.bench_val, "Validation split")

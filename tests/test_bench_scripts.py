@@ -71,6 +71,17 @@ def test_model_card_prints_the_measured_tables_and_nothing_else(tmp_path):
     assert "| odometry | 2 | 0.02 | 1.2 | 1.250 | 1.062 |" in card  # the one epoch with a check, 1-based
     assert "imu_skip False |" in card
     assert "Test split" not in card and "sensitivity" not in card.lower()  # no input, no section
+    # a recalibration of the same weights without the run folder: the earlier card's training part, verbatim
+    base = [sys.executable, str(ROOT / "benchmarks" / "model_card.py"), "--model", str(tmp_path / "m")]
+    proc = subprocess.run([*base, "--training-from", str(tmp_path / "CARD.md"), "--out", str(tmp_path / "CARD2.md")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    again = (tmp_path / "CARD2.md").read_text()
+    assert "`abc1234`" in again and "| flow | 2 | 50 |" in again and "Training wall time, all stages: 1.5 min" in again
+    assert again.index("## Training") < again.index("## Covariance calibration")
+    proc = subprocess.run([*base, "--training-from", str(tmp_path / "val.json"), "--out", str(tmp_path / "C3.md")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "no training revision row" in proc.stderr and not (tmp_path / "C3.md").exists()
 
 
 def _bench_module(name: str):
