@@ -115,10 +115,10 @@ def unscaled_measurements(seq: Sequence, model: Path) -> tuple[Samples, list[Rel
     with their covariances unscaled too."""
     out = estimate_end2end(seq, RunOptions(model=model))
     calib = out.info["cov_calibration"]
-    e, c, _ = measurement_errors(out.measurements, seq.groundtruth_or_raise())
     meas = [dataclasses.replace(m, cov=calibrated_covariance(m.cov, calib["scale"], calib["axis_sigma"], undo=True))
             for m in out.measurements]
-    return (e, calibrated_covariance(c, calib["scale"], calib["axis_sigma"], undo=True)), meas
+    e, c, _ = measurement_errors(meas, seq.groundtruth_or_raise())
+    return (e, c), meas
 
 
 def graph_ate(seq: Sequence, meas: list[RelativePose], cov_scale: float, folder: Path) -> float:

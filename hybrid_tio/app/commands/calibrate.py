@@ -26,7 +26,7 @@ def calibrate_cmd(model: Path | None, data: Path, out: Path | None, criterion: s
     validation split (``--criterion``), and the graph's inflation of the learned factor, and store them in the
     bundle.
 
-    Runs DeepTIO on every validation sequence; inference then applies the scale of each sequence's platform
+    Runs DeepTIO on every validation sequence; inference then applies the calibration of each sequence's platform
     (``sequence.yaml``), falling back to the global ``cov_scale`` for a platform without one. Then runs the
     graph on the same sequences for each candidate inflation and keeps the one with the lowest geometric-mean
     ATE (``graph_scale``; graph mode multiplies the recalibrated covariance by it)."""
