@@ -207,7 +207,10 @@ class SmootherConfig:
     biases; positions and velocities have their own. GTSAM's default 0.1 for every variable is faster with batches
     (dev_lib_mis_40, 3 s buckets: p95 step 19.6 against 40.4 ms) but keeps a wrong linearisation point too long: a
     robot that starts at 0.5 m/s against a velocity prior of 0 +- 0.1 (tests/test_graph_sensors.py) ends with ATE
-    0.047 against 0.0067 m. 0.1 for positions and velocities only keeps that case right."""
+    0.047 against 0.0067 m. 0.1 for positions and velocities only keeps that case right. 0.001 (2026-12-25, the
+    shipped model, default sensors) cut a new benign corridor walk's ATE from 0.256 to 0.064 m (seed 9302, a
+    diagnosis, so not a test of it), but over the 16 train and validation runs of paper-plus the geometric-mean ATE
+    ratio was 0.971 (worst run +5.6 %), short of the <= 0.97 set before the runs: not adopted."""
     relinearize_position_threshold_m: float = 0.1
     """ISAM2 relinearisation threshold of positions: the translation of the keyframe poses and the foot points, m.
     A learned relative pose or a foot point moves the whole window's positions by centimetres, and at 0.01 nearly

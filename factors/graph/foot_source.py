@@ -14,7 +14,8 @@ When a keyframe follows a stance, ``F(j)`` enters the graph with
   drifted with the lagging guess (validation walk hh_library_5, oracle measurements: yaw error 8.5 deg after 114 s
   against a marginal sigma of 0.6 deg).
 
-Three variants, measured on 2026-12-16 with the shipped network (their code was not committed), were not kept:
+Four variants, measured with the shipped network (their code was not committed), were not kept; the first three
+on 2026-12-16:
 
 - a heading-free stride (its horizontal length and height change only, the body alone giving heading): graph ATE
   0.280 / 0.307 / 0.494 m against 0.132 / 0.242 / 0.363 m on hh_corridor_4 / hh_library_5 (validation) /
@@ -24,6 +25,13 @@ Three variants, measured on 2026-12-16 with the shipped network (their code was 
   hh_office_1 / hh_office_2 / hh_corridor_3 (train), too weak to help;
 - the separation at the stance time (the keyframe's position moved back by its velocity ``V(k)`` times the 0 to
   67 ms from the stance midpoint): geometric-mean ATE +4 % over the first 8 train walks (-12 % to +27 % per walk).
+- the anchor in the body's heading frame (along and across the body x axis projected on the horizontal), refitted
+  at the stances the ZUPT-INS detects with the body at the next thermal frame (paper-plus's 757 hand-held train and
+  validation stances: mean offset -0.026 m along / -0.090 m across, spread 0.088 / 0.027 / 0.017 m along / across /
+  vertically, largest distance from the centre 0.366 m; the true stance midpoints spread 0.052 m along), sigmas
+  0.09 / 0.03 / 0.02 m and ``r_max_m`` 0.4 (2026-12-25): over the ten hand-held train and validation walks of
+  paper-plus (default sensors, the shipped model) a geometric-mean ATE ratio of 0.989, worst walk +24 %
+  (hh_corridor_3 0.070 -> 0.087 m), against a rule set before the runs (<= 0.97, no walk above +15 %).
 
 Implements :class:`~hybrid_tio.factors.graph.step.FactorSource`.
 """
