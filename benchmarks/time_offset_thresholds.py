@@ -11,7 +11,10 @@ more than ``turning_rad``, the likelihood gap per window, the total gap, and the
 The thresholds printed, per platform, are the grid point that accepts no estimate with an error above
 ``--tolerance`` and keeps the most good ones (a wrong offset is worse than none: the graph then uses zero and says the
 offset is unobservable); the gap per window is then multiplied by ``--margin``. With them, the
-estimates kept are shown per platform and crop length.
+estimates kept are shown per platform and crop length, with their errors: RMS, 95th percentile, worst, and the RMS of
+``error x sqrt(span)`` (``TimeOffsetConfig.estimate_sigma_root_s``); for the hand-held, the same for the config's
+thresholds. The defaults come from ``--tolerance 0.2 --margin 1.2`` (no alias accepted; the offset's sigma covers
+the rest).
 
 ``--source agreement`` (robots) pairs each crop's wheel estimate with the thermal images' over the same span and
 chooses ``TimeOffsetConfig.wheel_agreement_min_separation_per_window``: a wheel estimate that misses the wheel
@@ -87,7 +90,8 @@ def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images",
                 turning = sum(1 for m in sel if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
                 error = est.offset_s - (truth + delta) if est.observable else float("nan")
                 rows.append({"sequence": seq.name, "platform": seq.platform, "crop_s": float(length),
-                             "start_s": float(s), "delta_s": delta, "windows": len(sel), "turning": turning,
+                             "start_s": float(s), "delta_s": delta, "windows": len(sel), "span_s": est.span_s,
+                             "turning": turning,
                              "separation": est.separation, "per_window": est.separation / max(len(sel), 1),
                              "inside": est.observable, "error_s": error, "found_s": est.found_s})
     return rows
@@ -113,6 +117,17 @@ def choose(rows: list[dict], tolerance: float, total: float) -> tuple[int, float
             if best is None or key[0] > best[0]:
                 best = key
     return (best[1], float(best[2])) if best else (300, 10.0)
+
+
+def error_summary(rows: list[dict], acc: np.ndarray) -> str:
+    """The accepted estimates' errors: RMS, 95th percentile and worst, ms, and the RMS of ``error x sqrt(span_s)``
+    (s^1.5, ``TimeOffsetConfig.estimate_sigma_root_s``)."""
+    err = np.array([r["error_s"] for r in rows])[acc]
+    if not err.size:
+        return "none accepted"
+    rooted = err * np.sqrt(np.array([r["span_s"] for r in rows])[acc])
+    return (f"error RMS {1e3 * np.sqrt(np.mean(err**2)):.1f} ms, p95 {1e3 * np.percentile(np.abs(err), 95):.1f} ms, "
+            f"worst {1e3 * np.abs(err).max():.1f} ms, RMS of error x sqrt(span) {np.sqrt(np.mean(rooted**2)):.3f}")
 
 
 def paired_evidence(seq: Sequence, cfg: TimeOffsetConfig) -> list[dict]:
@@ -211,11 +226,15 @@ def main() -> None:
         mask = np.array([r["platform"] == platform for r in rows])
         n, pw = choose(sel, args.tolerance, cfg.min_separation)
         acc = mask & accepted(rows, n, pw * args.margin, cfg.min_separation)
-        err = np.array([abs(r["error_s"]) for r in rows])[acc]
-        worst = 1e3 * (err.max() if err.size else float("nan"))
         print(f"  {platform}: thresholds with no accepted error above {1e3 * args.tolerance:.0f} ms: "
               f"min_turning_windows {n}, min_separation_per_window {pw:.2f} (x{args.margin}: {pw * args.margin:.2f}); "
-              f"{int(acc.sum())} of {int(mask.sum())} accepted ({int((mask & good).sum())} good), worst {worst:.1f} ms")
+              f"{int(acc.sum())} of {int(mask.sum())} accepted ({int((mask & good).sum())} good), "
+              f"{error_summary(rows, acc)}")
+        if platform == "handheld":
+            now = mask & accepted(rows, cfg.min_turning_windows, cfg.min_separation_per_window, cfg.min_separation)
+            print(f"    the config's (min_turning_windows {cfg.min_turning_windows}, min_separation_per_window "
+                  f"{cfg.min_separation_per_window:g}): {int(now.sum())} accepted, {int((now & ~good).sum())} with an "
+                  f"error above {1e3 * args.tolerance:.0f} ms, {error_summary(rows, now)}")
         for crop in CROPS_S[:-1]:
             c = mask & np.array([r["crop_s"] == crop for r in rows])
             print(f"    {crop:g} s crops: {int((c & acc).sum())} of {int(c.sum())} accepted, "

@@ -310,20 +310,24 @@ class TimeOffsetConfig:
     """The estimate is accepted only when (median cost - best cost) x windows reaches this (a
     chi-square log-likelihood gap; a turn contributes ~20 per window); otherwise the motion does not
     make the offset observable and 0 is used (with an event)."""
-    min_turning_windows: int = 100
+    min_turning_windows: int = 80
     """An estimate from the images also needs this many windows turning by more than ``turning_rad``: the
-    offset is seen only through rotation, and a short or mostly still stretch aliases. Checked with
-    ``min_separation_per_window`` on the suite's train and validation splits only
-    (``benchmarks/time_offset_thresholds.py data/suite``: 1872 estimates from 36 sequences, cropped to
-    8-40 s and shifted by -0.7..+1.9 s): 8-12 s hand-held crops turn in 45-73 windows and missed by
-    26-42 ms however strong their evidence; with 100 no 8-12 s crop passes."""
+    offset is seen only through rotation, and a short or mostly still stretch aliases. Chosen with
+    ``min_separation_per_window`` on paper-plus's hand-held train and validation sequences only
+    (``benchmarks/time_offset_thresholds.py SUITE --tolerance 0.2 --margin 1.2``: 520 estimates from 10 walks,
+    whole and cropped to 8-40 s, shifted by -0.7..+1.9 s): the grid point that accepts no alias (an error above
+    0.2 s) and keeps the most estimates, its gap per window times 1.2. 259 accepted; error RMS 20.0 ms, p95 40.2
+    ms, worst 74.2 ms, growing as the recording shortens (``estimate_sigma_root_s``). The thresholds before (100
+    turning windows, 2.0 per window, chosen for no error above 35 ms on the paper suite) accepted two 20 s crops
+    wrong by 4.9 and 5.0 s there (gaps per window 2.14 and 2.51); the 35 ms rule on paper-plus (120, 6.25) would
+    refuse 11 of the 20 hand-held new walks of the issue tables (gaps per window 3.7-7.7), 3 of the 5 misaligned
+    ones among them, whose errors are 0.4-36 ms. Whole sequences are accepted alike either way (36 of 40)."""
     turning_rad: float = 0.02
     """Rotation of a window that counts as turning, rad."""
-    min_separation_per_window: float = 2.0
+    min_separation_per_window: float = 3.3
     """The same gap per window must also reach this: a long stretch of weak evidence must not pass on
-    its length alone. On the hand-held train and validation estimates above (turning >= 100) every
-    estimate off by more than 35 ms (half a 15 Hz frame; aliases of 1-5 s) had at most 1.8, and all 225
-    at 2.0 or more were within 35 ms (worst 33 ms, median 5.6 ms)."""
+    its length alone. See ``min_turning_windows``: the largest gap per window of an accepted alias there was 2.51
+    (2.75 on the grid), times a margin of 1.2."""
     images_on_robot: bool = False
     """Trust the image estimate on a robot. Off: of the robot's train and validation estimates passing the
     hand-held thresholds, 5 of 10 were 93-108 ms wrong, and the best robot-only thresholds (a gap of 6.25
@@ -356,14 +360,18 @@ class TimeOffsetConfig:
     the one wrong agreement, an 8 s crop of rb_lab_train_2 that barely turns, where both sources found the same
     1.19 s alias); 3.0 keeps a margin and accepts 693 estimates instead of the wheel thresholds' 630 (worst error
     22.5 ms)."""
-    estimate_sigma_s: float = 0.01
-    """One-sigma error of an estimated offset from the images or the measurements, s: it widens the output pose
-    marginals by ``sigma^2 xi xi^T`` (``time_offset.offset_pose_covariance``; the state at camera time t is the
-    motion at t + error), since the graph fuses the offset as if exact. Not applied to a fixed or unobservable
-    offset; 0 turns it off. ``benchmarks/time_offset_thresholds.py data/suite_v2`` (train and validation, at these
-    thresholds): the hand-held whole sequences' errors have an RMS of 8.4 ms (-13.7 to +14.6 ms), the crops' that
-    are within 35 ms 12.4 ms. With oracle measurements a 7.6 ms error had made a hand-held corridor's fused pose
-    ANEES/6 2.3, against 0.7 with the true offset."""
+    estimate_sigma_root_s: float = 0.103
+    """One-sigma error of an estimated offset from the images or the measurements times the square root of the
+    time its windows span, s^1.5: ``sigma = estimate_sigma_root_s / sqrt(span_s)`` (``OffsetEstimate.span_s``;
+    16 ms for 40 s, 8 ms for 160 s). It widens the output pose marginals by ``sigma^2 xi xi^T``
+    (``time_offset.offset_pose_covariance``; the state at camera time t is the motion at t + error), since the
+    graph fuses the offset as if exact. Not applied to a fixed or unobservable offset; 0 turns it off. Fitted on
+    the 259 estimates accepted at these thresholds (``benchmarks/time_offset_thresholds.py SUITE --tolerance 0.2
+    --margin 1.2``, paper-plus's hand-held train and validation): the RMS of ``error x sqrt(span)`` is 0.103, and
+    the errors so normalised have an RMS of 1.33 / 0.84 / 0.97 / 1.09 / 0.84 for 8 / 12 / 20 / 40 s crops and whole
+    sequences, against 2.43 / 1.25 / 1.11 / 0.89 / 0.42 for one constant (20.0 ms). The constant before was 10 ms;
+    with oracle measurements a 7.6 ms error had made a hand-held corridor's fused pose ANEES/6 2.3, against 0.7
+    with the true offset."""
     wheel_estimate_sigma_s: float = 0.005
     """The same for an offset from a robot's wheels (``wheel``, ``wheel+images``), s: RMS error 4.7 ms of the 693
     train and validation robot estimates accepted (``--source agreement``)."""
@@ -371,10 +379,14 @@ class TimeOffsetConfig:
     """A ``--measurements`` file's rotations do not come from the IMU (e.g. an oracle's), so they may
     carry the offset when the images do not. Off by default: a network's file follows the IMU clock."""
 
-    def error_sigma_s(self, source: str | None) -> float:
+    def error_sigma_s(self, source: str | None, span_s: float) -> float:
         """The one-sigma error (s) of an observable estimate from ``source`` (``images``, ``measurements``,
-        ``wheel``, ``wheel+images``)."""
-        return self.wheel_estimate_sigma_s if source in ("wheel", "wheel+images") else self.estimate_sigma_s
+        ``wheel``, ``wheel+images``) over windows spanning ``span_s`` (s, > 0)."""
+        if source in ("wheel", "wheel+images"):
+            return self.wheel_estimate_sigma_s
+        if span_s <= 0:
+            raise ValueError(f"span_s {span_s} of an observable estimate must be > 0")
+        return self.estimate_sigma_root_s / math.sqrt(span_s)
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""
@@ -384,7 +396,7 @@ class TimeOffsetConfig:
             *((name, getattr(self, name) >= 0, "must be >= 0") for name in
               ("min_separation", "min_turning_windows", "turning_rad", "min_separation_per_window",
                "wheel_min_turning_windows", "wheel_min_separation_per_window", "wheel_agreement_s",
-               "wheel_agreement_min_separation_per_window", "estimate_sigma_s", "wheel_estimate_sigma_s"))])
+               "wheel_agreement_min_separation_per_window", "estimate_sigma_root_s", "wheel_estimate_sigma_s"))])
 
 
 @dataclass

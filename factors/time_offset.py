@@ -42,6 +42,8 @@ class OffsetEstimate:
     """The best offset lies inside the search range (one on its edge is no estimate)."""
     turning: int = 0
     """Relative poses turning by more than ``TimeOffsetConfig.turning_rad``."""
+    span_s: float = 0.0
+    """Time the relative poses used span, from the first one's start to the last one's end, s."""
 
 
 def _gyro_integral(imu: ImuData) -> tuple[np.ndarray, np.ndarray]:
@@ -101,7 +103,8 @@ def estimate_time_offset(meas: list[RelativePose], imu: ImuData, cfg: TimeOffset
     # windows the shifted IMU still covers, and the true minimum may lie outside.
     inside = abs(offset) < cfg.search_s - cfg.coarse_step_s
     turning = sum(1 for m in meas if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
-    found = OffsetEstimate(0.0, False, med / best_cost, separation, len(meas), offset, inside, turning)
+    span_s = (max(m.t1_ns for m in meas) - min(m.t0_ns for m in meas)) / NS_PER_S
+    found = OffsetEstimate(0.0, False, med / best_cost, separation, len(meas), offset, inside, turning, span_s)
     return trusted(found, cfg, min_turning, per_window)
 
 

@@ -183,3 +183,14 @@ def test_a_search_is_judged_again_without_searching_again():
                     trusted(found, TimeOffsetConfig(min_separation=600.0), 5, 4.0),
                     trusted(OffsetEstimate(0.0, False, 3.0, 500.0, 100, 1.2, False, 10), cfg, 0, 0.0)):  # on the edge
         assert not refused.observable and refused.offset_s == 0.0 and refused.found_s == 1.2
+
+
+def test_an_image_estimate_is_trusted_to_a_sigma_that_shrinks_with_the_root_of_its_span():
+    from hybrid_tio.factors.graph_config import TimeOffsetConfig
+
+    cfg = TimeOffsetConfig(estimate_sigma_root_s=0.1, wheel_estimate_sigma_s=0.005)  # not the defaults
+    assert cfg.error_sigma_s("images", 25.0) == pytest.approx(0.02, rel=1e-15)
+    assert cfg.error_sigma_s("measurements", 100.0) == pytest.approx(0.01, rel=1e-15)
+    assert cfg.error_sigma_s("wheel", 25.0) == cfg.error_sigma_s("wheel+images", 100.0) == 0.005  # a constant
+    with pytest.raises(ValueError, match=r"span_s 0\.0 of an observable"):
+        cfg.error_sigma_s("images", 0.0)

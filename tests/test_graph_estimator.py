@@ -138,9 +138,11 @@ def test_forced_smoother_exception_recovers_and_run_continues(monkeypatch):
 
 def test_time_offset_within_20ms():
     imu, _, gt, _, rng = scenario(4, duration_s=12.0, offset_s=1.5, motion=1.5)
-    est = estimate_time_offset(oracle(gt, rng, s_rot=0.003), imu, TimeOffsetConfig())
+    meas = oracle(gt, rng, s_rot=0.003)
+    est = estimate_time_offset(meas, imu, TimeOffsetConfig())
     assert est.observable
     assert est.offset_s == pytest.approx(1.5, abs=0.02)
+    assert est.span_s == (meas[-1].t1_ns - meas[0].t0_ns) / 1e9
     shifted = shift_imu(imu, est.offset_s)
     assert abs(int(shifted.stamps_ns[0]) - s_to_ns(BASE_S)) < s_to_ns(0.02)
     # a standstill gives no rotation: the offset is unobservable and reported as such

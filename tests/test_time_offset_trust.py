@@ -74,13 +74,13 @@ def test_an_estimated_offset_widens_the_output_poses_by_a_rank_one_term_and_a_fi
         out = estimate_graph(Sequence.open(short_misaligned_walk), RunOptions(oracle="0.002,0.005", params=params))
         return out.keyframe_covariances[1]
 
-    exact = pose_covs(**{"time_offset.estimate_sigma_s": 0.0})
-    widened = pose_covs(**{"time_offset.estimate_sigma_s": 0.01})
+    exact = pose_covs(**{"time_offset.estimate_sigma_root_s": 0.0})
+    widened = pose_covs(**{"time_offset.estimate_sigma_root_s": 0.1})
     added = widened - exact
     assert len(seq.thermal) >= len(added) > 100
     for a in added[np.isfinite(added).all(axis=(1, 2))]:
         w = np.linalg.eigvalsh(a)
         assert w[-1] > 0 and np.all(np.abs(w[:-1]) <= 1e-9 * w[-1])  # sigma^2 xi xi^T: rank one, PSD
     fixed = {"time_offset.mode": "fixed", "time_offset.value_s": OFFSET_S}
-    np.testing.assert_array_equal(pose_covs(**fixed, **{"time_offset.estimate_sigma_s": 0.01}),
-                                  pose_covs(**fixed, **{"time_offset.estimate_sigma_s": 0.0}))
+    np.testing.assert_array_equal(pose_covs(**fixed, **{"time_offset.estimate_sigma_root_s": 0.1}),
+                                  pose_covs(**fixed, **{"time_offset.estimate_sigma_root_s": 0.0}))
