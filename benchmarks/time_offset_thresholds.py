@@ -125,9 +125,12 @@ def error_summary(rows: list[dict], acc: np.ndarray) -> str:
     err = np.array([r["error_s"] for r in rows])[acc]
     if not err.size:
         return "none accepted"
+    text = (f"error RMS {1e3 * np.sqrt(np.mean(err**2)):.1f} ms, p95 {1e3 * np.percentile(np.abs(err), 95):.1f} ms, "
+            f"worst {1e3 * np.abs(err).max():.1f} ms")
+    if any("span_s" not in r for r in rows):  # a --json written before the rows had their span
+        return text + ", no span_s in the rows"
     rooted = err * np.sqrt(np.array([r["span_s"] for r in rows])[acc])
-    return (f"error RMS {1e3 * np.sqrt(np.mean(err**2)):.1f} ms, p95 {1e3 * np.percentile(np.abs(err), 95):.1f} ms, "
-            f"worst {1e3 * np.abs(err).max():.1f} ms, RMS of error x sqrt(span) {np.sqrt(np.mean(rooted**2)):.3f}")
+    return text + f", RMS of error x sqrt(span) {np.sqrt(np.mean(rooted**2)):.3f}"
 
 
 def paired_evidence(seq: Sequence, cfg: TimeOffsetConfig) -> list[dict]:

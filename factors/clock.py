@@ -67,7 +67,7 @@ def offset_event(seq: Sequence, offset_s: float, mode: str, est: OffsetEstimate 
     details = dict(offset_s=offset_s, mode=mode, **extra)
     if est is not None:
         details.update(observable=est.observable, contrast=est.contrast, separation=est.separation, used=est.used,
-                       source=source)
+                       span_s=est.span_s, source=source)
     return event(EventType.TIME_OFFSET, ns_to_s(int(seq.thermal.stamps_ns[0])), **details)
 
 

@@ -124,7 +124,7 @@ def _time_offset(seq: Sequence, meas: list[RelativePose], independent: tuple[Off
         est, used_source = estimate_time_offset(meas, seq.imu, cfg.time_offset), "measurements"
     assert est is not None  # source "images" always gives an independent estimate
     sigma = cfg.time_offset.error_sigma_s(used_source, est.span_s) if est.observable else 0.0
-    return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source), sigma
+    return est.offset_s, offset_event(seq, est.offset_s, "estimate", est, used_source, sigma_s=sigma), sigma
 
 
 def _independent_offset(seq: Sequence, cfg: GraphConfig) -> tuple[OffsetEstimate, str | None] | None:

@@ -12,6 +12,7 @@ from hybrid_tio.app.runner import RunOptions
 from hybrid_tio.core.estimator import EstimatorOutput
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.graph_mode import estimate_graph
 from hybrid_tio.factors.oracle import oracle_relative_poses
 
@@ -63,6 +64,8 @@ def test_the_oracle_is_imu_free_so_its_rotations_may_carry_the_offset(short_misa
     out = estimate_graph(seq, RunOptions(oracle="0.002,0.005"))
     ev = next(e for e in out.events if e.type == "time_offset")
     assert ev.details["observable"] and ev.details["offset_s"] == pytest.approx(OFFSET_S, abs=0.01)
+    root = TimeOffsetConfig().estimate_sigma_root_s
+    assert ev.details["span_s"] > 10.0 and ev.details["sigma_s"] == root / np.sqrt(ev.details["span_s"])
 
 
 @pytest.mark.slow
