@@ -87,9 +87,9 @@ def test_bad_measurement_rows_become_events_and_are_skipped(sim_seq, tmp_path):
     bad_pd[8] = "-1.0"  # c00 < 0
     lines[5], lines[9] = ",".join(bad_nan), ",".join(bad_pd)
     csv.write_text("\n".join(lines) + "\n")
-    # the file holds the oracle's (IMU-free) measurements, so they may carry the 1.5 s offset
-    imu_free = {"time_offset.measurements_imu_free": True}
-    rec = run("graph", sim_seq, tmp_path / "b", RunOptions(measurements=csv, params=imu_free))
+    # the true offset, fixed: which windows the shifted IMU covers does not hang on an estimate
+    fixed = {"time_offset.mode": "fixed", "time_offset.value_s": 1.5}
+    rec = run("graph", sim_seq, tmp_path / "b", RunOptions(measurements=csv, params=fixed))
     skipped = [e for e in rec["events"] if e["type"] == "measurement_skipped"]
     assert len(skipped) == 2 and "NaN" in skipped[0]["message"] and "positive definite" in skipped[1]["message"]
     assert skipped[0]["t_s"] == pytest.approx(meas[4].t0_ns / 1e9)
