@@ -22,7 +22,7 @@ The graph reads pixels: NUC detection, the time offset from image shifts, and th
 so frame size changes the figures.
 
 Usage: ``python benchmarks/bench_graph.py [--duration 60] [--timing-runs 3] [--runs 10] [--sensors imu,thermal,foot]
-[--out FILE]``
+[--set KEY=VALUE ...] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -106,30 +106,32 @@ def repeated_runs(seq: Sequence, out: Path, opts: RunOptions, repeats: int) -> d
     return rec
 
 
-def timing(work: Path, duration_s: float, sensors: str | None = None, repeats: int = 1) -> dict:
+def timing(work: Path, duration_s: float, sensors: str | None = None, repeats: int = 1,
+           overrides: dict[str, str] | None = None) -> dict:
     """The timing sequence run with the oracle source and with the shipped network, fusing ``sensors``
     (``run --sensors``; None: every sensor the sequence has; with ``rgb`` the sequence has RGB frames too), each
-    ``repeats`` times (medians)."""
+    ``repeats`` times (medians), with the graph config ``overrides`` (``run --set``)."""
     rgb = sensors is not None and "rgb" in sensors.split(",")
     seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME, rgb=rgb))
-    params = {} if sensors is None else {"sensors": sensors}
+    params = {**(overrides or {}), **({} if sensors is None else {"sensors": sensors})}
     tic = time.perf_counter()
     for module in RUN_MODULES:
         importlib.import_module(module)
     return {"duration_s": seq.duration_s, "frame_px": list(MODEL_FRAME), "sensors": sensors,
-            "startup_import_s": time.perf_counter() - tic,
+            "overrides": overrides or {}, "startup_import_s": time.perf_counter() - tic,
             "oracle": repeated_runs(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0, params=params),
                                     repeats),
             "network": repeated_runs(seq, work / "long_network", RunOptions(params=params), repeats)}
 
 
-def consistency(work: Path, runs: int, duration_s: float) -> dict:
+def consistency(work: Path, runs: int, duration_s: float, overrides: dict[str, str] | None = None) -> dict:
     final = {"rot": [], "pos": []}
     everywhere = {"rot": [], "pos": []}
     for k in range(runs):
         seq_dir = simulate(work / f"nees{k}", duration_s, seed=100 + k, offset_s=0.0)
         out = work / f"nees{k}_out"
-        run("graph", seq_dir, out, RunOptions(oracle=ORACLE, seed=k, params={"time_offset.mode": "fixed"}))
+        run("graph", seq_dir, out, RunOptions(oracle=ORACLE, seed=k, params={**(overrides or {}),
+                                                                             "time_offset.mode": "fixed"}))
         est = read_tum(out / "trajectory.tum")
         cov = np.loadtxt(out / "covariance.csv", delimiter=",", skiprows=1)
         P = cov[:, 1:37].reshape(-1, 6, 6)
@@ -156,11 +158,17 @@ def main() -> None:
     ap.add_argument("--sensors", default=None,
                     help="timing runs fuse these (run --sensors; with rgb the timing walk has RGB frames); default: "
                          "every sensor the sequence has")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="graph config override for every run (as run --set; repeatable)")
     args = ap.parse_args()
+    bad = [item for item in args.set if "=" not in item]
+    if bad:
+        ap.error(f"--set {bad[0]!r} is not KEY=VALUE")
+    overrides = dict(item.split("=", 1) for item in args.set)
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         work = Path(tmp)
-        result = {"timing": timing(work, args.duration, args.sensors, args.timing_runs),
-                  "nees": consistency(work, args.runs, args.nees_duration)}
+        result = {"timing": timing(work, args.duration, args.sensors, args.timing_runs, overrides),
+                  "nees": consistency(work, args.runs, args.nees_duration, overrides)}
     text = json.dumps(result, indent=2)
     print(text)
     if args.out:
