@@ -210,7 +210,14 @@ class SmootherConfig:
     0.047 against 0.0067 m. 0.1 for positions and velocities only keeps that case right. 0.001 (2026-12-25, the
     shipped model, default sensors) cut a new benign corridor walk's ATE from 0.256 to 0.064 m (seed 9302, a
     diagnosis, so not a test of it), but over the 16 train and validation runs of paper-plus the geometric-mean ATE
-    ratio was 0.971 (worst run +5.6 %), short of the <= 0.97 set before the runs: not adopted."""
+    ratio was 0.971 (worst run +5.6 %), short of the <= 0.97 set before the runs: not adopted. With oracle
+    measurements (``benchmarks/graph_consistency.py --oracle 0.005,0.02``) that walk shows a linearisation failure
+    of the estimator: with its 12.6 ms offset error, ATE 0.205 m and pose ANEES/6 2.02 at 0.01, 0.062 m and 0.58 at
+    0.001 (0.062 m and 0.62 at 0.01 with the true offset). A second rule, on the 16 train and validation runs with
+    the oracle, was met for consistency and accuracy (pose ANEES/6 in [0.5, 2] on 14 runs either way, geometric
+    mean ATE ratio 0.998) but not for time: ``benchmarks/bench_graph.py --duration 60 --timing-runs 3 --runs 1
+    --sensors imu,thermal,foot,rgb [--set smoother.relinearize_threshold=0.001]`` gave a network update p95 of
+    22.65 ms against 13.49 ms (one session, load average 0.85-1.09), over the 20 ms budget: not adopted."""
     relinearize_position_threshold_m: float = 0.1
     """ISAM2 relinearisation threshold of positions: the translation of the keyframe poses and the foot points, m.
     A learned relative pose or a foot point moves the whole window's positions by centimetres, and at 0.01 nearly
