@@ -336,11 +336,11 @@ class TimeOffsetConfig:
     its length alone. See ``min_turning_windows``: the largest gap per window of an accepted alias there was 2.51
     (2.75 on the grid), times a margin of 1.2."""
     images_on_robot: bool = False
-    """Trust the image estimate on a robot. Off: of the robot's train and validation estimates passing the
-    hand-held thresholds, 5 of 10 were 93-108 ms wrong, and the best robot-only thresholds (a gap of 6.25
-    per window) keep 1 of 1196 (a slow planar robot's image shifts are dominated by parallax), so a
-    robot's offset comes from its wheel odometry (``wheel_*``), another IMU-free source, or is reported
-    unobservable."""
+    """Trust the image estimate on a robot. Off: of the robot's train and validation estimates passing the hand-held
+    thresholds of the time (100 turning windows, 2.0 per window), 5 of 10 were 93-108 ms wrong, and the best
+    robot-only thresholds (a gap of 6.25 per window) keep 1 of 1196 (a slow planar robot's image shifts are
+    dominated by parallax), so a robot's offset comes from its wheel odometry (``wheel_*``), another IMU-free
+    source, or is reported unobservable."""
     wheel_window_s: float = 0.1
     """Length of the wheel-odometry rotation windows compared with the gyro on a robot
     (``factors.wheel_rotation``), s."""
