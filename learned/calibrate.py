@@ -66,12 +66,14 @@ def unknown_criterion(text: str) -> ValueError:
 
 
 Criteria = Criterion | Mapping[str, Criterion]
-"""One criterion for every platform, or one per platform (a platform left out gets ``anees``)."""
+"""One criterion for every platform, or one per platform (a platform left out gets ``DEFAULT_CRITERION``)."""
+DEFAULT_CRITERION: Criterion = "goals"
+"""The criterion of ``calibrate`` when none is given, and of a platform a per-platform mapping leaves out."""
 
 
 def criterion_for(criteria: Criteria, platform: str) -> Criterion:
     """The criterion ``criteria`` gives ``platform``."""
-    return criteria if isinstance(criteria, str) else criteria.get(platform, "anees")
+    return criteria if isinstance(criteria, str) else criteria.get(platform, DEFAULT_CRITERION)
 
 
 def parse_criteria(text: str) -> Criteria:
@@ -139,7 +141,7 @@ def fit_graph_scale(ates: Mapping[float, Seq[float]]) -> float:
 
 
 def calibrate(model: str | Path, data: str | Path, out: str | Path | None = None,
-              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criteria = "goals",
+              graph_scales: Seq[float] = GRAPH_SCALES, criterion: Criteria = DEFAULT_CRITERION,
               per_axis: bool = True) -> BundleConfig:
     """Fit the per-platform calibration of ``model`` on ``data``'s validation split (with ``per_axis`` the axis
     multipliers, then the pair scale by ``criterion``, one or per platform, then the

@@ -25,6 +25,7 @@ from hybrid_tio.learned.bundle import (
 from hybrid_tio.learned.calibrate import (
     GRAPH_SCALES,
     calibrate,
+    criterion_for,
     fit_graph_scale,
     fit_platform_scales,
     parse_criteria,
@@ -128,16 +129,18 @@ def test_scale_criteria_have_exact_closed_forms():
         scale_for(e, c, "median")
     fit = fit_platform_scales({"robot": [(e, c)]}, {"robot": ["r"]}, criterion="coverage95")
     assert fit["robot"].scale == pytest.approx(s) and fit["robot"].criterion == "coverage95"
-    # per platform: the robot by coverage, the hand-held (left out of the mapping) by ANEES
+    # per platform: the robot by coverage, the hand-held (left out of the mapping) by the default, goals
     both = fit_platform_scales({"robot": [(e, c)], "handheld": [(e, c)]}, {"robot": ["r"], "handheld": ["h"]},
                                criterion={"robot": "coverage95"})
     assert both["robot"].scale == pytest.approx(s) and both["robot"].criterion == "coverage95"
-    assert both["handheld"].scale == pytest.approx(50.5 / 6, rel=1e-12) and both["handheld"].criterion == "anees"
+    assert both["handheld"].scale == pytest.approx(g, rel=1e-12) and both["handheld"].criterion == "goals"
 
 
 def test_criteria_parse_one_or_per_platform_and_refuse_the_rest(capsys):
     assert parse_criteria("coverage95") == "coverage95"
     assert parse_criteria("handheld=anees,robot=coverage95") == {"handheld": "anees", "robot": "coverage95"}
+    assert criterion_for(parse_criteria("handheld=anees"), "robot") == "goals"  # left out: the default
+    assert criterion_for(parse_criteria("coverage95"), "robot") == "coverage95"
     for bad in ("median", "robot=median", "boat=anees", "robot"):
         with pytest.raises(ValueError, match=r"unknown calibration criterion|expected PLATFORM=CRITERION"):
             parse_criteria(bad)

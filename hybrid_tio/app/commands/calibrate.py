@@ -16,8 +16,8 @@ import click
 @click.option("--criterion", default="goals", show_default=True,
               help="What the pair scale does on the validation pairs: anees (makes ANEES/6 = 1), coverage95 (makes "
                    "95 % coverage = 0.95) or goals (puts both in the middle of their goal intervals, [0.8, 1.25] and "
-                   "[0.90, 0.98]), for every platform or per platform, e.g. handheld=goals,robot=coverage95 (a "
-                   "platform left out: anees).")
+                   "[0.90, 0.98]), for every platform or per platform, e.g. handheld=anees,robot=coverage95 (a "
+                   "platform left out: goals).")
 @click.option("--axes", type=click.Choice(["per-axis", "isotropic"]), default="per-axis", show_default=True,
               help="per-axis: first one standard-deviation multiplier per axis of the relative pose (maximum "
                    "likelihood), then the scale; isotropic: the scale alone.")
