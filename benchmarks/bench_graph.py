@@ -111,27 +111,28 @@ def timing(work: Path, duration_s: float, sensors: str | None = None, repeats: i
     """The timing sequence run with the oracle source and with the shipped network, fusing ``sensors``
     (``run --sensors``; None: every sensor the sequence has; with ``rgb`` the sequence has RGB frames too), each
     ``repeats`` times (medians), with the graph config ``overrides`` (``run --set``)."""
+    overrides = overrides or {}
     rgb = sensors is not None and "rgb" in sensors.split(",")
     seq = Sequence.open(simulate(work / "long", duration_s, seed=3, offset_s=1.5, frame=MODEL_FRAME, rgb=rgb))
-    params = {**(overrides or {}), **({} if sensors is None else {"sensors": sensors})}
+    params = {**overrides, **({} if sensors is None else {"sensors": sensors})}
     tic = time.perf_counter()
     for module in RUN_MODULES:
         importlib.import_module(module)
     return {"duration_s": seq.duration_s, "frame_px": list(MODEL_FRAME), "sensors": sensors,
-            "overrides": overrides or {}, "startup_import_s": time.perf_counter() - tic,
+            "overrides": overrides, "startup_import_s": time.perf_counter() - tic,
             "oracle": repeated_runs(seq, work / "long_oracle", RunOptions(oracle=ORACLE, seed=0, params=params),
                                     repeats),
             "network": repeated_runs(seq, work / "long_network", RunOptions(params=params), repeats)}
 
 
 def consistency(work: Path, runs: int, duration_s: float, overrides: dict[str, str] | None = None) -> dict:
+    params = {**(overrides or {}), "time_offset.mode": "fixed"}
     final = {"rot": [], "pos": []}
     everywhere = {"rot": [], "pos": []}
     for k in range(runs):
         seq_dir = simulate(work / f"nees{k}", duration_s, seed=100 + k, offset_s=0.0)
         out = work / f"nees{k}_out"
-        run("graph", seq_dir, out, RunOptions(oracle=ORACLE, seed=k, params={**(overrides or {}),
-                                                                             "time_offset.mode": "fixed"}))
+        run("graph", seq_dir, out, RunOptions(oracle=ORACLE, seed=k, params=params))
         est = read_tum(out / "trajectory.tum")
         cov = np.loadtxt(out / "covariance.csv", delimiter=",", skiprows=1)
         P = cov[:, 1:37].reshape(-1, 6, 6)

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid_tio.core.conventions import NS_PER_S, so3_log
+from hybrid_tio.core.conventions import NS_PER_S
 from hybrid_tio.core.manifest import read_manifest
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.factors.clock import images_confirm
@@ -87,11 +87,10 @@ def evidence(seq: Sequence, cfg: TimeOffsetConfig, source: str = "images",
             for delta in DELTAS_S:
                 imu = shift_imu(seq.imu, -delta)  # recorded stamps + delta
                 est = estimate_time_offset(sel, imu, open_cfg)
-                turning = sum(1 for m in sel if np.linalg.norm(so3_log(m.T[:3, :3])) > cfg.turning_rad)
                 error = est.offset_s - (truth + delta) if est.observable else float("nan")
                 rows.append({"sequence": seq.name, "platform": seq.platform, "crop_s": float(length),
                              "start_s": float(s), "delta_s": delta, "windows": len(sel), "span_s": est.span_s,
-                             "turning": turning,
+                             "turning": est.turning,
                              "separation": est.separation, "per_window": est.separation / max(len(sel), 1),
                              "inside": est.observable, "error_s": error, "found_s": est.found_s})
     return rows

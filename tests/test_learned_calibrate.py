@@ -23,6 +23,7 @@ from hybrid_tio.learned.bundle import (
     save_bundle,
 )
 from hybrid_tio.learned.calibrate import (
+    DEFAULT_CRITERION,
     GRAPH_SCALES,
     calibrate,
     criterion_for,
@@ -146,6 +147,15 @@ def test_criteria_parse_one_or_per_platform_and_refuse_the_rest(capsys):
             parse_criteria(bad)
     code, _, err = run_cli(["calibrate", "--data", ".", "--criterion", "robot=median"], capsys)
     assert code == 2 and "robot=median" in err
+
+
+def test_the_cli_default_criterion_is_the_library_default():
+    """``calibrate``'s ``--criterion`` names the default as a literal (the command imports the library lazily, to
+    start fast): it must stay ``DEFAULT_CRITERION``."""
+    from hybrid_tio.app.commands.calibrate import calibrate_cmd
+
+    option = next(p for p in calibrate_cmd.params if p.name == "criterion")
+    assert option.default == DEFAULT_CRITERION
 
 
 def test_bundle_round_trip_and_checks(bundle, tmp_path):
