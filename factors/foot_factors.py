@@ -96,9 +96,10 @@ def displacement_error(f_i: np.ndarray, f_j: np.ndarray, psi: float,
 
 
 def displacement_factor(foot_i: int, foot_j: int, heading_key: int, d: np.ndarray,
-                        cov: np.ndarray) -> gtsam.CustomFactor:
+                        cov: np.ndarray, huber_k: float | None = None) -> gtsam.CustomFactor:
     """The ZUPT-INS displacement ``d`` (its frame, m) between foot points ``foot_i`` and ``foot_j`` under the heading
-    ``heading_key`` (``Rot2``, world from ZUPT-INS frame), with world covariance ``cov`` (m^2)."""
+    ``heading_key`` (``Rot2``, world from ZUPT-INS frame), with world covariance ``cov`` (m^2) and a Huber kernel of
+    width ``huber_k`` on the whitened error (None: Gaussian)."""
     d = np.asarray(d, float)
 
     def evaluate(this: gtsam.CustomFactor, values: gtsam.Values, H: list[np.ndarray] | None) -> np.ndarray:
@@ -109,5 +110,7 @@ def displacement_factor(foot_i: int, foot_j: int, heading_key: int, d: np.ndarra
             H[0], H[1], H[2] = -np.eye(3), np.eye(3), J_psi
         return e
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, float)),
-                              [foot_i, foot_j, heading_key], evaluate)
+    noise: gtsam.noiseModel.Base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, float))
+    if huber_k is not None:
+        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(huber_k), noise)
+    return gtsam.CustomFactor(noise, [foot_i, foot_j, heading_key], evaluate)

@@ -26,6 +26,7 @@ def test_defaults_pass_and_describe_round_trips(tree):
     ("prior.gyro_bias_sigma", ".nan"), ("smoother.lag_margin_s", "5.0"), ("smoother.relinearize_skip", "0"),
     ("standstill.min_fraction", "1.5"), ("nuc.stride", "0"), ("time_offset.coarse_step_s", "3.0"),
     ("relpose.gate_max_consecutive", "-1"), ("time_offset.value_s", ".inf"),
+    ("foot.displacement_huber_k", "0"),
 ])
 def test_graph_override_out_of_range_names_the_field(key, value):
     with pytest.raises(ConfigError, match="^" + re.escape(f"graph params.{key} = ")):
@@ -35,8 +36,10 @@ def test_graph_override_out_of_range_names_the_field(key, value):
 def test_in_range_edges_are_accepted():
     cfg = graph_config_from_params({"relpose.chi2_gate": "null", "relpose.gate_holdoff_s": 0,
                                     "standstill.min_fraction": 1,
-                                    "relpose.gate_max_consecutive": 0, "smoother.lag_margin_s": 0})
+                                    "relpose.gate_max_consecutive": 0, "smoother.lag_margin_s": 0,
+                                    "foot.displacement_huber_k": "null"})
     assert cfg.relpose.chi2_gate is None and cfg.standstill.min_fraction == 1.0
+    assert cfg.foot.displacement_huber_k is None
 
 
 @pytest.mark.parametrize("tree, key, value", [

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
+import pytest
 
 from hybrid_tio.core.conventions import make_T, so3_exp
 from hybrid_tio.factors.foot_factors import (
@@ -75,6 +76,20 @@ def test_displacement_error_rotates_the_zupt_displacement_by_the_heading():
     factor = displacement_factor(F(0), F(1), H(1), np.array([1.0, 0.0, -0.05]), np.diag([0.01, 0.04, 0.0025]))
     values = {F(0): np.array([1.0, 2.0, 0.0]), F(1): np.array([1.2, 2.9, -0.02]), H(1): gtsam.Rot2(np.pi / 2)}
     np.testing.assert_allclose(whitened_error(factor, values), [0.2 / 0.1, -0.1 / 0.2, 0.03 / 0.05], rtol=1e-12)
+
+
+def test_displacement_huber_kernel_is_linear_beyond_its_width():
+    d, cov = np.array([1.0, 0.0, -0.05]), np.diag([0.01, 0.04, 0.0025])
+    values = gtsam.Values()
+    values.insert(F(0), np.array([1.0, 2.0, 0.0]))
+    values.insert(F(1), np.array([1.2, 2.9, -0.02]))
+    values.insert(H(1), gtsam.Rot2(np.pi / 2))
+    r = np.linalg.norm([0.2 / 0.1, -0.1 / 0.2, 0.03 / 0.05])  # the whitened norm of the test above, 2.147
+    assert displacement_factor(F(0), F(1), H(1), d, cov).error(values) == pytest.approx(r**2 / 2, rel=1e-12)
+    huber = displacement_factor(F(0), F(1), H(1), d, cov, huber_k=1.345)
+    assert huber.error(values) == pytest.approx(1.345 * r - 1.345**2 / 2, rel=1e-12)
+    inside = displacement_factor(F(0), F(1), H(1), d, cov, huber_k=3.0)  # r < k: the Gaussian's value
+    assert inside.error(values) == pytest.approx(r**2 / 2, rel=1e-12)
 
 
 def test_displacement_jacobians_match_central_differences():

@@ -38,6 +38,8 @@ class FootFactorConfig:
     (seed 9811): 0.139 / 0.279 / 0.091 m at 0.02, 0.132 / 0.242 / 0.096 m at 0.04, 0.150 / 0.217 / 0.102 m at 0.06."""
     displacement_floor_m: float = 0.01
     """Floor on the displacement sigma per axis, m."""
+    displacement_huber_k: float | None = None
+    """Huber kernel width on the whitened displacement error; None: Gaussian."""
     heading_rate_sigma_rad_s: float = 0.01
     """Random walk of the ZUPT-INS frame's heading between stances, as a drift rate, rad s^-1: consecutive heading
     states differ by a sigma of this x the time between their stances. The ZUPT-INS cannot see its foot gyro's z
@@ -66,4 +68,6 @@ class FootFactorConfig:
                                       "bound_sigma_m", "displacement_floor_m", "heading_rate_sigma_rad_s",
                                       "heading_strides", "min_strides", "min_stride_m") + [
             ("displacement_sigma_fraction", self.displacement_sigma_fraction >= 0, "must be >= 0"),
-            ("process_min_samples", self.process_min_samples >= 0, "must be >= 0")])
+            ("process_min_samples", self.process_min_samples >= 0, "must be >= 0"),
+            ("displacement_huber_k", self.displacement_huber_k is None or self.displacement_huber_k > 0,
+             "must be > 0 or null (Gaussian)")])

@@ -195,7 +195,7 @@ class FootSource:
         psi = heading(list(self.strides)) if self.strides else 0.0
         values.insert(H(j), gtsam.Rot2(psi))
         cov = displacement_covariance(d, self.sigma[j] ** 2 - self.sigma[i] ** 2, psi, cfg)
-        graph.add(displacement_factor(F(i), F(j), H(j), d, cov))
+        graph.add(displacement_factor(F(i), F(j), H(j), d, cov, cfg.displacement_huber_k))
         if prev is not None:
             dt_s = ns_to_s(int(self.t_ns[j] - self.t_ns[prev[0]]))
             sigma = max(cfg.heading_rate_sigma_rad_s * dt_s, 1e-6)
