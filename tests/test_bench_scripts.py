@@ -157,12 +157,13 @@ def test_leave_one_out_scores_each_sequence_with_the_others_fit():
 
 def test_foot_stride_errors_recover_a_known_heading_drift(tmp_path, monkeypatch):
     """A stand-in ZUPT-INS whose stance-to-stance displacements are the truth's turned by a heading that drifts at
-    0.2 deg/s: the benchmark finds that drift, and no per-stride error once the displacements are turned back."""
+    0.2 deg/s: the benchmark finds that drift, and no per-stride error once the displacements are turned back; the
+    filter's attitude turns with that frame, and the true heading's rate between stances is the drift."""
     import numpy as np
 
+    from hybrid_tio.core.conventions import so3_exp
     from hybrid_tio.core.sequence import Sequence
     from hybrid_tio.core.trajectory import interpolate_poses, read_tum
-    from hybrid_tio.factors.graph.foot_source import FootStances
     from hybrid_tio.sim.config import CameraRigConfig, SimConfig
     from hybrid_tio.sim.simulate import simulate_sequence
 
@@ -184,13 +185,18 @@ def test_foot_stride_errors_recover_a_known_heading_drift(tmp_path, monkeypatch)
         c, s = np.cos(psi), np.sin(psi)
         d = np.stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1], g[:, 2]], axis=1)
         p = np.vstack([q[:1], q[:1] + np.cumsum(d, axis=0)])
-        return FootStances(t_ns, p, np.zeros_like(p))
+        # the filter's attitude: world from ZUPT-INS frame is Rz(rate t), so R_filter = Rz(rate t)^T R_truth
+        R_truth = interpolate_poses(gt, t_ns / 1e9)[:, :3, :3]
+        R_filter = np.einsum("nji,njk->nik", np.stack([so3_exp([0.0, 0.0, rate * t / 1e9]) for t in t_ns]), R_truth)
+        return {"t_ns": t_ns, "p": p, "R": R_filter, "sigma": np.zeros((len(t_ns), 15))}
 
-    monkeypatch.setattr(mod, "stance_positions", drifting_frame)
+    monkeypatch.setattr(mod, "stance_records", drifting_frame)
     r = mod.stride_errors(seq)
     assert r["strides"] >= 8
     assert abs(r["drift_deg_s"] - 0.2) < 1e-9 and r["residual_deg"] < 1e-9
     assert r["along_m"] < 1e-9 and r["across_m"] < 1e-9 and r["vertical_m"] < 1e-9
+    np.testing.assert_allclose(r["heading_rates"], rate, rtol=1e-9)
+    assert np.abs(r["z_along"]).max() < 1e-7  # no error, whitened by at least the 1 cm floor
 
 
 @pytest.mark.parametrize("gate_rotation", [True, False])

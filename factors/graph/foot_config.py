@@ -39,14 +39,26 @@ class FootFactorConfig:
     displacement_floor_m: float = 0.01
     """Floor on the displacement sigma per axis, m."""
     displacement_huber_k: float | None = None
-    """Huber kernel width on the whitened displacement error; None: Gaussian."""
+    """Huber kernel width on the whitened displacement error; None: Gaussian. Whitened by the default sigmas, the
+    along-track stride errors are heavy-tailed: median |z| 0.19 against a Gaussian's 0.674, RMS 1.18, |z| p90 1.35
+    (``benchmarks/foot_separation.py runs/s27/suite --split train --split validation``, paper-plus's 10 hand-held
+    walks). A tight core with this kernel (``displacement_sigma_fraction`` 0, the 1 cm floor, ``huber_k`` 1.345),
+    tested on those walks with the shipped network by a rule set before the runs (geometric-mean graph ATE ratio
+    <= 0.97, no walk above +15 %), gave 1.014 and +35 % (hh_office_1 0.300 -> 0.405 m; hh_storage_1 0.123 -> 0.090
+    m), so it is not the default (2026-12-25). With oracle measurements on three development walks it had cut ATE
+    (0.059 / 0.205 / 0.186 -> 0.045 / 0.049 / 0.158 m); the network's factors do not carry that over."""
     heading_rate_sigma_rad_s: float = 0.01
     """Random walk of the ZUPT-INS frame's heading between stances, as a drift rate, rad s^-1: consecutive heading
     states differ by a sigma of this x the time between their stances. The ZUPT-INS cannot see its foot gyro's z
     bias, so its yaw drifts: up to 0.45 deg/s (7.8e-3 rad s^-1) on the hand-held train and validation walks
     (``benchmarks/foot_separation.py``). Graph ATE on the walks of ``displacement_sigma_fraction``, at 0.04:
     0.131 / 0.371 / 0.127 m at 0.003, 0.132 / 0.242 / 0.096 m at 0.01; with the heading fed in from the body as a
-    measurement instead (the design before, sigma 0.02 rad, fraction 0.02): 0.112 / 0.427 / 0.138 m."""
+    measurement instead (the design before, sigma 0.02 rad, fraction 0.02): 0.112 / 0.427 / 0.138 m. The random walk
+    is consistent: the ZUPT-INS frame's true heading (``yaw(R_truth R_filter^T)`` at each stance) moves between
+    consecutive stances at an RMS rate of 0.0099 rad s^-1 on paper-plus's hand-held train and validation walks (747
+    stance pairs), and consecutive rates are nearly uncorrelated (lag-1 autocorrelation +0.15), so a drift-rate
+    state held over strides would not fit (``benchmarks/foot_separation.py runs/s27/suite --split train --split
+    validation``)."""
     heading_strides: int = 10
     """Recent strides whose body and foot displacements give a new chain's first heading guess (least-squares
     angle); the guess is only a linearisation point."""

@@ -86,8 +86,10 @@ class FootStances:
         return FootStances(self.t_ns - offset_ns, self.p, self.sigma)
 
 
-def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> FootStances:
-    """Run the foot ZUPT-INS over ``imu`` (``where`` names it in a ``DataError`` when it cannot start)."""
+def stance_records(imu: ImuData, sensor: ImuSensor, where: str) -> dict[str, np.ndarray] | None:
+    """Run the foot ZUPT-INS over ``imu`` and return its record at the stance midpoints (``zupt_ins.run_filter``'s
+    ``t_ns``, ``R``, ``p``, ``v``, ``sigma``), None without a stance (``where`` names the IMU in a ``DataError``
+    when the filter cannot start)."""
     cfg = ZuptConfig()
     init = static_init(imu, sensor, cfg.init, where)
     sa, sg = resolve_sigmas(cfg.detector, sensor.accel_noise_density, sensor.gyro_noise_density, sensor.rate_hz)
@@ -96,8 +98,15 @@ def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> FootStances
     keep = starts > init.index
     mids = (imu.stamps_ns[starts[keep]] + imu.stamps_ns[ends[keep] - 1]) // 2
     if len(mids) == 0:
+        return None
+    return run_filter(imu, sensor, zv, init, mids.astype(np.int64), cfg.ekf)
+
+
+def stance_positions(imu: ImuData, sensor: ImuSensor, where: str) -> FootStances:
+    """The stances of :func:`stance_records` as :class:`FootStances`."""
+    res = stance_records(imu, sensor, where)
+    if res is None:
         return FootStances.none()
-    res = run_filter(imu, sensor, zv, init, mids.astype(np.int64), cfg.ekf)
     return FootStances(res["t_ns"], res["p"], res["sigma"][:, :3])
 
 
