@@ -8,6 +8,9 @@ tangent space, 6 dof. Prints one JSON line per sequence and recalibration, then 
 
     hybrid-tio calibrate --model models/compact --data data/suite --out runs/n/compact_cal
     python benchmarks/platform_calibration.py --model runs/n/compact_cal runs/n/hh1 runs/n/hh2 runs/n/rb1 runs/n/rb2
+
+``--true-offset`` gives DeepTIO the sequence's true camera-IMU offset (``truth.time_offset_imu_s``) instead of the
+image-based estimate every run uses, separating the offset estimate's share of the inconsistency from the network's.
 """
 from __future__ import annotations
 
@@ -35,10 +38,16 @@ def _rows(group: dict[str, str | list[str]], e: np.ndarray, c: np.ndarray, recal
                           "anees_over_d": round(row["anees_over_d"], 3), "coverage95": round(row["coverage95"], 3)}))
 
 
+def true_offset(seq: Sequence) -> float:
+    """The body IMU's true clock offset, s (``truth.time_offset_imu_s``; 0 when the truth has none)."""
+    return float((seq.truth or {}).get("time_offset_imu_s", 0.0))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, required=True, help="Model folder with a per-platform calibration.")
     ap.add_argument("sequences", type=Path, nargs="+", help="Sequence folders with ground truth (not test).")
+    ap.add_argument("--true-offset", action="store_true", help="the true clock offset, not the estimate")
     a = ap.parse_args()
     cfg = load_bundle(a.model)[0]
 
@@ -50,7 +59,8 @@ def main() -> None:
     names: dict[str, list[str]] = {}
     for path in a.sequences:
         seq = Sequence.open(path)
-        (e, c), _ = unscaled_measurements(seq, a.model)
+        params = {"clock.offset": repr(true_offset(seq))} if a.true_offset else None
+        (e, c), _ = unscaled_measurements(seq, a.model, params)
         _rows({"platform": seq.platform, "sequence": seq.name}, e, c, scales(seq.platform))
         pooled.setdefault(seq.platform, []).append((e, c))
         names.setdefault(seq.platform, []).append(seq.name)

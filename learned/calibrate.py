@@ -112,10 +112,12 @@ def fit_platform_scales(samples: Mapping[str, list[Samples]], sequences: Mapping
     return out
 
 
-def unscaled_measurements(seq: Sequence, model: Path) -> tuple[Samples, list[RelativePose]]:
-    """DeepTIO on ``seq``: (errors, covariances) with the folder's recalibration undone, and the relative poses
-    with their covariances unscaled too."""
-    out = estimate_end2end(seq, RunOptions(model=model))
+def unscaled_measurements(seq: Sequence, model: Path,
+                          params: Mapping[str, str] | None = None) -> tuple[Samples, list[RelativePose]]:
+    """DeepTIO on ``seq`` (``InferenceConfig`` overrides ``params``, e.g. ``{"clock.offset": "1.4"}``): (errors,
+    covariances) with the folder's recalibration undone, and the relative poses with their covariances unscaled
+    too."""
+    out = estimate_end2end(seq, RunOptions(model=model, params=dict(params or {})))
     calib = out.info["cov_calibration"]
     meas = [dataclasses.replace(m, cov=calibrated_covariance(m.cov, calib["scale"], calib["axis_sigma"], undo=True))
             for m in out.measurements]

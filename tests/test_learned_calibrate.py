@@ -10,7 +10,7 @@ import torch
 import yaml
 
 from hybrid_tio.app.runner import RunOptions, run
-from hybrid_tio.core.errors import DataError
+from hybrid_tio.core.errors import ConfigError, DataError
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.relpose import read_measurements
 from hybrid_tio.core.sequence import Sequence
@@ -233,6 +233,19 @@ def test_calibrate_fits_validation_and_inference_applies_it(bundle, suite, tmp_p
     for platform, c in load_bundle(tmp_path / "by_coverage")[0].calibration.items():
         (e, raw), _ = unscaled_measurements(Sequence.open(suite / ("hh" if platform == "handheld" else "rb")), bundle)
         assert c.criterion == "coverage95" and c.scale == pytest.approx(scale_for(e, raw, "coverage95"), rel=1e-9)
+
+
+def test_unscaled_measurements_pass_inference_overrides(bundle, suite):
+    """``params`` reach the network's run: its clock check refuses a bad offset, and the raw clock on this aligned
+    walk gives the default run's errors and covariances."""
+    seq = Sequence.open(suite / "hh")
+    with pytest.raises(ConfigError, match=r"clock\.offset = 'bogus'"):
+        unscaled_measurements(seq, bundle, {"clock.offset": "bogus"})
+    (e_fixed, c_fixed), _ = unscaled_measurements(seq, bundle, {"clock.offset": "none"})
+    (e, c), _ = unscaled_measurements(seq, bundle)
+    assert e.shape == e_fixed.shape == (14, 6)
+    np.testing.assert_allclose(e_fixed, e, rtol=1e-12)
+    np.testing.assert_allclose(c_fixed, c, rtol=1e-12)
 
 
 def test_graph_scale_fit_takes_the_lowest_geometric_mean_and_the_smaller_on_a_tie():
