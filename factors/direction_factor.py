@@ -22,6 +22,7 @@ import gtsam
 import numpy as np
 
 from hybrid_tio.core.conventions import ROT, TRANS, skew
+from hybrid_tio.factors.noise_models import gaussian_noise
 
 
 def tangent_basis(d: np.ndarray) -> np.ndarray:
@@ -89,7 +90,4 @@ def direction_factor(key0: int, key1: int, d: np.ndarray, cov: np.ndarray, T_bod
             H[0], H[1] = J0, J1
         return e
 
-    noise: gtsam.noiseModel.Base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, float))
-    if huber_k is not None:
-        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(huber_k), noise)
-    return gtsam.CustomFactor(noise, [key0, key1], evaluate)
+    return gtsam.CustomFactor(gaussian_noise(cov, huber_k), [key0, key1], evaluate)

@@ -25,6 +25,7 @@ import gtsam
 import numpy as np
 
 from hybrid_tio.core.conventions import ROT, TRANS, skew
+from hybrid_tio.factors.noise_models import gaussian_noise
 
 P_H = np.diag([1.0, 1.0, 0.0])
 """Projection onto the horizontal plane (world)."""
@@ -110,7 +111,4 @@ def displacement_factor(foot_i: int, foot_j: int, heading_key: int, d: np.ndarra
             H[0], H[1], H[2] = -np.eye(3), np.eye(3), J_psi
         return e
 
-    noise: gtsam.noiseModel.Base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, float))
-    if huber_k is not None:
-        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(huber_k), noise)
-    return gtsam.CustomFactor(noise, [foot_i, foot_j, heading_key], evaluate)
+    return gtsam.CustomFactor(gaussian_noise(cov, huber_k), [foot_i, foot_j, heading_key], evaluate)

@@ -16,6 +16,7 @@ from hybrid_tio.core.sensors import WheelSensor
 from hybrid_tio.core.sequence import WheelData
 from hybrid_tio.factors.graph.sensor_config import WheelFactorConfig
 from hybrid_tio.factors.graph.step import KeyframeStep
+from hybrid_tio.factors.noise_models import gaussian_noise
 from hybrid_tio.factors.smoother import X
 from hybrid_tio.factors.wheel_preintegration import WheelDelta, WheelNoise, preintegrate
 
@@ -42,10 +43,7 @@ def body_relative_pose(delta: WheelDelta, T_body_base: np.ndarray,
 def make_wheel_factor(key_i: int, key_j: int, T_rel: np.ndarray, cov: np.ndarray,
                       cfg: WheelFactorConfig) -> gtsam.BetweenFactorPose3:
     """``BetweenFactorPose3(X_i, X_j, T_rel)`` with the full covariance (Huber-robust when ``cfg.huber_k``)."""
-    noise: gtsam.noiseModel.Base = gtsam.noiseModel.Gaussian.Covariance(0.5 * (cov + cov.T))
-    if cfg.huber_k is not None:
-        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(cfg.huber_k), noise)
-    return gtsam.BetweenFactorPose3(key_i, key_j, gtsam.Pose3(T_rel), noise)
+    return gtsam.BetweenFactorPose3(key_i, key_j, gtsam.Pose3(T_rel), gaussian_noise(0.5 * (cov + cov.T), cfg.huber_k))
 
 
 class WheelSource:
