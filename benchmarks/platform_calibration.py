@@ -10,7 +10,8 @@ tangent space, 6 dof. Prints one JSON line per sequence and recalibration, then 
     python benchmarks/platform_calibration.py --model runs/n/compact_cal runs/n/hh1 runs/n/hh2 runs/n/rb1 runs/n/rb2
 
 ``--true-offset`` gives DeepTIO the sequence's true camera-IMU offset (``truth.time_offset_imu_s``) instead of the
-image-based estimate every run uses, separating the offset estimate's share of the inconsistency from the network's.
+image-based estimate every run uses, separating the offset estimate's share of the inconsistency from the network's;
+``--set KEY=VALUE ...`` passes ``InferenceConfig`` overrides (e.g. ``offset_covariance=true``).
 """
 from __future__ import annotations
 
@@ -48,7 +49,10 @@ def main() -> None:
     ap.add_argument("--model", type=Path, required=True, help="Model folder with a per-platform calibration.")
     ap.add_argument("sequences", type=Path, nargs="+", help="Sequence folders with ground truth (not test).")
     ap.add_argument("--true-offset", action="store_true", help="the true clock offset, not the estimate")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="InferenceConfig overrides, e.g. offset_covariance=true")
     a = ap.parse_args()
+    overrides = dict(kv.split("=", 1) for kv in a.set)
     cfg = load_bundle(a.model)[0]
 
     def scales(platform: str) -> Recalibrations:
@@ -59,7 +63,7 @@ def main() -> None:
     names: dict[str, list[str]] = {}
     for path in a.sequences:
         seq = Sequence.open(path)
-        params = {"clock.offset": repr(true_offset(seq))} if a.true_offset else None
+        params = {**overrides, **({"clock.offset": repr(true_offset(seq))} if a.true_offset else {})}
         (e, c), _ = unscaled_measurements(seq, a.model, params)
         _rows({"platform": seq.platform, "sequence": seq.name}, e, c, scales(seq.platform))
         pooled.setdefault(seq.platform, []).append((e, c))

@@ -85,6 +85,17 @@ class CameraClock:
     """Whether the estimate was observable (``auto``); None when not estimated (``none`` or a number)."""
     event: RunEvent
     """The ``time_offset`` event."""
+    estimate: OffsetEstimate | None = None
+    """The search behind an ``auto`` offset; None when not estimated."""
+    source: str | None = None
+    """The estimate's evidence (``camera_clock_offset``)."""
+
+    def error_sigma_s(self, cfg: TimeOffsetConfig) -> float:
+        """One-sigma error of the applied offset, s (``TimeOffsetConfig.error_sigma_s`` of an observable estimate;
+        0 for a given offset or an unobservable estimate)."""
+        if self.estimate is None or not self.estimate.observable:
+            return 0.0
+        return cfg.error_sigma_s(self.source, self.estimate.span_s)
 
     def info(self) -> dict[str, float | bool | None]:
         """The ``run.json`` fields: ``time_offset_s``, ``time_offset_observable``, ``foot_time_offset_s``."""
@@ -109,4 +120,4 @@ def on_camera_clock(seq: Sequence, cfg: ClockConfig, estimate: TimeOffsetConfig 
     if seq.foot_imu is not None:
         out.foot_imu = shift_imu(seq.foot_imu, foot)
     ev = offset_event(seq, offset, mode, est, source, foot_offset_s=foot)
-    return CameraClock(out, offset, foot, None if est is None else est.observable, ev)
+    return CameraClock(out, offset, foot, None if est is None else est.observable, ev, est, source)

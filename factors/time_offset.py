@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_tio.core.conventions import NS_PER_S, so3_log
+from hybrid_tio.core.conventions import NS_PER_S, adjoint, so3_log
 from hybrid_tio.core.relpose import RelativePose
 from hybrid_tio.core.sequence import ImuData
 from hybrid_tio.factors.graph_config import TimeOffsetConfig
@@ -124,6 +124,31 @@ def shift_imu(imu: ImuData, offset_s: float) -> ImuData:
     return ImuData(imu.stamps_ns - d, imu.gyro, imu.accel, [(a - d, b - d) for a, b in imu.gaps])
 
 
+def gyro_at(t_ns: np.ndarray, imu: ImuData) -> np.ndarray:
+    """(N, 3) the gyro (rad s^-1, body) linearly interpolated at ``t_ns`` (N,) on ``imu``'s clock."""
+    t = np.asarray(t_ns, dtype=np.float64)
+    return np.stack([np.interp(t, imu.stamps_ns.astype(np.float64), imu.gyro[:, i]) for i in range(3)], axis=1)
+
+
+def body_twists(t_ns: np.ndarray, poses: np.ndarray, imu: ImuData) -> np.ndarray:
+    """(N, 6) body twists ``[omega_b, v_b]`` (rad s^-1, m s^-1; GTSAM order) at camera times ``t_ns`` (N,): the gyro
+    on the camera clock (``imu``) interpolated there, and the velocity of the world poses ``poses`` (N, 4, 4) by
+    central differences (one-sided at the ends) in each pose's body frame. N >= 2."""
+    t = np.asarray(t_ns, dtype=np.float64)
+    gyro = gyro_at(t, imu)
+    v_world = np.gradient(poses[:, :3, 3], t / NS_PER_S, axis=0)
+    return np.concatenate([gyro, np.einsum("nji,nj->ni", poses[:, :3, :3], v_world)], axis=1)
+
+
+def offset_relative_covariance(T_rel: np.ndarray, xi0: np.ndarray, xi1: np.ndarray, sigma_s: float) -> np.ndarray:
+    """(N, 6, 6) covariance, GTSAM tangent at each relative pose ``T_rel`` (N, 4, 4; ``T_0^-1 T_1``), that an error of
+    ``sigma_s`` (s, one sigma) in the applied clock offset adds to it: with ``T_k -> T_k Exp(xi_k e)`` at both ends
+    (``offset_pose_covariance``), ``T_rel -> T_rel Exp(J e)``, ``J = xi1 - Ad(T_rel^-1) xi0``, so it adds
+    ``sigma^2 J J^T``. ``xi0``, ``xi1`` (N, 6) are the body twists at the two ends (``body_twists``)."""
+    J = np.asarray(xi1, float) - np.stack([adjoint(np.linalg.inv(T)) @ x for T, x in zip(T_rel, xi0)])
+    return sigma_s**2 * np.einsum("ni,nj->nij", J, J)
+
+
 def offset_pose_covariance(t_ns: np.ndarray, poses: np.ndarray, vels: np.ndarray, gyro_bias: np.ndarray,
                            imu: ImuData, sigma_s: float) -> np.ndarray:
     """(N, 6, 6) covariance, GTSAM Pose3 tangent [rotation, translation] in the body frame, that an error of
@@ -132,6 +157,6 @@ def offset_pose_covariance(t_ns: np.ndarray, poses: np.ndarray, vels: np.ndarray
     ``xi = [omega_b, R^T v]``, so it adds ``sigma^2 xi xi^T``. ``omega_b`` is the gyro on the camera clock
     (``imu``) interpolated at t minus ``gyro_bias`` (N, 3), ``v`` the world velocity ``vels`` (N, 3, m s^-1)."""
     t = np.asarray(t_ns, dtype=np.float64)
-    gyro = np.stack([np.interp(t, imu.stamps_ns.astype(np.float64), imu.gyro[:, i]) for i in range(3)], axis=1)
+    gyro = gyro_at(t, imu)
     xi = np.concatenate([gyro - gyro_bias, np.einsum("nji,nj->ni", poses[:, :3, :3], vels)], axis=1)
     return sigma_s**2 * np.einsum("ni,nj->nij", xi, xi)

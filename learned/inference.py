@@ -16,6 +16,7 @@ The trajectory holds the body pose at every network frame.
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -25,9 +26,11 @@ from hybrid_tio.core.conventions import conjugate_relative_pose, gravity_aligned
 from hybrid_tio.core.errors import DataError
 from hybrid_tio.core.estimator import EstimatorOutput, RunOptions
 from hybrid_tio.core.relpose import RelativePose
-from hybrid_tio.core.sequence import Sequence
+from hybrid_tio.core.sequence import ImuData, Sequence
 from hybrid_tio.core.trajectory import Trajectory
 from hybrid_tio.factors.clock import on_camera_clock
+from hybrid_tio.factors.graph_config import TimeOffsetConfig
+from hybrid_tio.factors.time_offset import body_twists, offset_relative_covariance
 from hybrid_tio.learned.bundle import calibrated_covariance, cov_scale_for, load_bundle
 from hybrid_tio.learned.covariance import label_cov_to_gtsam
 from hybrid_tio.learned.dataset import Cut, PairDataset, frame_stride
@@ -37,6 +40,16 @@ from hybrid_tio.learned.labels import T_from_label
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "compact"
 """The shipped model folder."""
+
+
+def with_offset_covariance(meas: list[RelativePose], stamps_ns: np.ndarray, poses: np.ndarray, imu: ImuData,
+                           sigma_s: float) -> list[RelativePose]:
+    """The chained pairs ``meas`` (pair k from pose k to pose k + 1: world poses ``poses`` (K, 4, 4) at camera times
+    ``stamps_ns`` (K,)) with the covariance an offset error of ``sigma_s`` (s) adds
+    (``time_offset.offset_relative_covariance``; the twists from the poses and ``imu``, on the camera clock)."""
+    xi = body_twists(stamps_ns, poses, imu)
+    extra = offset_relative_covariance(np.stack([m.T for m in meas]), xi[:-1], xi[1:], sigma_s)
+    return [dataclasses.replace(m, cov=m.cov + c) for m, c in zip(meas, extra)]
 
 
 def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput:
@@ -93,10 +106,13 @@ def _estimate(seq: Sequence, opts: RunOptions, teacher: bool) -> EstimatorOutput
                 pose = pose @ T_body
                 poses.append(pose)
     traj = Trajectory(ns_to_s(stamps), np.stack(poses))
+    offset_sigma = clock.error_sigma_s(TimeOffsetConfig()) if run_cfg.offset_covariance else 0.0
+    if offset_sigma > 0:
+        meas = with_offset_covariance(meas, stamps, traj.poses, seq.imu, offset_sigma)
     info = {"model": str(folder), "frames": int(len(chain)), "stride": stride,
             "pair_rate_hz": float(seq.sensors.thermal.rate_hz / stride), "fast_path": bool(fast),
             "bf16": bool(fast and net.bf16), "cov_scale": scale, "cov_calibration": calib,
-            "variant": cfg.model.variant, **clock.info()}
+            "variant": cfg.model.variant, "offset_covariance_sigma_s": offset_sigma, **clock.info()}
     return EstimatorOutput(trajectory=traj, measurements=meas, events=[clock.event], info=info, config=run_cfg)
 
 

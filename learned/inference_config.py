@@ -30,6 +30,11 @@ class InferenceConfig:
     clock: ClockConfig = field(default_factory=ClockConfig)
     """Camera-IMU clock offset applied before the network reads its IMU windows (``factors/clock.py``, the
     estimate every mode shares): on a misaligned sequence the network then sees the IMU of its image pair."""
+    offset_covariance: bool = False
+    """Add to each pair's covariance what the estimated offset's error adds to its motion
+    (``time_offset.offset_relative_covariance``, with the estimate's sigma and the body twists of the network's own
+    chain and the gyro); off without an observable estimate. Off by default: the shipped calibration was fitted
+    without it."""
 
     def check(self, where: str) -> None:
         """Raise ``ConfigError`` naming the first field out of range."""

@@ -1,4 +1,5 @@
 """The camera clock shared by the baselines: config values, exact shifts, and zupt on a misaligned simulated walk."""
+import itertools
 import json
 
 import numpy as np
@@ -11,6 +12,7 @@ from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.factors.baseline_config import ClockConfig, ZuptConfig
 from hybrid_tio.factors.clock import on_camera_clock
+from hybrid_tio.factors.graph_config import TimeOffsetConfig
 from hybrid_tio.factors.time_offset import shift_imu
 from tests.support.sequences import write_tiny_sequence
 
@@ -51,6 +53,7 @@ def test_auto_on_a_still_sequence_is_unobservable_and_applies_nothing(tmp_path):
     assert clock.observable is False and clock.offset_s == 0.0
     np.testing.assert_array_equal(clock.seq.imu.stamps_ns, seq.imu.stamps_ns)
     assert clock.event.details["source"] == "images" and clock.event.details["observable"] is False
+    assert clock.error_sigma_s(TimeOffsetConfig()) == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -131,6 +134,16 @@ def _decisions(walk, measurements, platform, params):
 
 
 @pytest.mark.slow
+def test_an_observable_estimate_carries_the_sigma_of_its_span(offset_walk):
+    clock = on_camera_clock(Sequence.open(offset_walk), ClockConfig())
+    assert clock.observable is True
+    span = clock.event.details["span_s"]
+    cfg = TimeOffsetConfig()
+    assert clock.error_sigma_s(cfg) == pytest.approx(cfg.estimate_sigma_root_s / span**0.5, rel=1e-12)
+    fixed = on_camera_clock(Sequence.open(offset_walk), ClockConfig(offset=1.5))
+    assert fixed.error_sigma_s(cfg) == 0.0
+
+
 def test_graph_and_zupt_apply_the_same_image_estimate_on_a_hand_held_walk(offset_walk, walk_measurements):
     got = _decisions(offset_walk, walk_measurements, "handheld", {"graph": {}, "zupt": {}})
     assert got["graph"] == got["zupt"]
@@ -170,6 +183,61 @@ def test_an_offset_error_widens_the_pose_by_the_twist_it_skips():
         skipped = se3_log(np.linalg.inv(T) @ se3_exp(xi * (t / 1e9 + sigma)))  # the motion over one sigma
         np.testing.assert_allclose(c, np.outer(skipped, skipped), rtol=1e-9, atol=1e-15)
     assert not offset_pose_covariance(t_ns, poses, vels, np.tile(bias, (2, 1)), imu, 0.0).any()
+
+
+def test_an_offset_error_moves_a_relative_pose_by_the_difference_of_its_end_twists():
+    """``J = xi1 - Ad(T_rel^-1) xi0`` against central differences of ``(T0 Exp(xi0 e))^-1 T1 Exp(xi1 e)``; a
+    constant twist moves both ends alike (J = 0); the twists are read back from a constant-twist walk."""
+    from hybrid_tio.core.conventions import se3_exp, se3_log
+    from hybrid_tio.core.sequence import ImuData
+    from hybrid_tio.factors.time_offset import body_twists, offset_relative_covariance
+
+    rng = np.random.default_rng(4)
+    T0, T1 = se3_exp(rng.normal(size=6)), se3_exp(rng.normal(size=6))
+    xi0, xi1 = rng.normal(size=6), rng.normal(size=6)
+    T_rel, e = np.linalg.inv(T0) @ T1, 1e-6
+    moved = [se3_log(np.linalg.inv(T_rel) @ np.linalg.inv(T0 @ se3_exp(xi0 * d)) @ T1 @ se3_exp(xi1 * d))
+             for d in (e, -e)]
+    J = (moved[0] - moved[1]) / (2 * e)
+    cov = offset_relative_covariance(T_rel[None], xi0[None], xi1[None], 0.02)[0]
+    np.testing.assert_allclose(cov, 0.02**2 * np.outer(J, J), rtol=1e-6, atol=1e-12)
+
+    xi = np.array([0.1, -0.2, 0.5, 1.2, 0.1, -0.05])
+    t_ns = np.arange(5) * 66_666_667
+    poses = np.array([se3_exp(xi * t / 1e9) for t in t_ns])
+    stamps = np.arange(0, 400_000_001, 5_000_000)
+    imu = ImuData(stamps, np.tile(xi[:3], (len(stamps), 1)), np.zeros((len(stamps), 3)))
+    twists = body_twists(t_ns, poses, imu)
+    np.testing.assert_allclose(twists[:, :3], np.tile(xi[:3], (5, 1)), rtol=1e-12)
+    np.testing.assert_allclose(twists[2, 3:], xi[3:], rtol=2e-3)  # central difference of a curving path
+    T_rels = np.array([np.linalg.inv(a) @ b for a, b in itertools.pairwise(poses)])
+    steady = offset_relative_covariance(T_rels, np.tile(xi, (4, 1)), np.tile(xi, (4, 1)), 0.02)
+    np.testing.assert_allclose(steady, 0.0, atol=1e-18)
+
+
+def test_chained_pairs_get_the_offset_covariance_of_their_own_ends():
+    """``inference.with_offset_covariance`` adds, to pair k, the term of the twists at poses k and k + 1."""
+    from hybrid_tio.core.conventions import make_T, so3_exp
+    from hybrid_tio.core.relpose import RelativePose
+    from hybrid_tio.core.sequence import ImuData
+    from hybrid_tio.factors.time_offset import body_twists, offset_relative_covariance
+    from hybrid_tio.learned.inference import with_offset_covariance
+
+    t_ns = np.arange(4) * 100_000_000
+    poses = np.array([make_T(so3_exp([0.0, 0.0, 0.3 * k * k]), [0.2 * k, 0.05 * k * k, 0.0]) for k in range(4)])
+    stamps = np.arange(0, 300_000_001, 5_000_000)
+    yaw_rate = 6e-9 * stamps.astype(float)  # rad/s, growing along the chain
+    imu = ImuData(stamps, np.stack([np.zeros_like(yaw_rate), np.zeros_like(yaw_rate), yaw_rate], axis=1),
+                  np.zeros((len(stamps), 3)))
+    meas = [RelativePose(int(t_ns[k]), int(t_ns[k + 1]), np.linalg.inv(poses[k]) @ poses[k + 1], np.eye(6) * 1e-4)
+            for k in range(3)]
+    out = with_offset_covariance(meas, t_ns, poses, imu, 0.01)
+    xi = body_twists(t_ns, poses, imu)
+    for k, m in enumerate(out):
+        extra = offset_relative_covariance(meas[k].T[None], xi[k][None], xi[k + 1][None], 0.01)[0]
+        assert np.abs(extra).max() > 1e-7  # the yaw rate grows along the chain
+        np.testing.assert_allclose(m.cov, meas[k].cov + extra, rtol=1e-12)
+        assert m.t0_ns == meas[k].t0_ns and m.t1_ns == meas[k].t1_ns
 
 
 def test_a_search_is_judged_again_without_searching_again():
