@@ -11,7 +11,7 @@ tangent space, 6 dof. Prints one JSON line per sequence and recalibration, then 
 
 ``--true-offset`` gives DeepTIO the sequence's true camera-IMU offset (``truth.time_offset_imu_s``) instead of the
 image-based estimate every run uses, separating the offset estimate's share of the inconsistency from the network's;
-``--set KEY=VALUE ...`` passes ``InferenceConfig`` overrides (e.g. ``offset_covariance=true``).
+``--set KEY=VALUE`` (repeatable) passes ``InferenceConfig`` overrides (e.g. ``offset_covariance=true``).
 """
 from __future__ import annotations
 
@@ -49,8 +49,8 @@ def main() -> None:
     ap.add_argument("--model", type=Path, required=True, help="Model folder with a per-platform calibration.")
     ap.add_argument("sequences", type=Path, nargs="+", help="Sequence folders with ground truth (not test).")
     ap.add_argument("--true-offset", action="store_true", help="the true clock offset, not the estimate")
-    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                    help="InferenceConfig overrides, e.g. offset_covariance=true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an InferenceConfig override, e.g. offset_covariance=true (repeat for several)")
     a = ap.parse_args()
     overrides = dict(kv.split("=", 1) for kv in a.set)
     cfg = load_bundle(a.model)[0]
