@@ -38,6 +38,7 @@ import numpy as np
 
 from hybrid_tio.app.runner import RunOptions, run
 from hybrid_tio.core import atomic
+from hybrid_tio.core.config_tree import parse_key_values
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.core.trajectory import read_tum
 from hybrid_tio.eval.calibration import anees_bounds, nees, state_errors
@@ -162,10 +163,10 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="graph config override for every run (as run --set; repeatable)")
     args = ap.parse_args()
-    bad = [item for item in args.set if "=" not in item]
-    if bad:
-        ap.error(f"--set {bad[0]!r} is not KEY=VALUE")
-    overrides = dict(item.split("=", 1) for item in args.set)
+    try:
+        overrides = parse_key_values(args.set)
+    except ValueError as exc:
+        ap.error(f"--set {exc}")
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         work = Path(tmp)
         result = {"timing": timing(work, args.duration, args.sensors, args.timing_runs, overrides),

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_tio.core.config_tree import parse_key_values
 from hybrid_tio.core.conventions import NS_PER_S, relative_pose
 from hybrid_tio.core.manifest import tuning_sequences
 from hybrid_tio.core.sequence import Sequence
@@ -103,7 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="graph config override, e.g. camera.direction.keyframe_s=0.2")
     args = parser.parse_args(argv)
-    params = dict(kv.split("=", 1) for kv in args.overrides)
+    try:
+        params = parse_key_values(args.overrides)
+    except ValueError as exc:
+        parser.error(f"--set {exc}")
     try:
         paths = tuning_sequences(args.suite, args.split)
     except ValueError as exc:

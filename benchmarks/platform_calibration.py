@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_tio.core.config_tree import parse_key_values
 from hybrid_tio.core.nees import consistency, nees
 from hybrid_tio.core.sequence import Sequence
 from hybrid_tio.learned.bundle import calibrated_covariance, cov_scale_for, load_bundle
@@ -52,7 +53,10 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an InferenceConfig override, e.g. offset_covariance=true (repeat for several)")
     a = ap.parse_args()
-    overrides = dict(kv.split("=", 1) for kv in a.set)
+    try:
+        overrides = parse_key_values(a.set)
+    except ValueError as exc:
+        ap.error(f"--set {exc}")
     cfg = load_bundle(a.model)[0]
 
     def scales(platform: str) -> Recalibrations:

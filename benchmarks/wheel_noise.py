@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_tio.core.config_tree import parse_key_values
 from hybrid_tio.core.conventions import NS_PER_S, euler_from_R, inv_T, relative_pose
 from hybrid_tio.core.manifest import tuning_sequences
 from hybrid_tio.core.sequence import Sequence
@@ -52,7 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--period", type=float, default=1.0 / 15.0, help="interval length, s (keyframe period)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
-    params = dict(kv.split("=", 1) for kv in args.overrides)
+    try:
+        params = parse_key_values(args.overrides)
+    except ValueError as exc:
+        parser.error(f"--set {exc}")
     try:
         paths = tuning_sequences(args.suite, args.split)
     except ValueError as exc:

@@ -136,3 +136,11 @@ def test_runs_are_composed_in_groups_and_a_break_ends_a_group():
     assert [(m.t0_ns, m.t1_ns) for m in compose_runs(meas, 3)] == [(0, 3), (3, 5), (6, 8)]
     with pytest.raises(ValueError, match="n >= 1"):
         compose_runs(meas, 0)
+
+
+def test_key_values_split_at_the_first_equals_and_name_a_bad_item():
+    from hybrid_tio.core.config_tree import parse_key_values
+
+    assert parse_key_values([" a.b = 1 ", "c=x=y"]) == {"a.b": "1", "c": "x=y"}
+    with pytest.raises(ValueError, match="'oops' is not KEY=VALUE"):
+        parse_key_values(["a=1", "oops"])

@@ -185,6 +185,18 @@ def describe(cfg: Any, indent: str = "") -> str:
     return "\n".join(lines)
 
 
+def parse_key_values(items: Iterable[str]) -> dict[str, str]:
+    """``--set KEY=VALUE`` items as ``{KEY: VALUE}`` (both stripped; VALUE may hold ``=``); ``ValueError`` naming
+    the first item without ``=``."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"{item!r} is not KEY=VALUE")
+        key, value = item.split("=", 1)
+        out[key.strip()] = value.strip()
+    return out
+
+
 def with_overrides(cfg: C, params: dict[str, Any] | None, where: str = "params") -> C:
     """A copy of ``cfg`` with dotted-key overrides applied, e.g. ``{"smoother.lag_s": 3.0}``.
 

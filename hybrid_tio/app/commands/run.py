@@ -13,7 +13,7 @@ from typing import Any
 import click
 
 from hybrid_tio.app.runner import MODES, RunOptions, run
-from hybrid_tio.core.config_tree import describe, with_overrides
+from hybrid_tio.core.config_tree import describe, parse_key_values, with_overrides
 
 CONFIG_TREES: dict[str, str] = {
     "graph": "hybrid_tio.factors.graph_config:GraphConfig",
@@ -29,13 +29,10 @@ holds the inference-time choices; the network and its training settings come fro
 
 
 def _parse_params(values: tuple[str, ...]) -> dict[str, str]:
-    out = {}
-    for v in values:
-        if "=" not in v:
-            raise click.BadParameter(f"{v!r} is not KEY=VALUE", param_hint="--set")
-        k, val = v.split("=", 1)
-        out[k.strip()] = val.strip()
-    return out
+    try:
+        return parse_key_values(values)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--set") from None
 
 
 def resolved_config(mode: str, params: dict[str, Any]) -> Any:

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 import yaml
 
-from hybrid_tio.core.config_tree import from_dict, to_dict
+from hybrid_tio.core.config_tree import from_dict, parse_key_values, to_dict
 from hybrid_tio.core.errors import ConfigError
 
 
@@ -60,11 +60,12 @@ def train(stage: str, data: Path, preset: str, variant: str, epochs: int | None,
         tree["hallucination_loss"] = halluc_loss
     if seed is not None:
         tree["seed"] = seed
-    for item in overrides:
-        if "=" not in item:
-            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--set")
-        k, v = item.split("=", 1)
-        _override(tree, k.strip(), v.strip())
+    try:
+        pairs = parse_key_values(overrides)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--set") from None
+    for k, v in pairs.items():
+        _override(tree, k, v)
     result = run_train(stage, from_dict(TrainConfig, tree, "train config"), data, out, resume=resume)
     if result is not None:
         click.echo(json.dumps(result, indent=2))
